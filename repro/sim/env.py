@@ -1,0 +1,181 @@
+"""The multi-agent merge environment: what both backends share.
+
+A backend only moves vehicles: it places a :class:`~repro.sim.scene.Scene` and advances one policy step
+(3 sub-steps of 1/15 s, stopping early on a terminal sub-step).  Everything an agent sees or is scored
+on (observation, rewards, masks, termination, info) is computed here, from the flat vehicle arrays the
+backend exposes, by the rule functions of :mod:`repro.sim.rules`.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from repro.sim import road, rules
+from repro.sim.scene import MODES, Scene, sample_scene
+
+POLICY_STEPS = 100  # 20 s at 5 Hz; the time limit is terminal
+SIM_FREQUENCY = 15
+POLICY_FREQUENCY = 5
+SUBSTEPS = SIM_FREQUENCY // POLICY_FREQUENCY
+DT = 1.0 / SIM_FREQUENCY
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the per-agent reward (paper Eq. 1; reference-code.md §4.1)."""
+
+    w_c: float = 200.0
+    w_s: float = 1.0
+    w_h: float = 4.0
+    w_m: float = 4.0
+
+
+class MergeEnv(ABC):
+    """On-ramp merge with ``n_cav`` learning agents (the CAVs) among IDM/MOBIL HDVs.
+
+    ``reset(seed=None, scene=None) -> (obs, info)``; ``step(actions) -> (obs, rewards, terminated,
+    truncated, info)`` with ``obs`` (n_cav, 5, 5) float32 and ``rewards`` (n_cav,) the training reward
+    (regional "local" reward, or the global mean with ``reward="global"``).
+    """
+
+    backend: str = ""
+
+    def __init__(self, mode: str = "easy", reward: str = "local", w_c: float = 200.0, w_s: float = 1.0,
+                 w_h: float = 4.0, w_m: float = 4.0, supervisor: int | None = None, seed=None,
+                 render_mode: str | None = "rgb_array"):
+        if mode not in MODES:
+            raise ValueError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
+        if reward not in ("local", "global"):
+            raise ValueError(f"unknown reward {reward!r}; choose 'local' or 'global'")
+        if supervisor is not None and int(supervisor) < 1:
+            raise ValueError(f"supervisor horizon T_n must be >= 1 policy step, got {supervisor}")
+        self.mode = mode
+        self.reward_type = reward
+        self.weights = RewardWeights(float(w_c), float(w_s), float(w_h), float(w_m))
+        self.supervisor_tn = None if supervisor is None else int(supervisor)
+        self.render_mode = render_mode
+        self.rng = np.random.default_rng(seed)
+        self.steps = 0
+        self.n = self.n_cav = 0
+        self.scene: Scene | None = None
+        self.last_executed = np.zeros(0, np.int64)
+        self._supervisor = None
+
+    # --- what a backend provides -----------------------------------------------------------------
+    @abstractmethod
+    def _place(self, scene: Scene) -> None:
+        """Put the scene's vehicles on the road (CAVs first)."""
+
+    @abstractmethod
+    def _simulate(self, actions: np.ndarray, stop_on_time: bool) -> None:
+        """Advance one policy step: meta-actions once, then up to 3 sub-steps, stopping after a sub-step
+        where a CAV crashed (or after the first one when ``stop_on_time``)."""
+
+    @abstractmethod
+    def arrays(self) -> tuple:
+        """(x, y, heading, speed, lane, crashed, is_cav, speed_index) of all vehicles, CAVs first."""
+
+    # --- the shared episode logic ------------------------------------------------------------------
+    def reset(self, seed=None, scene: Scene | None = None, n_cav: int | None = None):
+        """Start an episode: the given ``scene``, or one sampled from the env's generator (re-seeded
+        with ``seed`` when given; ``n_cav`` fixes the CAV count as the evaluation protocol does)."""
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        if scene is None:
+            scene = sample_scene(self.rng, self.mode, n_cav)
+        self.scene = scene
+        self.n, self.n_cav = len(scene.vehicles), scene.n_cav
+        self.steps = 0
+        self.last_executed = np.full(self.n_cav, rules.IDLE, np.int64)
+        self._place(scene)
+        ramp = np.array([v.lane[0] in ("j", "k") or tuple(v.lane) == ("b", "c", 1)
+                         for v in scene.vehicles[: self.n_cav]])
+        self._ramp_cav = ramp
+        obs, info = self._observe()
+        return obs, info
+
+    def step(self, actions):
+        a = np.asarray(actions).astype(np.int64, copy=True).reshape(-1)
+        if a.shape[0] != self.n_cav:
+            raise ValueError(f"expected {self.n_cav} actions (one per CAV), got {a.shape[0]}")
+        if a.size and (a.min() < 0 or a.max() >= rules.N_ACTIONS):
+            raise ValueError(f"actions must be in 0..{rules.N_ACTIONS - 1}, got {a.tolist()}")
+        proposed = a.copy()
+        sup_info = {}
+        if self.supervisor_tn is not None:
+            a, sup_info = self._supervise(a)
+        self.steps += 1
+        self._simulate(a, self.steps >= POLICY_STEPS)
+        self.last_executed = a
+        obs, info = self._observe()
+        info["proposed_actions"] = proposed
+        info["executed_actions"] = a.copy()
+        info.update(sup_info)
+        terminated = bool(info["crashed"].any() or self.steps >= POLICY_STEPS)
+        reward = info["local_rewards"] if self.reward_type == "local" else np.full(self.n_cav,
+                                                                                     info["global_reward"])
+        return obs, reward, terminated, False, info
+
+    def _supervise(self, actions):
+        from repro.safety import supervise  # the supervisor works on either backend's arrays
+
+        return supervise(self, actions)
+
+    def _observe(self):
+        x, y, h, v, lane, crashed, is_cav, sidx = self.arrays()
+        n, nc, w = self.n, self.n_cav, self.weights
+        obs = rules.observe(x, y, h, v, lane, n, nc)
+        agent, local, glob = rules.rewards(x, y, v, lane, crashed, is_cav, n, nc, w.w_c, w.w_s, w.w_h, w.w_m)
+        info = {
+            "action_mask": rules.action_masks(x, y, lane, sidx, nc),
+            "agent_rewards": agent,
+            "local_rewards": local,
+            "global_reward": float(glob),
+            "crashed": crashed[:nc].copy(),
+            "speeds": v[:nc].copy(),
+            "executed_actions": self.last_executed.copy(),
+            "on_main_road": road.IS_MAIN[lane[:nc]],
+            "ramp_cav": self._ramp_cav.copy(),
+            "step": self.steps,
+        }
+        return obs, info
+
+    # --- inspection ----------------------------------------------------------------------------------
+    def vehicle_states(self) -> list[dict]:
+        """Every vehicle's state, CAVs first in spawn order."""
+        x, y, h, v, lane, crashed, is_cav, _ = self.arrays()
+        return [
+            {"kind": "cav" if is_cav[i] else "hdv", "x": float(x[i]), "y": float(y[i]),
+             "heading": float(h[i]), "speed": float(v[i]), "lane": road.LANES[int(lane[i])].index,
+             "crashed": bool(crashed[i])}
+            for i in range(self.n)
+        ]
+
+    def action_mask(self) -> np.ndarray:
+        x, y, h, v, lane, crashed, is_cav, sidx = self.arrays()
+        return rules.action_masks(x, y, lane, sidx, self.n_cav)
+
+    def close(self) -> None:
+        pass
+
+
+def make_env(mode: str = "easy", backend: str = "fast", lanes: int = 1, **config) -> MergeEnv:
+    """The merge scenario on the ``fast`` (numba, default) or ``highway`` (highway-env 1.12.1) backend.
+
+    ``config``: ``reward`` ("local" | "global"), ``w_c``, ``w_s``, ``w_h``, ``w_m``, ``supervisor`` (T_n
+    policy steps, None = off), ``seed``, ``render_mode``.
+    """
+    if lanes != 1:
+        raise ValueError(f"lanes={lanes}: only the single through-lane scenario (lanes=1) is built so far")
+    if backend == "fast":
+        from repro.sim.fast import FastMergeEnv
+
+        return FastMergeEnv(mode, **config)
+    if backend == "highway":
+        from repro.sim.highway import HighwayMergeEnv
+
+        return HighwayMergeEnv(mode, **config)
+    raise ValueError(f"unknown backend {backend!r}; choose 'fast' or 'highway'")

@@ -1,0 +1,334 @@
+"""The scenario's rules, each defined once: collision test, headway, neighbour slots, reward, mask,
+observation.
+
+Every function works on the flat vehicle arrays of one scene (CAVs first, then HDVs) and is compiled
+with numba, so the fast backend calls them inside its kernels, the highway backend calls them on
+arrays read off its highway-env vehicles, and the safety supervisor calls them on predicted states.
+The exact rules are those of the authors' code (reference-code.md §2.4, §3, §4, §5, §6.3) with the
+decisions of DECISIONS.md §1.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from repro.sim import road
+from repro.sim.road import (
+    BC1,
+    IS_MAIN,
+    LANE_GROUP,
+    MERGE_END,
+    MERGE_START,
+    OBSTACLE_LENGTH,
+    OBSTACLE_WIDTH,
+    OBSTACLE_X,
+    OBSTACLE_Y,
+)
+
+# --- constants of the scenario (reference-code.md §2, §3, §4) -------------------------------------
+LENGTH, WIDTH = 5.0, 2.0  # every vehicle
+SPEED_LEVELS = np.array([10.0, 15.0, 20.0, 25.0, 30.0])  # MDPVehicle target speeds of the CAVs
+N_ACTIONS = 5
+LANE_LEFT, IDLE, LANE_RIGHT, FASTER, SLOWER = 0, 1, 2, 3, 4
+ACTION_NAMES = ("LANE_LEFT", "IDLE", "LANE_RIGHT", "FASTER", "SLOWER")
+OBS_VEHICLES = 5  # rows of an observation (ego + 4 neighbours)
+OBS_FEATURES = 5  # presence, x, y, vx, vy
+PERCEPTION_DISTANCE = 6 * 30.0  # 6 * SPEED_MAX
+OBS_X_RANGE = 5 * 30.0  # features_range: x in [-150, 150]
+OBS_Y_RANGE = 12.0
+OBS_V_RANGE = 1.5 * 30.0
+HEADWAY_CAP = 60.0
+HEADWAY_TIME = 1.2
+REWARD_SPEED_RANGE = (10.0, 30.0)
+
+
+@njit(cache=True)
+def speed_to_index(speed):
+    """Index of the nearest speed level (highway-env ``MDPVehicle.speed_to_index``, round-half-even)."""
+    x = (speed - SPEED_LEVELS[0]) / (SPEED_LEVELS[-1] - SPEED_LEVELS[0])
+    return int(min(max(np.round(x * (SPEED_LEVELS.shape[0] - 1)), 0.0), SPEED_LEVELS.shape[0] - 1.0))
+
+
+# --- collision test (reference-code.md §2.4) -------------------------------------------------------
+@njit(cache=True)
+def _point_in_rotated_rectangle(px, py, cx, cy, length, width, angle):
+    # The fork rotates by +angle (an upstream sign slip, harmless for |heading| <= 0.1): reproduced.
+    c, s = math.cos(angle), math.sin(angle)
+    dx, dy = px - cx, py - cy
+    rx = c * dx - s * dy
+    ry = s * dx + c * dy
+    return -length / 2 <= rx <= length / 2 and -width / 2 <= ry <= width / 2
+
+
+@njit(cache=True)
+def _has_corner_inside(x1, y1, l1, w1, a1, x2, y2, l2, w2, a2):
+    c, s = math.cos(a1), math.sin(a1)
+    for i in range(9):
+        # centre, 4 edge midpoints, 4 corners (the fork's order)
+        if i == 0:
+            px, py = 0.0, 0.0
+        elif i == 1:
+            px, py = -l1 / 2, 0.0
+        elif i == 2:
+            px, py = l1 / 2, 0.0
+        elif i == 3:
+            px, py = 0.0, -w1 / 2
+        elif i == 4:
+            px, py = 0.0, w1 / 2
+        elif i == 5:
+            px, py = -l1 / 2, -w1 / 2
+        elif i == 6:
+            px, py = -l1 / 2, w1 / 2
+        elif i == 7:
+            px, py = l1 / 2, -w1 / 2
+        else:
+            px, py = l1 / 2, w1 / 2
+        qx = x1 + (c * px - s * py)
+        qy = y1 + (s * px + c * py)
+        if _point_in_rotated_rectangle(qx, qy, x2, y2, l2, w2, a2):
+            return True
+    return False
+
+
+@njit(cache=True)
+def boxes_collide(x1, y1, h1, l1, w1, x2, y2, h2, l2, w2):
+    """The fork's collision test between a vehicle (1, length l1) and another body (2).
+
+    5 m (= the vehicle's length) centre-distance pre-check, then rectangles scaled to 90 % tested by
+    9 sample points in both directions.
+    """
+    if math.sqrt((x2 - x1) ** 2 + (y2 - y1) ** 2) > l1:
+        return False
+    return _has_corner_inside(x1, y1, 0.9 * l1, 0.9 * w1, h1, x2, y2, 0.9 * l2, 0.9 * w2, h2) or \
+        _has_corner_inside(x2, y2, 0.9 * l2, 0.9 * w2, h2, x1, y1, 0.9 * l1, 0.9 * w1, h1)
+
+
+@njit(cache=True)
+def vehicles_collide(x, y, h, i, j):
+    return boxes_collide(x[i], y[i], h[i], LENGTH, WIDTH, x[j], y[j], h[j], LENGTH, WIDTH)
+
+
+@njit(cache=True)
+def hits_obstacle(x, y, h, i):
+    return boxes_collide(x[i], y[i], h[i], LENGTH, WIDTH, OBSTACLE_X, OBSTACLE_Y, 0.0, OBSTACLE_LENGTH,
+                         OBSTACLE_WIDTH)
+
+
+@njit(cache=True)
+def resolve_collisions(x, y, h, v, crashed, n):
+    """Collision handling after a simulation sub-step; mutates ``v`` and ``crashed``.
+
+    Every vehicle, in order, checks every other vehicle (ordered pairs) and then the obstacle; a vehicle
+    already crashed checks nothing more.  A vehicle-vehicle hit gives both the speed of smaller
+    magnitude, an obstacle hit stops the vehicle.  Returns whether the obstacle was hit.
+    """
+    obstacle_hit = False
+    for i in range(n):
+        for j in range(n):
+            if crashed[i]:
+                break
+            if j == i:
+                continue
+            if vehicles_collide(x, y, h, i, j):
+                s = v[i] if abs(v[i]) <= abs(v[j]) else v[j]
+                v[i] = s
+                v[j] = s
+                crashed[i] = True
+                crashed[j] = True
+        if not crashed[i] and hits_obstacle(x, y, h, i):
+            v[i] = v[i] if abs(v[i]) <= 0.0 else 0.0
+            crashed[i] = True
+            obstacle_hit = True
+    return obstacle_hit
+
+
+# --- headway and neighbour slots (reference-code.md §4.1, §6.3) ------------------------------------
+@njit(cache=True)
+def headway_distance(i, x, y, lane, n):
+    """Centre x-distance to the nearest vehicle ahead on the ego's lane (or on its next lane unless the
+    ego is on the merge section), capped at 60 m; the obstacle is ignored."""
+    hd = HEADWAY_CAP
+    nxt = road.next_lane(lane[i], x[i], y[i])
+    for j in range(n):
+        if j == i or x[j] <= x[i]:
+            continue
+        if lane[j] == lane[i] or (lane[i] != BC1 and lane[j] == nxt):
+            d = x[j] - x[i]
+            if d < hd:
+                hd = d
+    return hd
+
+
+@njit(cache=True)
+def _front_rear(i, query_lane, x, lane, n):
+    """Nearest vehicle ahead (x >= ego x) and behind (x < ego x) among those whose lane is in the
+    query lane's group, by world x; first in vehicle order on ties."""
+    front, rear = -1, -1
+    for j in range(n):
+        if j == i or not LANE_GROUP[query_lane, lane[j]]:
+            continue
+        if x[j] >= x[i]:
+            if front < 0 or x[j] < x[front]:
+                front = j
+        elif rear < 0 or x[j] > x[rear]:
+            rear = j
+    return front, rear
+
+
+@njit(cache=True)
+def neighbour_slots(i, x, lane, n):
+    """The 4 neighbour slots (front_left, rear_left, front_right, rear_right) of vehicle i, -1 = empty.
+
+    "Left" = the main-road side.  A main-road ego fills the left slots from its own lane group and the
+    right slots from the merge section (on b-c-0) or the sine ramp (on a-b-0 past x = 220); a ramp ego
+    fills the right slots from its own lane group and the left ones from b-c-0 (on b-c-1) or a-b-0 (on
+    k-b-0).
+    """
+    li = lane[i]
+    fl = rl = fr = rr = -1
+    if IS_MAIN[li]:
+        fl, rl = _front_rear(i, li, x, lane, n)
+        if li == road.BC0:
+            fr, rr = _front_rear(i, road.BC1, x, lane, n)
+        elif li == road.AB0 and x[i] > road.ENDS[0]:
+            fr, rr = _front_rear(i, road.KB0, x, lane, n)
+    else:
+        fr, rr = _front_rear(i, li, x, lane, n)
+        if li == BC1:
+            fl, rl = _front_rear(i, road.BC0, x, lane, n)
+        elif li == road.KB0:
+            fl, rl = _front_rear(i, road.AB0, x, lane, n)
+    return fl, rl, fr, rr
+
+
+# --- rewards (reference-code.md §4) ----------------------------------------------------------------
+@njit(cache=True)
+def merging_cost(x):
+    """r_m = -exp(-(x - L)^2 / (10 L)) with x measured on the 100 m merge section (paper Fig. 3)."""
+    return -math.exp(-((x - MERGE_END) ** 2) / (10 * (MERGE_END - MERGE_START)))
+
+
+@njit(cache=True)
+def agent_reward(i, x, y, v, lane, crashed, n, w_c, w_s, w_h, w_m):
+    """Per-agent reward r = -w_c*crashed + w_s*r_s + w_m*r_m + w_h*min(r_h, 0)."""
+    lo, hi = REWARD_SPEED_RANGE
+    r_s = min(max(0.0 + (v[i] - lo) * (1.0 - 0.0) / (hi - lo), 0.0), 1.0)
+    r_m = merging_cost(x[i]) if lane[i] == BC1 else 0.0
+    hd = headway_distance(i, x, y, lane, n)
+    r_h = math.log(hd / (HEADWAY_TIME * v[i])) if v[i] > 0 else 0.0
+    return w_c * (-1.0 * crashed[i]) + w_s * r_s + w_m * r_m + w_h * (r_h if r_h < 0 else 0.0)
+
+
+@njit(cache=True)
+def rewards(x, y, v, lane, crashed, is_cav, n, n_cav, w_c, w_s, w_h, w_m):
+    """(per-agent reward, regional "local" reward, global reward) for the n_cav CAVs.
+
+    The regional reward of a CAV is the mean of the per-agent rewards of itself and of the CAVs among
+    its 4 neighbour slots; the global reward is the mean over all CAVs, crashed ones included.
+    """
+    agent = np.empty(n_cav)
+    for i in range(n_cav):
+        agent[i] = agent_reward(i, x, y, v, lane, crashed, n, w_c, w_s, w_h, w_m)
+    local = np.empty(n_cav)
+    for i in range(n_cav):
+        fl, rl, fr, rr = neighbour_slots(i, x, lane, n)
+        total, count = agent[i], 1
+        for j in (fl, rl, fr, rr):
+            if j >= 0 and is_cav[j]:
+                total += agent[j]
+                count += 1
+        local[i] = total / count
+    glob = agent.sum() / n_cav if n_cav > 0 else 0.0
+    return agent, local, glob
+
+
+# --- action mask (reference-code.md §5.2, per vehicle: the aliasing bug fixed) ---------------------
+@njit(cache=True)
+def action_mask_row(x, y, lane, speed_index, out):
+    out[:] = False
+    out[IDLE] = True
+    left, right = road.LANE_SIDE[lane, 0], road.LANE_SIDE[lane, 1]
+    if left >= 0 and road.is_reachable_from(left, x, y):
+        out[LANE_LEFT] = True
+    if right >= 0 and road.is_reachable_from(right, x, y):
+        out[LANE_RIGHT] = True
+    if speed_index < SPEED_LEVELS.shape[0] - 1:
+        out[FASTER] = True
+    if speed_index > 0:
+        out[SLOWER] = True
+
+
+@njit(cache=True)
+def action_masks(x, y, lane, speed_index, n_cav):
+    mask = np.zeros((n_cav, N_ACTIONS), np.bool_)
+    for i in range(n_cav):
+        action_mask_row(x[i], y[i], lane[i], speed_index[i], mask[i])
+    return mask
+
+
+# --- observation (reference-code.md §3) ------------------------------------------------------------
+@njit(cache=True)
+def _lmap(v, lo, hi):
+    return -1.0 + (v - lo) * (1.0 - -1.0) / (hi - lo)
+
+
+@njit(cache=True)
+def observe_row(i, x, y, h, v, lane, n, out):
+    """Kinematics observation of vehicle i into ``out`` (5 x 5): ego row absolute, 4 nearest others
+    (Euclidean distance < 180 m, sorted by |longitudinal distance| on the ego's lane, stable) relative,
+    normalised to [-1, 1] by the feature ranges without clipping, missing rows zero."""
+    out[:, :] = 0.0
+    li = lane[i]
+    s_i, _ = road.local_coordinates(li, x[i], y[i])
+    vx_i, vy_i = v[i] * math.cos(h[i]), v[i] * math.sin(h[i])
+    cand = np.empty(n, np.int64)
+    key = np.empty(n)
+    m = 0
+    for j in range(n):
+        if j == i:
+            continue
+        if math.sqrt((x[j] - x[i]) ** 2 + (y[j] - y[i]) ** 2) < PERCEPTION_DISTANCE:
+            s_j, _ = road.local_coordinates(li, x[j], y[j])
+            k = abs(s_j - s_i)
+            # stable insertion sort by |lane distance|
+            p = m
+            while p > 0 and key[p - 1] > k:
+                key[p] = key[p - 1]
+                cand[p] = cand[p - 1]
+                p -= 1
+            key[p] = k
+            cand[p] = j
+            m += 1
+    out[0, 0] = 1.0
+    out[0, 1] = _lmap(x[i], -OBS_X_RANGE, OBS_X_RANGE)
+    out[0, 2] = _lmap(y[i], -OBS_Y_RANGE, OBS_Y_RANGE)
+    out[0, 3] = _lmap(vx_i, -OBS_V_RANGE, OBS_V_RANGE)
+    out[0, 4] = _lmap(vy_i, -OBS_V_RANGE, OBS_V_RANGE)
+    for r in range(min(m, OBS_VEHICLES - 1)):
+        j = cand[r]
+        out[r + 1, 0] = 1.0
+        out[r + 1, 1] = _lmap(x[j] - x[i], -OBS_X_RANGE, OBS_X_RANGE)
+        out[r + 1, 2] = _lmap(y[j] - y[i], -OBS_Y_RANGE, OBS_Y_RANGE)
+        out[r + 1, 3] = _lmap(v[j] * math.cos(h[j]) - vx_i, -OBS_V_RANGE, OBS_V_RANGE)
+        out[r + 1, 4] = _lmap(v[j] * math.sin(h[j]) - vy_i, -OBS_V_RANGE, OBS_V_RANGE)
+
+
+@njit(cache=True)
+def observe(x, y, h, v, lane, n, n_cav):
+    obs = np.zeros((n_cav, OBS_VEHICLES, OBS_FEATURES), np.float32)
+    row = np.zeros((OBS_VEHICLES, OBS_FEATURES))
+    for i in range(n_cav):
+        observe_row(i, x, y, h, v, lane, n, row)
+        for a in range(OBS_VEHICLES):
+            for b in range(OBS_FEATURES):
+                obs[i, a, b] = row[a, b]
+    return obs
+
+
+# --- episode-level predicates ----------------------------------------------------------------------
+@njit(cache=True)
+def on_main_road(lane):
+    return IS_MAIN[lane]
