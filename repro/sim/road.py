@@ -128,6 +128,9 @@ for _q, _members in {
     JK0: (JK0, KB0), KB0: (JK0, KB0, BC1), BC1: (KB0, BC1),
 }.items():
     LANE_GROUP[_q, list(_members)] = True
+# Road (from, to) of each lane as a small integer, for "same road, other lane" tests.
+_ROADS = list(dict.fromkeys(lane.index[:2] for lane in LANES))
+LANE_ROAD = np.array([_ROADS.index(lane.index[:2]) for lane in LANES], np.int64)
 IS_MAIN = np.zeros(N_LANES, np.bool_)
 IS_MAIN[list(MAIN_LANES)] = True
 

@@ -1,0 +1,181 @@
+"""Running a policy for whole episodes: the one episode loop behind training, evaluation and the test.
+
+- :func:`run_episode` plays one episode (optionally recording the transitions for an update) and
+  returns its metrics, defined once for every use (DECISIONS.md §2):
+  return = sum over steps of the mean CAV reward (``info["global_reward"]``), avg_speed = mean over steps
+  of the mean CAV speed, crashed = any CAV crashed, steps, merged = every ramp CAV on the main road at
+  the end, interventions = supervisor replacements summed over steps, supervisor_ms = mean per step.
+- :func:`evaluate_policy` plays a list of (seed, n_cav) episodes: the in-training evaluation
+  (:func:`eval_schedule`) and the final test (:data:`TEST_SEEDS`, random CAV counts).
+- :func:`test_run` is the final test of a trained run directory; it writes ``test.csv`` and ``test.json``.
+
+Actions are always sampled (never argmax) from uniforms drawn from a ``torch.Generator``: one block of
+``(POLICY_STEPS, n_cav)`` uniforms per episode, so an episode consumes a fixed amount of the stream.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from repro.algos import runs
+from repro.algos.config import EVAL_CAV_OFFSET
+from repro.algos.stats import mean_ci
+
+POLICY_STEPS = 100  # = repro.sim.env.POLICY_STEPS (kept here so this module imports without the env)
+OBS_SHAPE = (5, 5)
+N_ACTIONS = 5
+EVAL_SEEDS = (0, 20, 40)
+TEST_SEEDS = tuple(range(0, 600, 20))  # 0, 20, ..., 580
+# Streams of the policy's torch generators, derived from the run seed (see policy_generator).
+STREAM_INIT, STREAM_TRAIN, STREAM_EVAL, STREAM_TEST = 0, 1, 2, 3
+
+
+def policy_generator(*entropy: int) -> torch.Generator:
+    """A ``torch.Generator`` seeded from ``SeedSequence(entropy)`` (e.g. run seed, stream, episode)."""
+    state = np.random.SeedSequence([int(e) for e in entropy]).generate_state(1, np.uint64)[0]
+    return torch.Generator().manual_seed(int(state))
+
+
+def eval_schedule(mode: str, episodes: int = 3) -> list[tuple[int, int]]:
+    """(seed, n_cav) of the in-training evaluation episodes: seeds 0, 20, 40 with i + 1/2/4 CAVs."""
+    return [(EVAL_SEEDS[i], i + EVAL_CAV_OFFSET[mode]) for i in range(episodes)]
+
+
+class EpisodeBuffer:
+    """One episode's transitions of all agents: observation, mask, executed action, training reward."""
+
+    def __init__(self, max_cav: int, steps: int = POLICY_STEPS):
+        self.obs = np.zeros((steps, max_cav, *OBS_SHAPE), np.float32)
+        self.mask = np.zeros((steps, max_cav, N_ACTIONS), bool)
+        self.actions = np.zeros((steps, max_cav), np.int64)
+        self.rewards = np.zeros((steps, max_cav), np.float64)
+        self.steps = 0
+        self.n_cav = 0
+
+
+def run_episode(env, policy, generator: torch.Generator, seed, n_cav: int | None = None,
+                buffer: EpisodeBuffer | None = None) -> dict:
+    """Play one episode with actions sampled by ``policy.act(obs, mask, uniforms)``; return its metrics.
+
+    With a ``buffer``, the transitions are recorded for the update; the action stored is the one the env
+    EXECUTED (``info["executed_actions"]``: the supervisor's safe action where it replaced the proposal).
+    """
+    obs, info = env.reset(seed=seed, n_cav=n_cav)
+    n = obs.shape[0]
+    u = torch.rand((POLICY_STEPS, n), generator=generator, dtype=torch.float64).numpy()
+    ret = speed = sup_ms = 0.0
+    interventions = 0
+    t = 0
+    while True:
+        mask = info["action_mask"]
+        actions = policy.act(obs, mask, u[t])
+        if buffer is not None:
+            buffer.obs[t, :n] = obs
+            buffer.mask[t, :n] = mask
+        obs, reward, terminated, truncated, info = env.step(actions)
+        if buffer is not None:
+            buffer.actions[t, :n] = info["executed_actions"]
+            buffer.rewards[t, :n] = reward
+        ret += info["global_reward"]
+        speed += float(info["speeds"].sum()) / n
+        if "interventions" in info:
+            interventions += int(np.count_nonzero(info["interventions"]))
+            sup_ms += float(info["supervisor_ms"])
+        t += 1
+        if terminated or truncated or t >= POLICY_STEPS:
+            break
+    if buffer is not None:
+        buffer.steps, buffer.n_cav = t, n
+    ramp = np.asarray(info["ramp_cav"], bool)
+    return {
+        "n_cav": int(n),
+        "steps": int(t),
+        "return": float(ret),
+        "avg_speed": speed / t,
+        "crashed": bool(np.any(info["crashed"])),
+        "merged": bool(np.all(np.asarray(info["on_main_road"], bool)[ramp])),
+        "interventions": interventions,
+        "supervisor_ms": sup_ms / t,
+    }
+
+
+def evaluate_policy(env, policy, generator: torch.Generator, episodes, on_episode=None) -> list[dict]:
+    """Play ``episodes`` = [(seed, n_cav or None), ...] in order; one metrics row per episode (with seed)."""
+    rows = []
+    for seed, n_cav in episodes:
+        row = {"seed": int(seed), **run_episode(env, policy, generator, int(seed), n_cav)}
+        rows.append(row)
+        if on_episode is not None:
+            on_episode(row)
+    return rows
+
+
+def summarize_test(rows: list[dict]) -> dict:
+    """test.json: collision rate, speed and return with 95 % bootstrap CIs, merge rate, supervisor time."""
+    col = {k: np.array([r[k] for r in rows], dtype=np.float64) for k in runs.TEST_COLUMNS}
+    return {
+        "episodes": len(rows),
+        "collision_rate": mean_ci(col["crashed"]),
+        "avg_speed": mean_ci(col["avg_speed"]),
+        "return": mean_ci(col["return"]),
+        "merge_rate": float(col["merged"].mean()),
+        "interventions_mean": float(col["interventions"].mean()),
+        "supervisor_ms_mean": float(col["supervisor_ms"].mean()),
+    }
+
+
+def test_run(run_dir, progress: bool = True, force: bool = False) -> dict:
+    """Final test of a trained run: 30 episodes (seeds 0, 20, ..., 580, random CAV counts) with the run's
+    own supervisor setting, actions sampled from a generator seeded from the run seed.
+
+    Writes ``test.csv`` and ``test.json`` and returns the summary; an already tested run returns its
+    ``test.json`` unless ``force``.
+    """
+    from repro.algos import ma2c
+
+    run_dir = Path(run_dir)
+    if not runs.is_trained(run_dir):
+        raise ValueError(f"{run_dir}: not a trained run (needs a finished manifest.json and model.pt)")
+    if runs.is_complete(run_dir) and not force:
+        return json.loads((run_dir / runs.TEST_JSON).read_text())
+    manifest = runs.read_manifest(run_dir)
+    cfg = ma2c.TrainConfig(**manifest["config"])
+    policy = ma2c.load_policy(run_dir / runs.MODEL)
+    env = ma2c.make_train_env(cfg)
+    generator = policy_generator(cfg.seed, STREAM_TEST)
+    episodes = [(s, None) for s in TEST_SEEDS]
+    with _progress(progress, f"test {run_dir.name}", len(episodes)) as advance:
+        rows = evaluate_policy(env, policy, generator, episodes, on_episode=lambda row: advance())
+    env.close()
+    runs.atomic_write_csv(run_dir / runs.TEST_CSV, {k: [r[k] for r in rows] for k in runs.TEST_COLUMNS},
+                          runs.TEST_COLUMNS)
+    summary = {"run_id": manifest["run_id"], **summarize_test(rows)}
+    runs.atomic_write_json(run_dir / runs.TEST_JSON, summary)
+    return summary
+
+
+class _progress:
+    """A minimal rich progress bar (no-op when disabled); the context value advances it by one."""
+
+    def __init__(self, enabled: bool, description: str, total: int):
+        self.enabled, self.description, self.total = enabled, description, total
+
+    def __enter__(self):
+        if not self.enabled:
+            return lambda: None
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                            TimeRemainingColumn())
+        self.bar.__enter__()
+        task = self.bar.add_task(self.description, total=self.total)
+        return lambda: self.bar.advance(task)
+
+    def __exit__(self, *exc):
+        if self.enabled:
+            self.bar.__exit__(*exc)
+        return False

@@ -1,0 +1,333 @@
+"""MA2C, the paper's baseline ("bs"): one actor-critic shared by every CAV, with invalid-action masking.
+
+CleanRL-style, top to bottom: config -> network -> sampling -> loss -> training loop.  The recipe is
+DECISIONS.md §3 (paper §III-B/C, Fig. 4, Algorithm 2):
+
+- network: presence (5) -> 32, positions (10) -> 64, speeds (10) -> 64, ReLU each, concat (160) -> 128
+  ReLU -> actor logits (5) and critic V(s) (1); invalid actions' logits set to -1e8 before the softmax;
+- loss: -log pi(a|s) * (G - V) (advantage detached) - 0.01 * entropy + 1.0 * MSE(V, G), with G the
+  Monte-Carlo return of reward / 20 per agent over the episode (time limit terminal, bootstrap 0);
+- RMSprop (lr 5e-4, alpha 0.99, eps 1e-5), gradient-norm clip 5, ONE update per training episode over
+  all agents' transitions; the buffer stores the EXECUTED action (the supervisor's where it replaced one).
+
+Randomness (DECISIONS.md §1): no global RNG.  Training episode k resets the env with
+``SeedSequence([seed, k])``; the policy samples from its own ``torch.Generator`` (streams derived from the
+run seed: init, training, evaluation at each training episode, test); evaluation never touches the
+training stream, so runs are bit-identical, also across an interruption and resume.
+
+Acting is a NumPy forward (weights copied once per update, the first three layers fused into one
+block matrix) fed with torch-generated uniforms; the update is one vectorised torch pass per episode.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from repro.algos import runs
+from repro.algos.config import ALGOS, MAX_CAV, TrainConfig
+from repro.algos.evaluate import (
+    STREAM_EVAL,
+    STREAM_INIT,
+    STREAM_TRAIN,
+    EpisodeBuffer,
+    eval_schedule,
+    evaluate_policy,
+    policy_generator,
+    run_episode,
+)
+
+MASKED_LOGIT = -1e8
+
+
+# --- 1. config: repro.algos.config.TrainConfig (torch-free, so the CLI imports it cheaply) ----------
+# --- 2. network (paper Fig. 4) ------------------------------------------------------------------------
+def _linear(n_in: int, n_out: int, generator: torch.Generator) -> nn.Linear:
+    """nn.Linear with PyTorch's default init U(+-1/sqrt(fan_in)), drawn from ``generator``."""
+    layer = torch.nn.utils.skip_init(nn.Linear, n_in, n_out)  # no draw from the global RNG
+    bound = 1.0 / np.sqrt(n_in)
+    with torch.no_grad():
+        layer.weight.uniform_(-bound, bound, generator=generator)
+        layer.bias.uniform_(-bound, bound, generator=generator)
+    return layer
+
+
+class ActorCritic(nn.Module):
+    """State-split shared actor-critic. Input: observations (B, 5, 5) rows [presence, x, y, vx, vy]."""
+
+    def __init__(self, generator: torch.Generator | None = None):
+        super().__init__()
+        g = generator if generator is not None else torch.Generator().manual_seed(0)
+        self.presence = _linear(5, 32, g)
+        self.positions = _linear(10, 64, g)
+        self.speeds = _linear(10, 64, g)
+        self.trunk = _linear(160, 128, g)
+        self.actor = _linear(128, 5, g)
+        self.critic = _linear(128, 1, g)
+
+    def forward(self, obs: torch.Tensor, mask: torch.Tensor | None = None):
+        """(masked logits (B, 5), V (B,)); masked-out actions get logit -1e8."""
+        b = obs.shape[0]
+        h = torch.cat([torch.relu(self.presence(obs[:, :, 0])),
+                       torch.relu(self.positions(obs[:, :, 1:3].reshape(b, 10))),
+                       torch.relu(self.speeds(obs[:, :, 3:5].reshape(b, 10)))], dim=1)
+        h = torch.relu(self.trunk(h))
+        logits = self.actor(h)
+        if mask is not None:
+            logits = logits.masked_fill(~mask, MASKED_LOGIT)
+        return logits, self.critic(h).squeeze(-1)
+
+
+# --- 3. acting: NumPy forward, sampled with the torch generator's uniforms ------------------------------
+class NumpyPolicy:
+    """The actor of an :class:`ActorCritic` as three NumPy matmuls (weights copied by :meth:`sync`).
+
+    The presence/position/speed encoders act on disjoint parts of the flattened observation, so they
+    are one (25 -> 160) block matrix.  ``act`` samples by inverting the masked softmax's CDF at the
+    given uniforms: a masked action has probability exactly 0 and is never returned.
+    """
+
+    def __init__(self, net: ActorCritic):
+        self.sync(net)
+
+    def sync(self, net: ActorCritic) -> None:
+        sd = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in net.state_dict().items()}
+        w1 = np.zeros((25, 160), np.float32)
+        for j in range(5):  # flat index of obs[j, c] is 5 * j + c
+            w1[5 * j, 0:32] = sd["presence.weight"][:, j]
+            for c in (1, 2):
+                w1[5 * j + c, 32:96] = sd["positions.weight"][:, 2 * j + c - 1]
+            for c in (3, 4):
+                w1[5 * j + c, 96:160] = sd["speeds.weight"][:, 2 * j + c - 3]
+        self.w1 = w1
+        self.b1 = np.concatenate([sd["presence.bias"], sd["positions.bias"], sd["speeds.bias"]])
+        self.w2, self.b2 = np.ascontiguousarray(sd["trunk.weight"].T), sd["trunk.bias"]
+        self.w3, self.b3 = np.ascontiguousarray(sd["actor.weight"].T), sd["actor.bias"]
+
+    def logits(self, obs: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+        h = obs.reshape(obs.shape[0], 25) @ self.w1
+        h += self.b1
+        np.maximum(h, 0.0, out=h)
+        h = h @ self.w2
+        h += self.b2
+        np.maximum(h, 0.0, out=h)
+        z = (h @ self.w3 + self.b3).astype(np.float64)
+        if mask is not None:
+            z[~mask] = MASKED_LOGIT
+        return z
+
+    def act(self, obs: np.ndarray, mask: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """One action per agent, sampled from the masked softmax with uniforms ``u`` in [0, 1)."""
+        z = self.logits(obs, mask)
+        z -= z.max(axis=1, keepdims=True)
+        cdf = np.cumsum(np.exp(z), axis=1)
+        threshold = u[: z.shape[0], None] * cdf[:, -1:]
+        return np.minimum((cdf <= threshold).sum(axis=1), z.shape[1] - 1)
+
+
+def load_policy(model_path) -> NumpyPolicy:
+    net = ActorCritic()
+    net.load_state_dict(torch.load(model_path, weights_only=True))
+    return NumpyPolicy(net)
+
+
+# --- 4. loss ------------------------------------------------------------------------------------------
+def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
+    """Monte-Carlo returns G_t = r_t + gamma G_{t+1} along axis 0 (time), bootstrap 0 at the end."""
+    r = np.asarray(rewards, dtype=np.float64)
+    out = np.empty_like(r)
+    acc = np.zeros(r.shape[1:], np.float64)
+    for t in range(r.shape[0] - 1, -1, -1):
+        acc = r[t] + gamma * acc
+        out[t] = acc
+    return out
+
+
+def a2c_loss(logits: torch.Tensor, values: torch.Tensor, actions: torch.Tensor, returns: torch.Tensor,
+             entropy_coef: float, value_coef: float):
+    """Loss = mean(-log pi(a|s) A) - entropy_coef * mean(H) + value_coef * mean((V - G)^2), A = G - V
+    detached.  Returns (loss, {"policy", "entropy", "value", "advantage"}) with the pieces detached."""
+    logp = torch.log_softmax(logits, dim=-1)
+    p = logp.exp()
+    advantage = (returns - values).detach()
+    policy_loss = -(logp.gather(1, actions[:, None]).squeeze(1) * advantage).mean()
+    entropy = -(p * logp).sum(dim=-1).mean()
+    value_loss = (values - returns).pow(2).mean()
+    loss = policy_loss - entropy_coef * entropy + value_coef * value_loss
+    return loss, {"policy": policy_loss.detach(), "entropy": entropy.detach(), "value": value_loss.detach(),
+                  "advantage": advantage}
+
+
+def update(net: ActorCritic, optimizer: torch.optim.Optimizer, buf: EpisodeBuffer, cfg: TrainConfig):
+    """One gradient step on one episode's transitions of all agents; returns (loss, entropy)."""
+    T, n = buf.steps, buf.n_cav
+    obs = torch.from_numpy(buf.obs[:T, :n].reshape(T * n, 5, 5))
+    actions = torch.from_numpy(buf.actions[:T, :n].reshape(T * n))
+    mask = buf.mask[:T, :n].reshape(T * n, 5).copy()
+    # The executed action is valid under the mask (the supervisor picks among valid actions); should one
+    # not be, unmasking it keeps its log-probability finite.  Normally a no-op.
+    mask[np.arange(T * n), buf.actions[:T, :n].reshape(T * n)] = True
+    returns = discounted_returns(buf.rewards[:T, :n] / cfg.reward_scale, cfg.gamma)
+    returns = torch.from_numpy(returns.reshape(T * n).astype(np.float32))
+    logits, values = net(obs, torch.from_numpy(mask))
+    loss, pieces = a2c_loss(logits, values, actions, returns, cfg.entropy_coef, cfg.value_coef)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    nn.utils.clip_grad_norm_(net.parameters(), cfg.grad_clip)
+    optimizer.step()
+    return float(loss.detach()), float(pieces["entropy"])
+
+
+# --- 5. training loop ---------------------------------------------------------------------------------
+def make_train_env(cfg: TrainConfig):
+    from repro.sim import make_env
+
+    return make_env(cfg.mode, backend=cfg.backend, reward=cfg.reward, w_c=cfg.w_c, supervisor=cfg.tn)
+
+
+def _check_parent(init_from: str) -> Path:
+    parent = Path(init_from)
+    if not parent.is_dir():
+        raise ValueError(f"init_from {init_from}: no such run directory")
+    if not runs.is_trained(parent):
+        raise ValueError(f"init_from {init_from}: not a complete run (training unfinished or no model.pt)")
+    algo = runs.read_manifest(parent).get("config", {}).get("algo")
+    if algo not in ALGOS:
+        raise ValueError(f"init_from {init_from}: parent algo {algo!r} has no MA2C weights")
+    return parent
+
+
+def train(cfg: TrainConfig, run_dir, progress: bool = True, stop_after: int | None = None) -> Path:
+    """Train ``cfg`` into ``run_dir`` (resuming from its checkpoint.pt; a trained run is skipped).
+
+    ``stop_after``: return, as if interrupted, once that many episodes are done (for tests).
+    """
+    run_dir = Path(run_dir)
+    manifest = runs.read_manifest(run_dir)
+    if manifest is not None and manifest.get("config_hash") != runs.config_hash(cfg):
+        raise ValueError(f"{run_dir} holds run {manifest.get('run_id')}, not {runs.run_id(cfg)}")
+    if runs.is_trained(run_dir):
+        return run_dir
+    parent = _check_parent(cfg.init_from) if cfg.init_from is not None else None
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if manifest is None:
+        manifest = runs.new_manifest(cfg)
+        runs.atomic_write_json(run_dir / runs.MANIFEST, manifest)
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return _train(cfg, run_dir, manifest, parent, progress, stop_after)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _train(cfg, run_dir, manifest, parent, progress, stop_after) -> Path:
+    net = ActorCritic(policy_generator(cfg.seed, STREAM_INIT))
+    optimizer = torch.optim.RMSprop(net.parameters(), lr=cfg.lr, alpha=cfg.rms_alpha, eps=cfg.rms_eps)
+    generator = policy_generator(cfg.seed, STREAM_TRAIN)
+    train_rows = {c: [] for c in runs.TRAIN_COLUMNS}
+    eval_rows = {c: [] for c in runs.EVAL_COLUMNS}
+    done, steps_done, wall = 0, 0, 0.0
+
+    ckpt_path = run_dir / runs.CHECKPOINT
+    if ckpt_path.is_file():
+        ckpt = torch.load(ckpt_path, weights_only=True)
+        net.load_state_dict(ckpt["model"])
+        optimizer.load_state_dict(ckpt["optimizer"])
+        generator.set_state(ckpt["generator"])
+        train_rows, eval_rows = ckpt["train_rows"], ckpt["eval_rows"]
+        done, steps_done, wall = ckpt["episodes_done"], ckpt["steps_done"], ckpt["wall_time_s"]
+    elif parent is not None:
+        net.load_state_dict(torch.load(parent / runs.MODEL, weights_only=True))
+
+    env, eval_env = make_train_env(cfg), make_train_env(cfg)
+    policy = NumpyPolicy(net)
+    buf = EpisodeBuffer(MAX_CAV[cfg.mode])
+    schedule = eval_schedule(cfg.mode, cfg.eval_episodes)
+
+    def save(final: bool) -> None:
+        runs.atomic_torch_save(ckpt_path, {
+            "model": net.state_dict(), "optimizer": optimizer.state_dict(),
+            "generator": generator.get_state(),
+            "episodes_done": done, "steps_done": steps_done, "wall_time_s": wall,
+            "train_rows": train_rows, "eval_rows": eval_rows, "config_hash": runs.config_hash(cfg)})
+        runs.atomic_write_csv(run_dir / runs.TRAIN_CSV, train_rows, runs.TRAIN_COLUMNS)
+        runs.atomic_write_csv(run_dir / runs.EVALS_CSV, eval_rows, runs.EVAL_COLUMNS)
+        if final:
+            runs.atomic_torch_save(run_dir / runs.MODEL, net.state_dict())
+        manifest.update(episodes_done=done, wall_time_s=round(wall, 3),
+                        steps_per_s=round(steps_done / wall, 1) if wall > 0 else None)
+        if final:
+            manifest.update(status="complete", finished=runs.utc_now())
+        runs.atomic_write_json(run_dir / runs.MANIFEST, manifest)
+
+    last_eval = float(np.mean(eval_rows["return"][-cfg.eval_episodes:])) if eval_rows["return"] else None
+    with _TrainProgress(progress, runs.run_name(cfg), cfg.episodes, done) as bar:
+        t0 = time.perf_counter()
+        while done < cfg.episodes:
+            # rollout of training episode `done`, then one update on all its transitions
+            row = run_episode(env, policy, generator, np.random.SeedSequence([cfg.seed, done]), buffer=buf)
+            loss, entropy = update(net, optimizer, buf, cfg)
+            policy.sync(net)
+            row = {"episode": done, **row, "loss": loss, "entropy": entropy}
+            for c in runs.TRAIN_COLUMNS:
+                train_rows[c].append(row[c])
+            done += 1
+            steps_done += row["steps"]
+
+            if done % cfg.eval_every == 0:
+                eval_gen = policy_generator(cfg.seed, STREAM_EVAL, done)  # never the training stream
+                ev = evaluate_policy(eval_env, policy, eval_gen, schedule)
+                for i, r in enumerate(ev):
+                    r = {"train_episode": done, "eval_index": i, **r}
+                    for c in runs.EVAL_COLUMNS:
+                        eval_rows[c].append(r[c])
+                last_eval = float(np.mean([r["return"] for r in ev]))
+                now = time.perf_counter()
+                wall, t0 = wall + now - t0, now
+                save(final=False)
+            bar.update(done, steps_done, wall + time.perf_counter() - t0, last_eval)
+            if stop_after is not None and done >= stop_after and done < cfg.episodes:
+                return run_dir
+        wall += time.perf_counter() - t0
+    save(final=True)
+    env.close()
+    eval_env.close()
+    return run_dir
+
+
+class _TrainProgress:
+    """Rich progress bar: episodes, steps/s, last evaluation return, ETA (no-op when disabled)."""
+
+    def __init__(self, enabled: bool, name: str, total: int, done: int):
+        self.enabled, self.name, self.total, self.done = enabled, name, total, done
+        self._last = 0.0
+
+    def __enter__(self):
+        if self.enabled:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                TextColumn("{task.fields[sps]} steps/s"),
+                                TextColumn("eval {task.fields[ev]}"),
+                                TimeRemainingColumn())
+            self.bar.__enter__()
+            self.task = self.bar.add_task(self.name, total=self.total, completed=self.done, sps="-", ev="-")
+        return self
+
+    def update(self, done: int, steps: int, wall: float, last_eval: float | None) -> None:
+        if not self.enabled or (wall - self._last < 0.2 and done < self.total):
+            return
+        self._last = wall
+        self.bar.update(self.task, completed=done, sps=f"{steps / wall:,.0f}" if wall > 0 else "-",
+                        ev="-" if last_eval is None else f"{last_eval:.1f}")
+
+    def __exit__(self, *exc):
+        if self.enabled:
+            self.bar.__exit__(*exc)
+        return False

@@ -1,0 +1,212 @@
+"""The run directory: one training run and everything measured on it.
+
+This is the contract with the artifact pipeline (``repro.experiments``); the names are fixed:
+
+- ``manifest.json``  who/what/where: run id, config, config hash, status "running" | "complete",
+  versions, git sha, machine, episodes done, wall time, steps/s, created/finished timestamps;
+- ``train.csv.gz``   one row per training episode (:data:`TRAIN_COLUMNS`);
+- ``evals.csv``      one row per evaluation episode during training (:data:`EVAL_COLUMNS`);
+- ``model.pt``       the final weights (a ``state_dict``);
+- ``checkpoint.pt``  model, optimiser, generator state, episodes done and the rows so far (for resuming);
+- ``test.csv`` / ``test.json``  the final test (:data:`TEST_COLUMNS`; written by ``repro.algos.evaluate``).
+
+A run is identified by ``run_id(cfg) = f"{run_name(cfg)}-{config_hash(cfg)}"``: a readable name plus
+8 hex digits of the SHA-256 of the canonical JSON of every config field, where ``init_from`` (the
+curriculum parent's directory) is replaced by the parent's run id (its directory name), so the hash
+does not depend on where the data lives.  Every file is written atomically (temp file + ``os.replace``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import gzip
+import hashlib
+import io
+import json
+import os
+import platform
+import subprocess
+import tempfile
+from pathlib import Path
+
+MANIFEST = "manifest.json"
+TRAIN_CSV = "train.csv.gz"
+EVALS_CSV = "evals.csv"
+MODEL = "model.pt"
+CHECKPOINT = "checkpoint.pt"
+TEST_CSV = "test.csv"
+TEST_JSON = "test.json"
+
+EPISODE_METRICS = ("return", "avg_speed", "crashed", "steps", "merged", "interventions", "supervisor_ms")
+TRAIN_COLUMNS = ("episode", "n_cav", "steps", "return", "avg_speed", "crashed", "merged", "interventions",
+                 "supervisor_ms", "loss", "entropy")
+EVAL_COLUMNS = ("train_episode", "eval_index", "seed", "n_cav", "return", "avg_speed", "crashed", "steps",
+                "merged", "interventions", "supervisor_ms")
+TEST_COLUMNS = ("seed", "n_cav", "return", "avg_speed", "crashed", "steps", "merged", "interventions",
+                "supervisor_ms")
+
+
+# --- identity ---------------------------------------------------------------------------------------
+def semantic_config(cfg) -> dict:
+    """Every config field, with ``init_from`` reduced to the parent's run id (its directory name)."""
+    d = dataclasses.asdict(cfg)
+    if d.get("init_from") is not None:
+        d["init_from"] = Path(str(d["init_from"])).name
+    return d
+
+
+def config_hash(cfg) -> str:
+    """8 hex chars of the SHA-256 of the canonical JSON of :func:`semantic_config`."""
+    text = json.dumps(semantic_config(cfg), sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()[:8]
+
+
+def run_name(cfg) -> str:
+    """Readable name, e.g. ``ma2c-hard-local-wc200-tn8-s0`` (``-cur`` appended for curriculum runs)."""
+    parts = [cfg.algo, cfg.mode, cfg.reward, f"wc{cfg.w_c:g}"]
+    if cfg.tn is not None:
+        parts.append(f"tn{cfg.tn}")
+    parts.append(f"s{cfg.seed}")
+    if cfg.init_from is not None:
+        parts.append("cur")
+    return "-".join(parts)
+
+
+def run_id(cfg) -> str:
+    return f"{run_name(cfg)}-{config_hash(cfg)}"
+
+
+# --- atomic writes ------------------------------------------------------------------------------------
+def atomic_write_bytes(path, data: bytes) -> Path:
+    """Write ``data`` to a temp file beside ``path``, then ``os.replace`` it into place."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def atomic_write_text(path, text: str) -> Path:
+    return atomic_write_bytes(path, text.encode())
+
+
+def atomic_write_json(path, obj) -> Path:
+    return atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+
+
+def csv_text(columns: dict, order) -> str:
+    """CSV of a column dict (lists of equal length) in the column ``order``; floats round-trip exactly."""
+    import pandas as pd
+
+    return pd.DataFrame({c: list(columns[c]) for c in order}, columns=list(order)).to_csv(index=False)
+
+
+def atomic_write_csv(path, columns: dict, order) -> Path:
+    """Write columns as CSV (gzip with a fixed header when ``path`` ends in .gz: reproducible bytes)."""
+    data = csv_text(columns, order).encode()
+    if str(path).endswith(".gz"):
+        data = gzip.compress(data, compresslevel=6, mtime=0)
+    return atomic_write_bytes(path, data)
+
+
+def atomic_torch_save(path, obj) -> Path:
+    import torch
+
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    return atomic_write_bytes(path, buf.getvalue())
+
+
+# --- provenance ---------------------------------------------------------------------------------------
+def _dist_version(name: str):
+    from importlib import metadata
+
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+def versions() -> dict:
+    import numpy
+    import torch
+
+    import repro
+
+    try:
+        import numba
+
+        numba_v = numba.__version__
+    except ImportError:  # pragma: no cover - numba is a dependency
+        numba_v = None
+    return {"python": platform.python_version(), "torch": torch.__version__, "numpy": numpy.__version__,
+            "numba": numba_v, "highway_env": _dist_version("highway-env"), "repro": repro.__version__}
+
+
+def git_sha() -> str | None:
+    """``git rev-parse HEAD`` of the source tree holding this package, or None."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
+                             capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    sha = out.stdout.strip()
+    return sha if out.returncode == 0 and sha else None
+
+
+def machine() -> dict:
+    return {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+            "cpu_count": os.cpu_count()}
+
+
+def utc_now() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+
+
+def new_manifest(cfg) -> dict:
+    return {
+        "run_id": run_id(cfg),
+        "name": run_name(cfg),
+        "config": dataclasses.asdict(cfg),
+        "config_hash": config_hash(cfg),
+        "seed": cfg.seed,
+        "status": "running",
+        "versions": versions(),
+        "git_sha": git_sha(),
+        "machine": machine(),
+        "episodes_done": 0,
+        "wall_time_s": 0.0,
+        "steps_per_s": None,
+        "created": utc_now(),
+        "finished": None,
+    }
+
+
+# --- reading ------------------------------------------------------------------------------------------
+def read_manifest(run_dir) -> dict | None:
+    """The run's manifest, or None when there is none."""
+    p = Path(run_dir) / MANIFEST
+    if not p.is_file():
+        return None
+    with open(p) as f:
+        return json.load(f)
+
+
+def is_trained(run_dir) -> bool:
+    """Training finished: manifest status "complete" and model.pt present."""
+    m = read_manifest(run_dir)
+    return m is not None and m.get("status") == "complete" and (Path(run_dir) / MODEL).is_file()
+
+
+def is_complete(run_dir) -> bool:
+    """Trained and tested (test.json present)."""
+    return is_trained(run_dir) and (Path(run_dir) / TEST_JSON).is_file()

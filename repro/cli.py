@@ -1,0 +1,213 @@
+"""``repro``: train, evaluate, sweep, draw the paper's figures and tables, benchmark.
+
+Every command reads its options from config dataclasses or plain arguments and calls into the package;
+heavy imports (torch, numba kernels) happen inside the commands so ``repro figure`` stays fast.
+Bad input ends with a one-line ``error: ...`` and exit code 2.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import typer
+from rich.console import Console
+
+from repro.algos.config import TrainConfig
+from repro.config import dataclass_options
+
+try:  # typer >= 0.24 vendors click
+    from typer._click.exceptions import UsageError
+except ImportError:  # pragma: no cover
+    from click import UsageError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  rich_markup_mode=None,
+                  help="Reproduction suite for Chen et al. (IEEE T-ITS 2023): MARL on-ramp merging.")
+bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks: simulator, supervisor, training speed.")
+app.add_typer(bench_app, name="bench")
+console = Console()
+err = Console(stderr=True)
+
+
+class InputError(Exception):
+    """Bad user input: reported on one line, exit code 2."""
+
+
+def _print_json(obj) -> None:
+    sys.stdout.write(json.dumps(obj, indent=None) + "\n")
+
+
+@app.command()
+@dataclass_options(TrainConfig, aliases={"w_c": ["--wc", "--w-c"], "tn": ["--tn"]})
+def train(cfg: TrainConfig, run_dir: Path = typer.Option(None, "--run-dir",
+                                                         help="Run directory (default: runs/<run id>).")):
+    """Train MA2C (the paper's baseline, optionally with the safety supervisor); resumes an interrupted run."""
+    from repro.algos.ma2c import train as train_run
+    from repro.algos.runs import run_id
+
+    run_dir = run_dir or Path("runs") / run_id(cfg)
+    out = train_run(cfg, run_dir, progress=True)
+    console.print(f"trained: {out}")
+
+
+@app.command("eval")
+def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."),
+          progress: bool = typer.Option(True, help="Show a progress bar.")):
+    """Final test of a trained run: 30 episodes (seeds 0..580 step 20); writes test.csv and test.json."""
+    from repro.algos.evaluate import test_run
+
+    if not (run / "manifest.json").exists():
+        raise InputError(f"{run} is not a run directory (no manifest.json)")
+    summary = test_run(run, progress=progress)
+    _print_json(summary)
+
+
+@app.command()
+def sweep(artifact: str = typer.Argument(..., help="Artifact id (e.g. fig8, table1) or 'all'."),
+          budget: str = typer.Option("full", help="full (20,000 episodes) or smoke (a few hundred)."),
+          jobs: int = typer.Option(2, help="Runs trained in parallel (one core each)."),
+          executor: str = typer.Option("local", help="local (process pool) or ray."),
+          dry_run: bool = typer.Option(False, "--dry-run", help="List the runs and their status only."),
+          data_dir: Path = typer.Option(None, help="Run cache (default: data/ for full, runs/smoke/ for smoke).")):
+    """Train and test every missing run of an artifact, parents first; complete runs are skipped."""
+    from repro.experiments.sweep import sweep as run_sweep
+
+    run_sweep([artifact] if artifact != "all" else "all", budget=budget, jobs=jobs, executor=executor,
+              dry_run=dry_run, data_dir=data_dir)
+
+
+@app.command()
+def figure(n: str = typer.Argument(..., help="Figure number of the paper, or 'list'."),
+           budget: str = typer.Option("full", help="full or smoke."),
+           out: Path = typer.Option(Path("paper_figures"), help="Output directory."),
+           allow_partial: bool = typer.Option(False, "--allow-partial", help="Draw what is cached."),
+           data_dir: Path = typer.Option(None, help="Run cache (default by budget).")):
+    """Draw a figure of the paper's Section V from cached runs (paper_figures/figNN.png/.pdf/.csv)."""
+    from repro import figures
+
+    if n == "list":
+        figures.print_figure_list(budget=budget, data_dir=data_dir)
+        return
+    paths = figures.figure(_number(n), budget=budget, out=out, allow_partial=allow_partial, data_dir=data_dir)
+    for p in paths:
+        console.print(str(p))
+
+
+@app.command()
+def table(n: str = typer.Argument(..., help="Table number of the paper (1, 2, 3)."),
+          budget: str = typer.Option("full", help="full or smoke."),
+          out: Path = typer.Option(Path("paper_figures"), help="Output directory."),
+          allow_partial: bool = typer.Option(False, "--allow-partial", help="Fill what is cached."),
+          data_dir: Path = typer.Option(None, help="Run cache (default by budget).")):
+    """Build a table of the paper from cached runs (paper_figures/tableN.md/.csv/.tex)."""
+    from repro import figures
+
+    paths = figures.table(_number(n), budget=budget, out=out, allow_partial=allow_partial, data_dir=data_dir)
+    for p in paths:
+        console.print(str(p))
+
+
+@app.command()
+def compare(data_dir: Path = typer.Option(Path("data"), help="Run cache."),
+            out: Path = typer.Option(Path("docs/reproduction.md"), help="Scorecard to write.")):
+    """Write the scorecard: every number of the paper beside ours, flagged outside the paper's noise."""
+    from repro.experiments.compare import compare as write_compare
+
+    console.print(str(write_compare(data_dir, out=out)))
+
+
+@app.command()
+def rollout(backend: str = typer.Option("highway", help="fast or highway."),
+            mode: str = typer.Option("hard", help="easy, medium or hard."),
+            seed: int = typer.Option(0, help="Episode seed."),
+            policy: str = typer.Option("idle", help="idle or random (uniform over valid actions)."),
+            out: Path = typer.Option(Path("rollout.csv"), help="CSV of per-step vehicle states and rewards.")):
+    """Run one episode and write every vehicle's state and reward per step (debugging, parity work)."""
+    from repro.sim.rollout import rollout as run_rollout
+
+    if policy not in ("idle", "random"):
+        raise InputError(f"unknown policy {policy!r}; choose idle or random")
+    console.print(str(run_rollout(backend, mode, seed, policy, out)))
+
+
+@bench_app.command("sim")
+def bench_sim(mode: str = typer.Option("hard", help="easy, medium or hard."),
+              episodes: int = typer.Option(3, help="Seeded episodes for the highway backend."),
+              as_json: bool = typer.Option(False, "--json", help="Print one JSON object.")):
+    """Policy steps/s of both backends on the same seeded episodes, their ratio, resets/s, compile time."""
+    from repro.sim.bench import bench_sim as run, print_sim
+
+    result = run(mode, episodes)
+    _print_json(result) if as_json else print_sim(result, console)
+
+
+@bench_app.command("supervisor")
+def bench_supervisor(modes: str = typer.Option("easy,medium,hard", help="Comma-separated modes."),
+                     tns: str = typer.Option("3,6,7,8,9,10,12,14", help="Comma-separated horizons T_n."),
+                     states: int = typer.Option(1000, help="States per (mode, T_n) for the timing."),
+                     episodes: int = typer.Option(100, help="Episodes per collision-rate cell."),
+                     as_json: bool = typer.Option(False, "--json", help="Print JSON lists.")):
+    """Supervisor decision time (mean, p99) per mode x T_n, and the collision rate it leaves to a random
+    masked policy (off, T_n = 3, T_n = 8)."""
+    from repro.safety.bench import bench_supervisor as run, print_supervisor
+
+    result = run(_csv(modes, str), _csv(tns, int), states, episodes)
+    _print_json(result) if as_json else print_supervisor(result, console)
+
+
+@bench_app.command("train")
+def bench_train(modes: str = typer.Option("easy,medium,hard", help="Comma-separated modes."),
+                tns: str = typer.Option("none,8", help="Comma-separated T_n ('none' = no supervisor)."),
+                episodes: int = typer.Option(500, help="Training episodes per cell."),
+                as_json: bool = typer.Option(False, "--json", help="Print a JSON list.")):
+    """Training episodes/s for bs and bs + T_n, with the projected wall time of a 20,000-episode run."""
+    from repro.algos.bench import bench_train as run, print_train
+
+    tn_list = [None if t.strip().lower() == "none" else int(t) for t in tns.split(",")]
+    result = run(_csv(modes, str), tn_list, episodes)
+    _print_json(result) if as_json else print_train(result, console)
+
+
+def _number(n: str) -> int:
+    try:
+        return int(n)
+    except ValueError:
+        raise InputError(f"expected a number, got {n!r}") from None
+
+
+def _csv(text: str, kind):
+    try:
+        return [kind(t.strip()) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise InputError(f"cannot parse {text!r} as a comma-separated list") from None
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point: one-line errors with exit code 2 for bad input."""
+    from repro.errors import USER_ERRORS
+
+    try:
+        app(args=argv, standalone_mode=False)
+    except typer.Exit as e:
+        return e.exit_code
+    except typer.Abort:
+        err.print("aborted")
+        return 130
+    except UsageError as e:
+        if type(e).__name__ == "NoArgsIsHelpError" and e.ctx is not None:  # bare `repro`: show the help
+            console.print(e.ctx.get_help(), highlight=False, markup=False)
+            return 0
+        msg = e.format_message().splitlines()[0] if e.format_message() else str(e)
+        err.print(f"error: {msg}", highlight=False, markup=False, soft_wrap=True)
+        return 2
+    except (InputError, *USER_ERRORS) as e:
+        err.print(f"error: {str(e).splitlines()[0] if str(e) else type(e).__name__}", highlight=False, markup=False,
+                  soft_wrap=True)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

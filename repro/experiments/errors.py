@@ -1,0 +1,34 @@
+"""User-facing errors of the experiment layer: each has a one-line message the CLI prints, exit code 2."""
+
+from __future__ import annotations
+
+
+class ReproUsageError(Exception):
+    """Something the user can fix with another command (the CLI maps it to exit code 2)."""
+
+    exit_code = 2
+
+
+class UnknownArtifactError(ReproUsageError, KeyError):
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0])
+
+
+class NotBuildableError(ReproUsageError):
+    """The artifact needs code that does not exist yet (an algorithm, the multi-lane scenario)."""
+
+
+class AlgorithmNotImplementedError(NotBuildableError):
+    pass
+
+
+class MissingRunsError(ReproUsageError):
+    """A figure or table needs runs that are not in the cache; the message names them and the command."""
+
+    def __init__(self, artifact: str, missing: list[str], total: int, command: str, data_dir):
+        self.artifact, self.missing, self.total, self.command = artifact, list(missing), total, command
+        shown = ", ".join(self.missing[:4]) + (f" (+{len(self.missing) - 4} more)" if len(self.missing) > 4 else "")
+        super().__init__(
+            f"{artifact}: {len(self.missing)} of {total} runs missing from {data_dir}: {shown}; "
+            f"make them with: {command}"
+        )

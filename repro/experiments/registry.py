@@ -1,0 +1,214 @@
+"""Every artifact of the paper's §V, declared as data: which runs it needs and how it is drawn.
+
+One ``Artifact`` per figure or table. Its ``groups`` are (mode, label) cells, each holding one
+``RunSpec`` per seed: for a figure a mode is a panel and a label a curve, for a table a mode is a block of
+rows and a label a column. Specs are declared at the full budget; ``runs_for(..., budget)`` rescales them.
+Equal specs in different artifacts are the same run, so e.g. the Medium local-reward run of Fig. 8 is also
+Table I's w_c = 200 column and the curriculum parent of Fig. 9's Hard run.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from dataclasses import dataclass, field
+
+from repro.experiments.errors import AlgorithmNotImplementedError, NotBuildableError, UnknownArtifactError
+from repro.experiments.specs import MODES, SEEDS, Budget, RunSpec, topological
+
+W_C = (10.0, 100.0, 200.0, 1000.0, 10000.0)  # Table I
+T_N = (3, 6, 7, 8, 9, 10, 12, 14)  # Table II
+BENCHMARKS = ("maa2c", "maacktr", "mappo")  # the MARL benchmarks of Fig. 13-14 / Table III
+BENCHMARK_LABELS = {"maa2c": "MAA2C", "maacktr": "MAACKTR", "mappo": "MAPPO", "mpc": "MPC"}
+# seaborn palette indices of the authors' plot script (reference-code.md §7.8)
+PALETTE = {"maa2c": 0, "maacktr": 5, "mappo": 2, "ours": 3}
+# y limits of the authors' benchmark plot (evaluation reward); used as a floor, widened to fit our data
+PAPER_YLIM = {"easy": (10.0, 80.0), "medium": (-50.0, 75.0), "hard": (-50.0, 65.0)}
+
+# algorithm -> module with ``TrainConfig`` and ``train`` (and, for ma2c, repro.algos.evaluate.test_run)
+ALGO_MODULES = {
+    "ma2c": "repro.algos.ma2c",
+    "maa2c": "repro.algos.maa2c",
+    "mappo": "repro.algos.mappo",
+    "maacktr": "repro.algos.maacktr",
+    "mpc": "repro.algos.mpc",
+}
+
+
+@dataclass(frozen=True)
+class Group:
+    mode: str
+    label: str
+    specs: tuple[RunSpec, ...]
+    color: int | None = None  # seaborn "deep" palette index
+    dashed: bool = False
+
+
+@dataclass(frozen=True)
+class Artifact:
+    id: str
+    kind: str  # "figure" | "table"
+    title: str
+    paper: str  # where in the paper
+    source: str  # "runs" | "analytic" | "not_buildable"
+    metric: str = ""  # eval_return | train_speed | test | policy | merging_cost
+    groups: tuple[Group, ...] = ()
+    panels: tuple[str, ...] = MODES
+    reason: str = ""  # why it is not buildable
+    ylim: dict = field(default_factory=dict)  # mode -> (lo, hi) floor of the y range
+
+    def specs(self) -> tuple[RunSpec, ...]:
+        return tuple(s for g in self.groups for s in g.specs)
+
+    @property
+    def algos(self) -> tuple[str, ...]:
+        return tuple(dict.fromkeys(s.algo for s in topological(self.specs())))
+
+
+# --- spec builders ------------------------------------------------------------------------------
+def bs(mode: str, seed: int, *, reward: str = "local", w_c: float = 200.0, tn: int | None = None,
+       curriculum: bool = False) -> RunSpec:
+    """The paper's baseline MA2C (+ supervisor T_n); Hard with curriculum starts from the same Medium run."""
+    parent = bs("medium", seed, reward=reward, w_c=w_c, tn=tn) if curriculum and mode == "hard" else None
+    return RunSpec(algo="ma2c", mode=mode, seed=seed, reward=reward, w_c=float(w_c), tn=tn, parent=parent)
+
+
+def benchmark(algo: str, mode: str, seed: int) -> RunSpec:
+    # DECISIONS.md §5: global reward, no supervisor, from scratch
+    return RunSpec(algo=algo, mode=mode, seed=seed, reward="global")
+
+
+def seeds(builder, **kw) -> tuple[RunSpec, ...]:
+    return tuple(builder(seed=s, **kw) for s in SEEDS)
+
+
+def _fig8_groups():
+    for m in MODES:
+        yield Group(m, "bs (local reward)", seeds(bs, mode=m), color=PALETTE["ours"])
+        yield Group(m, "bs (global reward)", seeds(bs, mode=m, reward="global"), color=0, dashed=True)
+
+
+def _curriculum_groups():
+    yield Group("hard", "bs", seeds(bs, mode="hard"), color=0, dashed=True)
+    yield Group("hard", "bs + curriculum", seeds(bs, mode="hard", curriculum=True), color=PALETTE["ours"])
+
+
+_TN_COLORS = (0, 1, 2, 3, 4, 5, 6, 8, 9)  # 7 (grey) is the baseline's
+
+
+def _supervisor_groups():
+    for m in MODES:
+        yield Group(m, "bs", seeds(bs, mode=m, curriculum=True), color=7, dashed=True)
+        for tn, c in zip(T_N, _TN_COLORS, strict=False):
+            yield Group(m, f"bs + T_n={tn}", seeds(bs, mode=m, tn=tn, curriculum=True), color=c)
+
+
+def _benchmark_groups(algos):
+    for m in MODES:
+        for a in algos:
+            yield Group(m, BENCHMARK_LABELS[a], seeds(benchmark, algo=a, mode=m), color=PALETTE.get(a, 7),
+                        dashed=True)
+        yield Group(m, "bs + T_n=8", seeds(bs, mode=m, tn=8, curriculum=True), color=PALETTE["ours"])
+
+
+def _declare() -> dict[str, Artifact]:
+    fig8 = tuple(_fig8_groups())
+    cur = tuple(_curriculum_groups())
+    sup = tuple(_supervisor_groups())
+    bench = tuple(_benchmark_groups(BENCHMARKS))
+    arts = [
+        Artifact("fig3", "figure", "Merging cost r_m over the merge section", "Fig. 3, §III-A", "analytic",
+                 metric="merging_cost", panels=()),
+        Artifact("fig8", "figure", "Evaluation reward: local vs global reward", "Fig. 8, §V-A", "runs",
+                 metric="eval_return", groups=fig8),
+        Artifact("table1", "table", "Effect of w_c (Medium)", "Table I, §V-A", "runs", metric="test",
+                 groups=tuple(Group("medium", f"w_c={w:g}", seeds(bs, mode="medium", w_c=w)) for w in W_C),
+                 panels=("medium",)),
+        Artifact("fig9", "figure", "Evaluation reward with and without curriculum (Hard)", "Fig. 9, §V-B",
+                 "runs", metric="eval_return", groups=cur, panels=("hard",)),
+        Artifact("fig10", "figure", "Average training speed with and without curriculum (Hard)",
+                 "Fig. 10, §V-B", "runs", metric="train_speed", groups=cur, panels=("hard",)),
+        Artifact("fig11", "figure", "Evaluation reward with the n-step safety supervisor", "Fig. 11, §V-C",
+                 "runs", metric="eval_return", groups=sup),
+        Artifact("fig12", "figure", "Average training speed with the n-step safety supervisor",
+                 "Fig. 12, §V-C", "runs", metric="train_speed", groups=sup),
+        Artifact("table2", "table", "n-step safety supervisor on the baseline", "Table II, §V-C", "runs",
+                 metric="test", groups=sup),
+        Artifact("fig13", "figure", "Evaluation reward: bs + T_n=8 vs MARL benchmarks", "Fig. 13, §V-D",
+                 "runs", metric="eval_return", groups=bench, ylim=dict(PAPER_YLIM)),
+        Artifact("fig14", "figure", "Average training speed: bs + T_n=8 vs MARL benchmarks", "Fig. 14, §V-D",
+                 "runs", metric="train_speed", groups=bench),
+        Artifact("table3", "table", "bs + T_n=8 vs benchmarks", "Table III, §V-D", "runs", metric="test",
+                 groups=tuple(_benchmark_groups(("mpc",) + BENCHMARKS))),
+        Artifact("fig15", "figure", "Learned policy: snapshots at steps 25, 37, 50 and CAV speeds (Hard)",
+                 "Fig. 15, §V-E", "runs", metric="policy", panels=("hard",),
+                 groups=(Group("hard", "bs + T_n=8", (bs("hard", SEEDS[0], tn=8, curriculum=True),)),)),
+        Artifact("fig16", "figure", "Evaluation reward, multiple through lanes", "Fig. 16, §V-G",
+                 "not_buildable", metric="eval_return",
+                 reason="the multi-lane scenario (paper §V-G) is not built yet "
+                        "(repro.sim.make_env supports lanes=1 only)"),
+    ]
+    return {a.id: a for a in arts}
+
+
+ARTIFACTS: dict[str, Artifact] = _declare()
+
+
+def get(artifact_id: str | int, kind: str = "figure") -> Artifact:
+    """``get("fig8")``, ``get(8)`` (a figure), ``get(1, "table")``."""
+    key = f"{'fig' if kind == 'figure' else 'table'}{artifact_id}" if isinstance(artifact_id, int) \
+        else str(artifact_id).lower()
+    if key not in ARTIFACTS:
+        raise UnknownArtifactError(f"unknown artifact {key!r}; known: {', '.join(ARTIFACTS)}")
+    return ARTIFACTS[key]
+
+
+def algorithm_available(algo: str) -> bool:
+    module = ALGO_MODULES.get(algo)
+    try:
+        return module is not None and importlib.util.find_spec(module) is not None
+    except ModuleNotFoundError:  # repro.algos itself missing
+        return False
+
+
+def check_buildable(artifact: Artifact) -> None:
+    """Raise a one-line ``NotBuildableError`` unless every run of the artifact can be made."""
+    if artifact.source == "not_buildable":
+        raise NotBuildableError(f"{artifact.id} is not buildable yet: {artifact.reason}")
+    missing = [a for a in artifact.algos if not algorithm_available(a)]
+    if missing:
+        raise AlgorithmNotImplementedError(
+            f"{artifact.id} needs algorithm(s) not implemented yet: {', '.join(missing)} "
+            f"(expected module(s) {', '.join(ALGO_MODULES.get(a, '?') for a in missing)})")
+
+
+def resolve(artifact_ids) -> tuple[list[Artifact], list[tuple[Artifact, str]]]:
+    """(buildable artifacts, [(skipped artifact, reason)]). ``"all"`` skips what cannot be built; naming
+    an unbuildable artifact explicitly raises."""
+    if artifact_ids == "all" or artifact_ids == ["all"]:
+        ok, skipped = [], []
+        for a in ARTIFACTS.values():
+            if a.source == "analytic":
+                continue
+            try:
+                check_buildable(a)
+                ok.append(a)
+            except NotBuildableError as e:
+                skipped.append((a, str(e)))
+        return ok, skipped
+    if isinstance(artifact_ids, str):
+        artifact_ids = [artifact_ids]
+    arts = [get(i) for i in artifact_ids]
+    for a in arts:
+        check_buildable(a)
+    return arts, []
+
+
+def runs_for(artifact_ids, budget: str | Budget = "full") -> list[RunSpec]:
+    """The unique runs (curriculum parents included) the artifacts need, parents first."""
+    arts, _ = resolve(artifact_ids)
+    return topological(s.with_budget(budget) for a in arts for s in a.specs())
+
+
+def artifact_specs(artifact: Artifact, budget: str | Budget = "full") -> list[RunSpec]:
+    """All runs of one artifact at a budget (no buildability check), parents included."""
+    return topological(s.with_budget(budget) for s in artifact.specs())

@@ -1,0 +1,310 @@
+"""Vehicle dynamics on arrays: the authors' highway-env fork, compiled with numba.
+
+This is the fast backend's physics, written from highway-env 1.12.1's formulas with the fork's
+overrides (docs: highway-env-1.12-vs-fork.md): MDPVehicle CAVs with 5 speed levels and P
+controllers, IDM + MOBIL HDVs (old act order, fork constants), the kinematic bicycle, lane-index
+update, and the shared collision rule of :mod:`repro.sim.rules`.  The highway backend runs the same
+physics through highway-env's classes; ``tests/sim/test_parity.py`` pins the two together.
+
+A scene's state is two small arrays, struct-of-arrays over vehicle slots (CAVs first):
+
+- ``f`` float64 (NF, n_max): X, Y, H (heading), V (speed), TSPEED (target speed), TIMER (MOBIL timer),
+  STEER, ACC (the last low-level action);
+- ``k`` int64 (NK, n_max): LANE (current lane code), TLANE (target lane code), SIDX (CAV speed index,
+  -1 for HDVs), CAV (1 for CAVs), CRASHED.
+
+``gain`` (2, n_max) multiplies each vehicle's [acceleration, steering] command: ones in the real
+simulation, the supervisor's 5 % noise factors in its predictions (one code path for both).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from repro.sim import road, rules
+from repro.sim.road import OBSTACLE_X, OBSTACLE_Y
+
+X, Y, H, V, TSPEED, TIMER, STEER, ACC = range(8)
+NF = 8
+LANE, TLANE, SIDX, CAV, CRASHED = range(5)
+NK = 5
+OBSTACLE = -2  # index standing for the obstacle where a "vehicle or object" is expected
+NONE = -1
+
+DT = 1.0 / 15
+SUBSTEPS = 3
+# ControlledVehicle (highway-env 1.12.1, same values as the fork)
+TAU_ACC, TAU_HEADING, TAU_LATERAL = 0.6, 0.2, 0.6
+TAU_PURSUIT = 0.5 * TAU_HEADING
+KP_A = 1 / TAU_ACC
+KP_HEADING = 1 / TAU_HEADING
+KP_LATERAL = 1 / TAU_LATERAL
+MAX_STEERING_ANGLE = np.pi / 3
+MAX_SPEED = 40.0
+# IDMVehicle with the fork's MOBIL constants
+ACC_MAX = 6.0
+COMFORT_ACC_MAX = 3.0
+COMFORT_ACC_MIN = -5.0
+DISTANCE_WANTED = 5.0 + rules.LENGTH
+TIME_WANTED = 1.5
+DELTA = 4.0
+POLITENESS = 0.0
+LANE_CHANGE_MIN_ACC_GAIN = 0.1
+LANE_CHANGE_MAX_BRAKING_IMPOSED = 9.0
+LANE_CHANGE_DELAY = 1.0
+
+
+@njit(cache=True)
+def not_zero(x):
+    eps = 1e-2
+    if abs(x) > eps:
+        return x
+    elif x >= 0:
+        return eps
+    return -eps
+
+
+@njit(cache=True)
+def _clip(x, lo, hi):
+    return min(max(x, lo), hi)
+
+
+# --- neighbours and IDM --------------------------------------------------------------------------
+@njit(cache=True)
+def _pos(f, j):
+    if j == OBSTACLE:
+        return OBSTACLE_X, OBSTACLE_Y
+    return f[X, j], f[Y, j]
+
+
+@njit(cache=True)
+def neighbour_vehicles(f, n, ego, lane):
+    """Preceding and following vehicle (or the obstacle) of ``ego`` projected on ``lane``:
+    candidates within 1 m of the lane's edge, the front one with the smallest s >= s_ego (last on ties),
+    the rear one with the largest s < s_ego (highway-env ``Road.neighbour_vehicles``, merge-v0)."""
+    s, _ = road.local_coordinates(lane, f[X, ego], f[Y, ego])
+    front, rear = NONE, NONE
+    s_front, s_rear = 0.0, 0.0
+    for j in range(n + 1):
+        if j == ego:
+            continue
+        c = OBSTACLE if j == n else j
+        px, py = _pos(f, c)
+        s_v, lat_v = road.local_coordinates(lane, px, py)
+        if not road.on_lane(lane, s_v, lat_v, 1.0):
+            continue
+        if s <= s_v and (front == NONE or s_v <= s_front):
+            s_front, front = s_v, c
+        if s_v < s and (rear == NONE or s_v > s_rear):
+            s_rear, rear = s_v, c
+    return front, rear
+
+
+@njit(cache=True)
+def desired_gap(f, ego, front):
+    if front == OBSTACLE:
+        fvx, fvy = 0.0, 0.0
+    else:
+        fvx, fvy = f[V, front] * math.cos(f[H, front]), f[V, front] * math.sin(f[H, front])
+    cx, cy = math.cos(f[H, ego]), math.sin(f[H, ego])
+    evx, evy = f[V, ego] * cx, f[V, ego] * cy
+    dv = (evx - fvx) * cx + (evy - fvy) * cy
+    ab = -COMFORT_ACC_MAX * COMFORT_ACC_MIN
+    return DISTANCE_WANTED + f[V, ego] * TIME_WANTED + f[V, ego] * dv / (2 * np.sqrt(ab))
+
+
+@njit(cache=True)
+def lane_distance_to(f, k, ego, other):
+    lane = k[LANE, ego]
+    ox, oy = _pos(f, other)
+    so, _ = road.local_coordinates(lane, ox, oy)
+    se, _ = road.local_coordinates(lane, f[X, ego], f[Y, ego])
+    return so - se
+
+
+@njit(cache=True)
+def idm_acceleration(f, k, ego, front):
+    """IDM acceleration of ``ego`` behind ``front`` (NONE = free road); 0 for no/obstacle ego."""
+    if ego < 0:
+        return 0.0
+    acc = COMFORT_ACC_MAX * (1 - np.power(max(f[V, ego], 0.0) / abs(not_zero(f[TSPEED, ego])), DELTA))
+    if front != NONE:
+        d = lane_distance_to(f, k, ego, front)
+        acc -= COMFORT_ACC_MAX * np.power(desired_gap(f, ego, front) / not_zero(d), 2)
+    return acc
+
+
+# --- controllers -----------------------------------------------------------------------------------
+@njit(cache=True)
+def steering_control(f, i, target_lane):
+    """Cascade of P controllers toward the target lane's centre line; the fork uses the slip angle
+    directly as the wheel angle (no atan(2 tan beta) conversion)."""
+    s, r = road.local_coordinates(target_lane, f[X, i], f[Y, i])
+    future_heading = road.heading_at(target_lane, s + f[V, i] * TAU_PURSUIT)
+    lateral_speed_command = -KP_LATERAL * r
+    heading_command = np.arcsin(_clip(lateral_speed_command / not_zero(f[V, i]), -1.0, 1.0))
+    heading_ref = future_heading + _clip(heading_command, -np.pi / 4, np.pi / 4)
+    heading_rate_command = KP_HEADING * road.wrap_to_pi(heading_ref - f[H, i])
+    slip_angle = np.arcsin(_clip(rules.LENGTH / 2 / not_zero(f[V, i]) * heading_rate_command, -1.0, 1.0))
+    return _clip(slip_angle, -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
+
+
+@njit(cache=True)
+def follow_road(f, k, i):
+    tl = k[TLANE, i]
+    if road.after_end(tl, f[X, i], f[Y, i]):
+        k[TLANE, i] = road.next_lane(tl, f[X, i], f[Y, i])
+
+
+@njit(cache=True)
+def apply_meta_action(f, k, i, action):
+    """A CAV's high-level action, applied once per policy step (MDPVehicle.act)."""
+    if action == rules.FASTER or action == rules.SLOWER:
+        idx = rules.speed_to_index(f[V, i]) + (1 if action == rules.FASTER else -1)
+        idx = min(max(idx, 0), rules.SPEED_LEVELS.shape[0] - 1)
+        k[SIDX, i] = idx
+        f[TSPEED, i] = rules.SPEED_LEVELS[idx]
+        follow_road(f, k, i)
+        return
+    follow_road(f, k, i)
+    if action == rules.LANE_LEFT or action == rules.LANE_RIGHT:
+        side = road.LANE_SIDE[k[TLANE, i], 0 if action == rules.LANE_LEFT else 1]
+        if side >= 0 and road.is_reachable_from(side, f[X, i], f[Y, i]):
+            k[TLANE, i] = side
+
+
+@njit(cache=True)
+def _mobil(f, k, n, ego, lane):
+    new_pre, new_fol = neighbour_vehicles(f, n, ego, lane)
+    new_fol_a = idm_acceleration(f, k, new_fol, new_pre)
+    new_fol_pred_a = idm_acceleration(f, k, new_fol, ego)
+    if new_fol_pred_a < -LANE_CHANGE_MAX_BRAKING_IMPOSED:
+        return False
+    old_pre, old_fol = neighbour_vehicles(f, n, ego, k[LANE, ego])
+    self_pred_a = idm_acceleration(f, k, ego, new_pre)
+    self_a = idm_acceleration(f, k, ego, old_pre)
+    old_fol_a = idm_acceleration(f, k, old_fol, ego)
+    old_fol_pred_a = idm_acceleration(f, k, old_fol, old_pre)
+    jerk = self_pred_a - self_a + POLITENESS * (new_fol_pred_a - new_fol_a + old_fol_pred_a - old_fol_a)
+    return not jerk < LANE_CHANGE_MIN_ACC_GAIN
+
+
+@njit(cache=True)
+def _change_lane_policy(f, k, n, i):
+    lane, tl = k[LANE, i], k[TLANE, i]
+    if lane != tl:
+        # abort if another vehicle not yet on the target lane also heads for it, close ahead
+        if road.LANE_ROAD[lane] == road.LANE_ROAD[tl]:
+            for j in range(n):
+                if j != i and k[LANE, j] != tl and k[TLANE, j] == tl:
+                    d = lane_distance_to(f, k, i, j)
+                    if 0 < d < desired_gap(f, i, j):
+                        k[TLANE, i] = lane
+                        break
+        return
+    if not LANE_CHANGE_DELAY < f[TIMER, i]:
+        return
+    f[TIMER, i] = 0.0
+    for side in range(2):
+        cand = road.LANE_SIDE[lane, side]
+        if cand < 0 or not road.is_reachable_from(cand, f[X, i], f[Y, i]):
+            continue
+        if _mobil(f, k, n, i, cand):
+            k[TLANE, i] = cand
+
+
+@njit(cache=True)
+def act(f, k, n, gain):
+    """Low-level commands of every vehicle, in vehicle order (later vehicles see earlier vehicles'
+    updated target lanes, as in highway-env's ``Road.act``)."""
+    for i in range(n):
+        if k[CAV, i]:
+            follow_road(f, k, i)
+            f[STEER, i] = _clip(steering_control(f, i, k[TLANE, i]), -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
+            f[ACC, i] = KP_A * (f[TSPEED, i] - f[V, i])
+        else:
+            if k[CRASHED, i]:
+                continue
+            front, _ = neighbour_vehicles(f, n, i, k[LANE, i])
+            follow_road(f, k, i)
+            _change_lane_policy(f, k, n, i)
+            steer = _clip(steering_control(f, i, k[TLANE, i]), -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
+            f[STEER, i] = _clip(steer * gain[1, i], -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
+            f[ACC, i] = _clip(idm_acceleration(f, k, i, front) * gain[0, i], -ACC_MAX, ACC_MAX)
+
+
+@njit(cache=True)
+def integrate(f, k, n, dt):
+    """Kinematic bicycle step of every vehicle, then its lane index (``Vehicle.step``)."""
+    for i in range(n):
+        if not k[CAV, i]:
+            f[TIMER, i] += dt
+        steer, acc, v = f[STEER, i], f[ACC, i], f[V, i]
+        if k[CRASHED, i]:
+            steer, acc = 0.0, -1.0 * v
+        if v > MAX_SPEED:
+            acc = min(acc, 1.0 * (MAX_SPEED - v))
+        elif v < -MAX_SPEED:
+            acc = max(acc, 1.0 * (MAX_SPEED - v))  # sic, as in the fork
+        beta = np.arctan(1 / 2 * np.tan(steer))
+        h = f[H, i]
+        f[X, i] += v * np.cos(h + beta) * dt
+        f[Y, i] += v * np.sin(h + beta) * dt
+        f[H, i] = h + v * np.sin(beta) / (rules.LENGTH / 2) * dt
+        f[V, i] = v + acc * dt
+        k[LANE, i] = road.closest_lane(f[X, i], f[Y, i], f[H, i])
+
+
+@njit(cache=True)
+def substep(f, k, n, gain):
+    act(f, k, n, gain)
+    integrate(f, k, n, DT)
+    rules.resolve_collisions(f[X], f[Y], f[H], f[V], k[CRASHED], n)
+
+
+@njit(cache=True)
+def cav_crashed(k, n_cav):
+    for i in range(n_cav):
+        if k[CRASHED, i]:
+            return True
+    return False
+
+
+@njit(cache=True)
+def policy_step(f, k, n, n_cav, actions, stop_on_time, gain):
+    """One policy step: meta-actions, then 3 sub-steps, stopping after a sub-step with a crashed CAV or
+    after the first one when ``stop_on_time`` (the fork's early break).  Returns sub-steps run."""
+    for i in range(n_cav):
+        apply_meta_action(f, k, i, actions[i])
+    for s in range(SUBSTEPS):
+        substep(f, k, n, gain)
+        if cav_crashed(k, n_cav) or stop_on_time:
+            return s + 1
+    return SUBSTEPS
+
+
+@njit(cache=True)
+def place(f, k, lane, s, speed, target_speed, is_cav):
+    """Put vehicles on lanes at longitudinal s, heading along the lane (CAVs first)."""
+    n = lane.shape[0]
+    f[:, :] = 0.0
+    k[:, :] = 0
+    for i in range(n):
+        x, y = road.lane_position(lane[i], s[i], 0.0)
+        f[X, i], f[Y, i] = x, y
+        f[H, i] = road.heading_at(lane[i], s[i])
+        f[V, i] = speed[i]
+        k[LANE, i] = road.closest_lane(x, y, f[H, i])
+        k[TLANE, i] = k[LANE, i]
+        k[CAV, i] = is_cav[i]
+        if is_cav[i]:
+            idx = rules.speed_to_index(target_speed[i])
+            k[SIDX, i] = idx
+            f[TSPEED, i] = rules.SPEED_LEVELS[idx]
+        else:
+            k[SIDX, i] = -1
+            f[TSPEED, i] = target_speed[i]
+            f[TIMER, i] = ((x + y) * np.pi) % LANE_CHANGE_DELAY

@@ -1,0 +1,199 @@
+"""The fast backend: the merge scenario on arrays (numba), single and batched.
+
+``FastMergeEnv`` has the same API, observations, rewards, masks and info as the highway backend (the
+shared episode logic of :class:`repro.sim.env.MergeEnv`); its state is a :class:`TrafficState` that the
+safety supervisor clones and steps cheaply.  ``FastVecEnv`` steps many scenes in one compiled call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from repro.sim import dynamics as dyn
+from repro.sim import road, rules
+from repro.sim.env import POLICY_STEPS, MergeEnv
+from repro.sim.scene import MAX_CAV, MAX_VEHICLES, MODES, Scene, sample_scene
+
+
+@dataclass
+class TrafficState:
+    """One scene's vehicles as arrays (see :mod:`repro.sim.dynamics` for the layout)."""
+
+    f: np.ndarray
+    k: np.ndarray
+    n: int
+    n_cav: int
+
+    @classmethod
+    def empty(cls, n_max: int) -> TrafficState:
+        return cls(np.zeros((dyn.NF, n_max)), np.zeros((dyn.NK, n_max), np.int64), 0, 0)
+
+    def clone(self) -> TrafficState:
+        return TrafficState(self.f.copy(), self.k.copy(), self.n, self.n_cav)
+
+    def place(self, scene: Scene) -> None:
+        v = scene.vehicles
+        self.n, self.n_cav = len(v), scene.n_cav
+        lane = np.array([road.LANE_CODE[s.lane] for s in v], np.int64)
+        s = np.array([s.s for s in v], np.float64)
+        speed = np.array([s.speed for s in v], np.float64)
+        target = np.array([s.speed if s.target_speed is None else s.target_speed for s in v], np.float64)
+        is_cav = np.array([s.kind == "cav" for s in v], np.int64)
+        dyn.place(self.f, self.k, lane, s, speed, target, is_cav)
+
+    def step(self, actions: np.ndarray, stop_on_time: bool = False, gain: np.ndarray | None = None) -> int:
+        """Advance one policy step in place; returns the number of sub-steps simulated."""
+        if gain is None:
+            gain = np.ones((2, self.f.shape[1]))
+        return dyn.policy_step(self.f, self.k, self.n, self.n_cav, np.asarray(actions, np.int64),
+                               stop_on_time, gain)
+
+
+class FastMergeEnv(MergeEnv):
+    backend = "fast"
+
+    def __init__(self, mode: str = "easy", **config):
+        super().__init__(mode, **config)
+        self.state = TrafficState.empty(MAX_VEHICLES[mode] + 1)
+        self._gain = np.ones((2, self.state.f.shape[1]))
+        self._viewer = None
+
+    def _place(self, scene: Scene) -> None:
+        if len(scene.vehicles) > self.state.f.shape[1]:
+            self.state = TrafficState.empty(len(scene.vehicles))
+            self._gain = np.ones((2, len(scene.vehicles)))
+        self.state.place(scene)
+
+    def _simulate(self, actions: np.ndarray, stop_on_time: bool) -> None:
+        dyn.policy_step(self.state.f, self.state.k, self.state.n, self.state.n_cav, actions, stop_on_time,
+                        self._gain)
+
+    def arrays(self):
+        f, k = self.state.f, self.state.k
+        return (f[dyn.X], f[dyn.Y], f[dyn.H], f[dyn.V], k[dyn.LANE], k[dyn.CRASHED].astype(np.bool_),
+                k[dyn.CAV].astype(np.bool_), k[dyn.SIDX])
+
+    def traffic_state(self) -> TrafficState:
+        """The live state (the supervisor clones it before predicting)."""
+        return self.state
+
+    def render(self):
+        """RGB frame through highway-env's viewer, drawn from this state (see repro.sim.highway)."""
+        from repro.sim.highway import render_state
+
+        self._viewer, frame = render_state(self._viewer, self.vehicle_states())
+        return frame
+
+
+# --- batched ---------------------------------------------------------------------------------------
+@njit(cache=True)
+def _vec_step(f, k, n, n_cav, steps, actions, gain, weights, obs, rew_agent, rew_local, rew_global, mask,
+              done, crashed_out, speed_out):
+    w_c, w_s, w_h, w_m = weights[0], weights[1], weights[2], weights[3]
+    for e in range(f.shape[0]):
+        steps[e] += 1
+        fe, ke = f[e], k[e]
+        dyn.policy_step(fe, ke, n[e], n_cav[e], actions[e], steps[e] >= POLICY_STEPS, gain)
+        _vec_observe(e, fe, ke, n[e], n_cav[e], w_c, w_s, w_h, w_m, obs, rew_agent, rew_local, rew_global, mask,
+                     crashed_out, speed_out)
+        done[e] = dyn.cav_crashed(ke, n_cav[e]) or steps[e] >= POLICY_STEPS
+
+
+@njit(cache=True)
+def _vec_observe(e, fe, ke, n, nc, w_c, w_s, w_h, w_m, obs, rew_agent, rew_local, rew_global, mask, crashed_out,
+                 speed_out):
+    x, y, h, v = fe[dyn.X], fe[dyn.Y], fe[dyn.H], fe[dyn.V]
+    lane, crashed, is_cav, sidx = ke[dyn.LANE], ke[dyn.CRASHED], ke[dyn.CAV], ke[dyn.SIDX]
+    o = rules.observe(x, y, h, v, lane, n, nc)
+    agent, local, glob = rules.rewards(x, y, v, lane, crashed, is_cav, n, nc, w_c, w_s, w_h, w_m)
+    m = rules.action_masks(x, y, lane, sidx, nc)
+    obs[e] = 0.0
+    mask[e] = False
+    rew_agent[e] = 0.0
+    rew_local[e] = 0.0
+    crashed_out[e] = False
+    speed_out[e] = 0.0
+    for i in range(nc):
+        obs[e, i] = o[i]
+        mask[e, i] = m[i]
+        rew_agent[e, i] = agent[i]
+        rew_local[e, i] = local[i]
+        crashed_out[e, i] = crashed[i] != 0
+        speed_out[e, i] = v[i]
+    rew_global[e] = glob
+
+
+class FastVecEnv:
+    """``n_envs`` independent merge scenes stepped in one compiled call, padded to the mode's maximum
+    CAV count (``agents`` marks the real ones).
+
+    ``reset(seed)`` seeds env e's episodes with ``SeedSequence([seed, e, episode])``; ``step(actions)``
+    (n_envs, max_cav) returns padded arrays and resets every finished scene automatically (the returned
+    observation of a finished scene is its first observation of the next episode; ``done`` and the
+    rewards are those of the finished step).
+    """
+
+    def __init__(self, n_envs: int, mode: str = "easy", reward: str = "local", w_c: float = 200.0,
+                 w_s: float = 1.0, w_h: float = 4.0, w_m: float = 4.0):
+        if mode not in MODES:
+            raise ValueError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
+        if n_envs < 1:
+            raise ValueError(f"n_envs must be >= 1, got {n_envs}")
+        self.n_envs, self.mode, self.reward_type = n_envs, mode, reward
+        self.max_cav, n_max = MAX_CAV[mode], MAX_VEHICLES[mode] + 1
+        self.f = np.zeros((n_envs, dyn.NF, n_max))
+        self.k = np.zeros((n_envs, dyn.NK, n_max), np.int64)
+        self.n = np.zeros(n_envs, np.int64)
+        self.n_cav = np.zeros(n_envs, np.int64)
+        self.steps = np.zeros(n_envs, np.int64)
+        self.episode = np.zeros(n_envs, np.int64)
+        self.gain = np.ones((2, n_max))
+        self.weights = np.array([w_c, w_s, w_h, w_m], np.float64)
+        e, c = n_envs, self.max_cav
+        self.obs = np.zeros((e, c, rules.OBS_VEHICLES, rules.OBS_FEATURES), np.float32)
+        self.rew_agent, self.rew_local = np.zeros((e, c)), np.zeros((e, c))
+        self.rew_global = np.zeros(e)
+        self.mask = np.zeros((e, c, rules.N_ACTIONS), np.bool_)
+        self.done = np.zeros(e, np.bool_)
+        self.crashed, self.speeds = np.zeros((e, c), np.bool_), np.zeros((e, c))
+        self.seed = 0
+
+    def _reset_one(self, e: int) -> None:
+        rng = np.random.default_rng(np.random.SeedSequence([self.seed, e, int(self.episode[e])]))
+        scene = sample_scene(rng, self.mode)
+        st = TrafficState(self.f[e], self.k[e], 0, 0)
+        st.place(scene)
+        self.n[e], self.n_cav[e], self.steps[e] = st.n, st.n_cav, 0
+        self.episode[e] += 1
+        w = self.weights
+        _vec_observe(e, self.f[e], self.k[e], st.n, st.n_cav, w[0], w[1], w[2], w[3], self.obs, self.rew_agent,
+                     self.rew_local, self.rew_global, self.mask, self.crashed, self.speeds)
+
+    @property
+    def agents(self) -> np.ndarray:
+        return np.arange(self.max_cav)[None, :] < self.n_cav[:, None]
+
+    def reset(self, seed: int = 0):
+        self.seed = int(seed)
+        self.episode[:] = 0
+        for e in range(self.n_envs):
+            self._reset_one(e)
+        return self.obs.copy(), {"action_mask": self.mask.copy(), "agents": self.agents}
+
+    def step(self, actions):
+        a = np.ascontiguousarray(actions, dtype=np.int64).reshape(self.n_envs, self.max_cav)
+        _vec_step(self.f, self.k, self.n, self.n_cav, self.steps, a, self.gain, self.weights, self.obs,
+                  self.rew_agent, self.rew_local, self.rew_global, self.mask, self.done, self.crashed,
+                  self.speeds)
+        rewards = self.rew_local.copy() if self.reward_type == "local" else \
+            np.repeat(self.rew_global[:, None], self.max_cav, 1) * self.agents
+        info = {"agent_rewards": self.rew_agent.copy(), "global_reward": self.rew_global.copy(),
+                "crashed": self.crashed.copy(), "speeds": self.speeds.copy(), "agents": self.agents}
+        done = self.done.copy()
+        for e in np.flatnonzero(done):
+            self._reset_one(int(e))
+        info["action_mask"] = self.mask.copy()
+        return self.obs.copy(), rewards, done, info
