@@ -137,7 +137,8 @@ def bench_sim(mode: str = typer.Option("hard", help="easy, medium or hard."),
               episodes: int = typer.Option(3, help="Seeded episodes for the highway backend."),
               as_json: bool = typer.Option(False, "--json", help="Print one JSON object.")):
     """Policy steps/s of both backends on the same seeded episodes, their ratio, resets/s, compile time."""
-    from repro.sim.bench import bench_sim as run, print_sim
+    from repro.sim.bench import bench_sim as run
+    from repro.sim.bench import print_sim
 
     result = run(mode, episodes)
     _print_json(result) if as_json else print_sim(result, console)
@@ -151,7 +152,8 @@ def bench_supervisor(modes: str = typer.Option("easy,medium,hard", help="Comma-s
                      as_json: bool = typer.Option(False, "--json", help="Print JSON lists.")):
     """Supervisor decision time (mean, p99) per mode x T_n, and the collision rate it leaves to a random
     masked policy (off, T_n = 3, T_n = 8)."""
-    from repro.safety.bench import bench_supervisor as run, print_supervisor
+    from repro.safety.bench import bench_supervisor as run
+    from repro.safety.bench import print_supervisor
 
     result = run(_csv(modes, str), _csv(tns, int), states, episodes)
     _print_json(result) if as_json else print_supervisor(result, console)
@@ -163,7 +165,8 @@ def bench_train(modes: str = typer.Option("easy,medium,hard", help="Comma-separa
                 episodes: int = typer.Option(500, help="Training episodes per cell."),
                 as_json: bool = typer.Option(False, "--json", help="Print a JSON list.")):
     """Training episodes/s for bs and bs + T_n, with the projected wall time of a 20,000-episode run."""
-    from repro.algos.bench import bench_train as run, print_train
+    from repro.algos.bench import bench_train as run
+    from repro.algos.bench import print_train
 
     tn_list = [None if t.strip().lower() == "none" else int(t) for t in tns.split(",")]
     result = run(_csv(modes, str), tn_list, episodes)

@@ -21,11 +21,13 @@ block matrix) fed with torch-generated uniforms; the update is one vectorised to
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
+from numba import njit
 from torch import nn
 
 from repro.algos import runs
@@ -84,11 +86,12 @@ class ActorCritic(nn.Module):
 
 # --- 3. acting: NumPy forward, sampled with the torch generator's uniforms ------------------------------
 class NumpyPolicy:
-    """The actor of an :class:`ActorCritic` as three NumPy matmuls (weights copied by :meth:`sync`).
+    """The actor of an :class:`ActorCritic` on NumPy arrays (weights copied by :meth:`sync`).
 
     The presence/position/speed encoders act on disjoint parts of the flattened observation, so they
-    are one (25 -> 160) block matrix.  ``act`` samples by inverting the masked softmax's CDF at the
-    given uniforms: a masked action has probability exactly 0 and is never returned.
+    are one (25 -> 160) block matrix; the two big layers are BLAS matmuls and the rest (bias, ReLU,
+    actor head, mask, softmax, sampling) is one compiled kernel.  ``act`` samples by inverting the masked
+    softmax's CDF at the given uniforms: a masked action has probability exactly 0 and is never returned.
     """
 
     def __init__(self, net: ActorCritic):
@@ -108,25 +111,68 @@ class NumpyPolicy:
         self.w2, self.b2 = np.ascontiguousarray(sd["trunk.weight"].T), sd["trunk.bias"]
         self.w3, self.b3 = np.ascontiguousarray(sd["actor.weight"].T), sd["actor.bias"]
 
-    def logits(self, obs: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
-        h = obs.reshape(obs.shape[0], 25) @ self.w1
-        h += self.b1
-        np.maximum(h, 0.0, out=h)
+    def _sample(self, obs: np.ndarray, mask: np.ndarray, u: np.ndarray):
+        n = obs.shape[0]
+        h = obs.reshape(n, 25) @ self.w1
+        _bias_relu(h, self.b1)
         h = h @ self.w2
-        h += self.b2
-        np.maximum(h, 0.0, out=h)
-        z = (h @ self.w3 + self.b3).astype(np.float64)
-        if mask is not None:
-            z[~mask] = MASKED_LOGIT
-        return z
+        logits = np.empty((n, self.w3.shape[1]), np.float64)
+        actions = np.empty(n, np.int64)
+        _head_sample(h, self.b2, self.w3, self.b3, mask, u, logits, actions)
+        return logits, actions
+
+    def logits(self, obs: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+        """Actor logits (n, 5), masked ones set to -1e8."""
+        if mask is None:
+            mask = np.ones((obs.shape[0], self.w3.shape[1]), bool)
+        return self._sample(obs, mask, np.zeros(obs.shape[0]))[0]
 
     def act(self, obs: np.ndarray, mask: np.ndarray, u: np.ndarray) -> np.ndarray:
         """One action per agent, sampled from the masked softmax with uniforms ``u`` in [0, 1)."""
-        z = self.logits(obs, mask)
-        z -= z.max(axis=1, keepdims=True)
-        cdf = np.cumsum(np.exp(z), axis=1)
-        threshold = u[: z.shape[0], None] * cdf[:, -1:]
-        return np.minimum((cdf <= threshold).sum(axis=1), z.shape[1] - 1)
+        return self._sample(obs, mask, u)[1]
+
+
+@njit(cache=True)
+def _bias_relu(h, b):
+    for i in range(h.shape[0]):
+        for j in range(h.shape[1]):
+            v = h[i, j] + b[j]
+            h[i, j] = v if v > 0.0 else 0.0
+
+
+@njit(cache=True)
+def _head_sample(h, b2, w3, b3, mask, u, logits, actions):
+    """logits = relu(h + b2) @ w3 + b3, masked to -1e8; actions = inverse CDF of softmax(logits) at u."""
+    n, m = h.shape
+    k = w3.shape[1]
+    p = np.empty(k)
+    for i in range(n):
+        for a in range(k):
+            logits[i, a] = b3[a]
+        for j in range(m):
+            v = h[i, j] + b2[j]
+            if v > 0.0:
+                for a in range(k):
+                    logits[i, a] += v * w3[j, a]
+        top = MASKED_LOGIT
+        for a in range(k):
+            if not mask[i, a]:
+                logits[i, a] = MASKED_LOGIT
+            top = max(top, logits[i, a])
+        total = 0.0
+        for a in range(k):
+            p[a] = math.exp(logits[i, a] - top)  # exactly 0 for a masked action (unless all are masked)
+            total += p[a]
+        threshold = u[i] * total
+        cdf = 0.0
+        chosen = -1
+        for a in range(k):
+            if p[a] > 0.0:
+                cdf += p[a]
+                chosen = a
+                if cdf > threshold:
+                    break
+        actions[i] = chosen
 
 
 def load_policy(model_path) -> NumpyPolicy:
@@ -162,18 +208,24 @@ def a2c_loss(logits: torch.Tensor, values: torch.Tensor, actions: torch.Tensor, 
                   "advantage": advantage}
 
 
-def update(net: ActorCritic, optimizer: torch.optim.Optimizer, buf: EpisodeBuffer, cfg: TrainConfig):
-    """One gradient step on one episode's transitions of all agents; returns (loss, entropy)."""
+def episode_batch(buf: EpisodeBuffer, cfg: TrainConfig):
+    """One episode's transitions of all agents as flat tensors: (obs, mask, executed action, return G)
+    with G the Monte-Carlo return of reward / reward_scale per agent (bootstrap 0 at the last step)."""
     T, n = buf.steps, buf.n_cav
-    obs = torch.from_numpy(buf.obs[:T, :n].reshape(T * n, 5, 5))
-    actions = torch.from_numpy(buf.actions[:T, :n].reshape(T * n))
+    actions = buf.actions[:T, :n].reshape(T * n)
     mask = buf.mask[:T, :n].reshape(T * n, 5).copy()
     # The executed action is valid under the mask (the supervisor picks among valid actions); should one
     # not be, unmasking it keeps its log-probability finite.  Normally a no-op.
-    mask[np.arange(T * n), buf.actions[:T, :n].reshape(T * n)] = True
-    returns = discounted_returns(buf.rewards[:T, :n] / cfg.reward_scale, cfg.gamma)
-    returns = torch.from_numpy(returns.reshape(T * n).astype(np.float32))
-    logits, values = net(obs, torch.from_numpy(mask))
+    mask[np.arange(T * n), actions] = True
+    returns = discounted_returns(buf.rewards[:T, :n] / cfg.reward_scale, cfg.gamma).reshape(T * n)
+    return (torch.from_numpy(buf.obs[:T, :n].reshape(T * n, 5, 5)), torch.from_numpy(mask),
+            torch.from_numpy(actions.copy()), torch.from_numpy(returns.astype(np.float32)))
+
+
+def update(net: ActorCritic, optimizer: torch.optim.Optimizer, buf: EpisodeBuffer, cfg: TrainConfig):
+    """One gradient step on one episode's transitions of all agents; returns (loss, entropy)."""
+    obs, mask, actions, returns = episode_batch(buf, cfg)
+    logits, values = net(obs, mask)
     loss, pieces = a2c_loss(logits, values, actions, returns, cfg.entropy_coef, cfg.value_coef)
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
@@ -187,6 +239,16 @@ def make_train_env(cfg: TrainConfig):
     from repro.sim import make_env
 
     return make_env(cfg.mode, backend=cfg.backend, reward=cfg.reward, w_c=cfg.w_c, supervisor=cfg.tn)
+
+
+def init_network(cfg: TrainConfig) -> ActorCritic:
+    """The network a run starts from: fresh (init stream of the run seed) or the curriculum parent's
+    final weights (``init_from``; the parent must be a finished run)."""
+    net = ActorCritic(policy_generator(cfg.seed, STREAM_INIT))
+    if cfg.init_from is not None:
+        parent = _check_parent(cfg.init_from)
+        net.load_state_dict(torch.load(parent / runs.MODEL, weights_only=True))
+    return net
 
 
 def _check_parent(init_from: str) -> Path:
@@ -212,7 +274,8 @@ def train(cfg: TrainConfig, run_dir, progress: bool = True, stop_after: int | No
         raise ValueError(f"{run_dir} holds run {manifest.get('run_id')}, not {runs.run_id(cfg)}")
     if runs.is_trained(run_dir):
         return run_dir
-    parent = _check_parent(cfg.init_from) if cfg.init_from is not None else None
+    if cfg.init_from is not None:
+        _check_parent(cfg.init_from)
     run_dir.mkdir(parents=True, exist_ok=True)
     if manifest is None:
         manifest = runs.new_manifest(cfg)
@@ -221,13 +284,13 @@ def train(cfg: TrainConfig, run_dir, progress: bool = True, stop_after: int | No
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        return _train(cfg, run_dir, manifest, parent, progress, stop_after)
+        return _train(cfg, run_dir, manifest, progress, stop_after)
     finally:
         torch.set_num_threads(threads)
 
 
-def _train(cfg, run_dir, manifest, parent, progress, stop_after) -> Path:
-    net = ActorCritic(policy_generator(cfg.seed, STREAM_INIT))
+def _train(cfg, run_dir, manifest, progress, stop_after) -> Path:
+    net = init_network(cfg)
     optimizer = torch.optim.RMSprop(net.parameters(), lr=cfg.lr, alpha=cfg.rms_alpha, eps=cfg.rms_eps)
     generator = policy_generator(cfg.seed, STREAM_TRAIN)
     train_rows = {c: [] for c in runs.TRAIN_COLUMNS}
@@ -242,8 +305,6 @@ def _train(cfg, run_dir, manifest, parent, progress, stop_after) -> Path:
         generator.set_state(ckpt["generator"])
         train_rows, eval_rows = ckpt["train_rows"], ckpt["eval_rows"]
         done, steps_done, wall = ckpt["episodes_done"], ckpt["steps_done"], ckpt["wall_time_s"]
-    elif parent is not None:
-        net.load_state_dict(torch.load(parent / runs.MODEL, weights_only=True))
 
     env, eval_env = make_train_env(cfg), make_train_env(cfg)
     policy = NumpyPolicy(net)
@@ -256,9 +317,10 @@ def _train(cfg, run_dir, manifest, parent, progress, stop_after) -> Path:
             "generator": generator.get_state(),
             "episodes_done": done, "steps_done": steps_done, "wall_time_s": wall,
             "train_rows": train_rows, "eval_rows": eval_rows, "config_hash": runs.config_hash(cfg)})
-        runs.atomic_write_csv(run_dir / runs.TRAIN_CSV, train_rows, runs.TRAIN_COLUMNS)
         runs.atomic_write_csv(run_dir / runs.EVALS_CSV, eval_rows, runs.EVAL_COLUMNS)
-        if final:
+        if final:  # the training log only at the end: rewriting 20k rows every checkpoint costs ~10 %
+            runs.atomic_write_csv(run_dir / runs.TRAIN_CSV, train_rows, runs.TRAIN_COLUMNS,
+                                  runs.TRAIN_FLOAT_FORMAT)
             runs.atomic_torch_save(run_dir / runs.MODEL, net.state_dict())
         manifest.update(episodes_done=done, wall_time_s=round(wall, 3),
                         steps_per_s=round(steps_done / wall, 1) if wall > 0 else None)

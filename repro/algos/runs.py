@@ -4,8 +4,11 @@ This is the contract with the artifact pipeline (``repro.experiments``); the nam
 
 - ``manifest.json``  who/what/where: run id, config, config hash, status "running" | "complete",
   versions, git sha, machine, episodes done, wall time, steps/s, created/finished timestamps;
-- ``train.csv.gz``   one row per training episode (:data:`TRAIN_COLUMNS`);
-- ``evals.csv``      one row per evaluation episode during training (:data:`EVAL_COLUMNS`);
+- ``train.csv.gz``   one row per training episode (:data:`TRAIN_COLUMNS`; floats to 8 significant digits,
+  which keeps a 20,000-episode log near 0.5 MB; the checkpoint keeps them exact); written when training
+  finishes (a running run's rows so far are in checkpoint.pt);
+- ``evals.csv``      one row per evaluation episode during training (:data:`EVAL_COLUMNS`; rewritten at every
+  checkpoint, so a running run shows its learning curve);
 - ``model.pt``       the final weights (a ``state_dict``);
 - ``checkpoint.pt``  model, optimiser, generator state, episodes done and the rows so far (for resuming);
 - ``test.csv`` / ``test.json``  the final test (:data:`TEST_COLUMNS`; written by ``repro.algos.evaluate``).
@@ -39,6 +42,7 @@ TEST_CSV = "test.csv"
 TEST_JSON = "test.json"
 
 EPISODE_METRICS = ("return", "avg_speed", "crashed", "steps", "merged", "interventions", "supervisor_ms")
+TRAIN_FLOAT_FORMAT = "%.8g"
 TRAIN_COLUMNS = ("episode", "n_cav", "steps", "return", "avg_speed", "crashed", "merged", "interventions",
                  "supervisor_ms", "loss", "entropy")
 EVAL_COLUMNS = ("train_episode", "eval_index", "seed", "n_cav", "return", "avg_speed", "crashed", "steps",
@@ -88,6 +92,7 @@ def atomic_write_bytes(path, data: bytes) -> Path:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; run files are meant to be shared
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -103,16 +108,18 @@ def atomic_write_json(path, obj) -> Path:
     return atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
 
 
-def csv_text(columns: dict, order) -> str:
-    """CSV of a column dict (lists of equal length) in the column ``order``; floats round-trip exactly."""
+def csv_text(columns: dict, order, float_format: str | None = None) -> str:
+    """CSV of a column dict (lists of equal length) in the column ``order``; floats round-trip exactly
+    unless a ``float_format`` (e.g. "%.8g") is given."""
     import pandas as pd
 
-    return pd.DataFrame({c: list(columns[c]) for c in order}, columns=list(order)).to_csv(index=False)
+    frame = pd.DataFrame({c: list(columns[c]) for c in order}, columns=list(order))
+    return frame.to_csv(index=False, float_format=float_format)
 
 
-def atomic_write_csv(path, columns: dict, order) -> Path:
+def atomic_write_csv(path, columns: dict, order, float_format: str | None = None) -> Path:
     """Write columns as CSV (gzip with a fixed header when ``path`` ends in .gz: reproducible bytes)."""
-    data = csv_text(columns, order).encode()
+    data = csv_text(columns, order, float_format).encode()
     if str(path).endswith(".gz"):
         data = gzip.compress(data, compresslevel=6, mtime=0)
     return atomic_write_bytes(path, data)

@@ -1,8 +1,9 @@
 """Read-only view of the run cache ``<data_dir>/runs/<run_id>/`` (torch-free, used by figures and tables).
 
-Runs are found by matching a ``RunSpec`` against the ``config`` of every manifest, so drawing needs
-neither torch nor the run-id hash. Status mirrors ``repro.algos.runs``: *trained* = manifest status
-"complete", *complete* = trained and ``test.json`` written.
+A ``RunSpec`` is found by its exact run id where its algorithm has a torch-free config class (MA2C),
+else by matching its fields against the ``config`` of every manifest. Status mirrors
+``repro.algos.runs``: *trained* = manifest status "complete" (and model.pt, where the algorithm writes
+one), *complete* = trained and ``test.json`` written.
 """
 
 from __future__ import annotations
@@ -106,7 +107,12 @@ class Cache:
         return parent is not None and self._matches(spec.parent, parent)
 
     def find(self, spec: RunSpec) -> RunRecord | None:
-        """The best cached run for the spec (complete first), or None."""
+        """The cached run of the spec, or None."""
+        from repro.experiments.ids import run_id
+
+        rid = run_id(spec, light_only=True)
+        if rid is not None:
+            return self.records.get(rid)
         cands = [r for r in self.records.values() if self._matches(spec, r)]
         if not cands:
             return None

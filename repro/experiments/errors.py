@@ -27,7 +27,8 @@ class MissingRunsError(ReproUsageError):
 
     def __init__(self, artifact: str, missing: list[str], total: int, command: str, data_dir):
         self.artifact, self.missing, self.total, self.command = artifact, list(missing), total, command
-        shown = ", ".join(self.missing[:4]) + (f" (+{len(self.missing) - 4} more)" if len(self.missing) > 4 else "")
+        more = len(self.missing) - 4
+        shown = ", ".join(self.missing[:4]) + (f" (+{more} more)" if more > 0 else "")
         super().__init__(
             f"{artifact}: {len(self.missing)} of {total} runs missing from {data_dir}: {shown}; "
             f"make them with: {command}"

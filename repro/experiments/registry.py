@@ -212,3 +212,10 @@ def runs_for(artifact_ids, budget: str | Budget = "full") -> list[RunSpec]:
 def artifact_specs(artifact: Artifact, budget: str | Budget = "full") -> list[RunSpec]:
     """All runs of one artifact at a budget (no buildability check), parents included."""
     return topological(s.with_budget(budget) for s in artifact.specs())
+
+
+def needs_policy_episode(spec: RunSpec) -> bool:
+    """Whether a policy figure (Fig. 15) draws this run, at whatever budget it was scaled to."""
+    b = Budget("spec", spec.episodes, spec.eval_every, spec.eval_episodes)
+    return any(s.with_budget(b) == spec
+               for a in ARTIFACTS.values() if a.metric == "policy" for s in a.specs())

@@ -158,8 +158,8 @@ class MergeEnv(ABC):
         x, y, h, v, lane, crashed, is_cav, sidx = self.arrays()
         return rules.action_masks(x, y, lane, sidx, self.n_cav)
 
-    def close(self) -> None:
-        pass
+    def close(self) -> None:  # noqa: B027 - nothing to release by default; the highway viewer overrides it
+        return None
 
 
 def make_env(mode: str = "easy", backend: str = "fast", lanes: int = 1, **config) -> MergeEnv:

@@ -1,0 +1,400 @@
+"""Train and test every run an artifact needs: idempotent ``run_one`` + pluggable launchers.
+
+``sweep(["fig8"])`` collects the runs (curriculum parents included), orders them parents first, skips
+complete ones and hands the rest to a launcher: ``local`` (a spawn process pool, one single-threaded run per
+process, runs dispatched as soon as their parent is complete) or ``ray`` (the same ``run_one`` as Ray tasks
+on whatever ``ray.init()`` finds: ``RAY_ADDRESS`` or a local instance). Every finished run rewrites
+``<data_dir>/INDEX.csv``. ``train()`` resumes from its checkpoint, so re-running the same command after an
+interruption continues where it stopped; a failed run is reported and its descendants are skipped, the
+other runs go on.
+
+Module import stays light (no numpy / torch) so a worker can pin its thread counts before they load.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from repro.experiments import ids, registry
+from repro.experiments.cache import Cache, read_json, write_index
+from repro.experiments.errors import ReproUsageError
+from repro.experiments.specs import RunSpec, default_data_dir
+
+POLICY_EPISODE = "policy_episode.csv"
+_THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS")
+
+
+def limit_threads() -> None:
+    """One core per run: N runs on N cores beat one run fighting for them."""
+    for v in _THREAD_VARS:
+        os.environ[v] = "1"
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
+
+
+# --- the training API (repro.algos) -------------------------------------------------------------
+class Trainer:
+    """Turns specs into complete run directories through repro.algos (train, then test_run)."""
+
+    def run_id(self, spec: RunSpec, data_dir: Path) -> str:
+        return ids.run_id(spec)
+
+    def run_dir(self, spec: RunSpec, data_dir: Path) -> Path:
+        return Path(data_dir) / "runs" / self.run_id(spec, data_dir)
+
+    def status(self, run_dir: Path) -> str:
+        """"complete" (trained + tested), "trained", "partial" (started) or "new"."""
+        from repro.algos import runs
+
+        if runs.is_complete(run_dir):
+            return "complete"
+        if runs.is_trained(run_dir):
+            return "trained"
+        return "partial" if (Path(run_dir) / "manifest.json").exists() else "new"
+
+    def run(self, spec: RunSpec, data_dir: Path, record_episode: bool = False) -> str:
+        """Idempotent: train if not trained (resuming), test if not tested; returns the run id.
+        ``record_episode``: also write policy_episode.csv (one test episode, for Fig. 15)."""
+        import importlib
+
+        from repro.algos import evaluate, runs
+
+        data_dir = Path(data_dir)
+        for s in spec.lineage():  # parents first; a no-op for finished ones
+            mod = importlib.import_module(registry.ALGO_MODULES[s.algo])
+            d = self.run_dir(s, data_dir)
+            if not runs.is_trained(d):
+                mod.train(ids.train_config(s, data_dir), d, progress=False)
+            if not runs.is_complete(d):
+                getattr(mod, "test_run", evaluate.test_run)(d, progress=False)
+        d = self.run_dir(spec, data_dir)
+        if record_episode and not (d / POLICY_EPISODE).exists():
+            from repro.experiments.policy_episode import record_policy_episode
+
+            record_policy_episode(d)
+        return d.name
+
+
+def run_one(spec: RunSpec, data_dir: Path | str = Path("data"), trainer: Trainer | None = None,
+            record_episode: bool | None = None) -> str:
+    """Make one run complete in ``<data_dir>/runs/<run_id>/`` (and its curriculum parents); idempotent.
+    ``record_episode`` (default: whether a policy figure uses the run) also records policy_episode.csv."""
+    limit_threads()
+    if record_episode is None:
+        record_episode = registry.needs_policy_episode(spec)
+    return (trainer or Trainer()).run(spec, Path(data_dir), record_episode)
+
+
+def _worker(trainer: Trainer, spec: RunSpec, data_dir: Path) -> str:
+    limit_threads()
+    return trainer.run(spec, data_dir, registry.needs_policy_episode(spec))
+
+
+# --- launchers ----------------------------------------------------------------------------------
+class InlineLauncher:
+    """jobs=1: run in this process (simplest to debug; Ctrl-C stops at once)."""
+
+    capacity = 1
+
+    def __init__(self, trainer, data_dir):
+        self.trainer, self.data_dir, self._done = trainer, data_dir, []
+
+    def submit(self, spec):
+        try:
+            # no limit_threads here: it would change the caller's process for good (train() pins torch
+            # to one thread while it runs anyway)
+            rid = self.trainer.run(spec, self.data_dir, registry.needs_policy_episode(spec))
+            self._done.append((spec, rid, None))
+        except Exception as e:  # noqa: BLE001 - reported, the sweep goes on
+            self._done.append((spec, None, e))
+        return spec
+
+    def wait(self, timeout):
+        done, self._done = self._done, []
+        return done
+
+    def close(self):
+        pass
+
+
+class LocalLauncher:
+    """A spawn process pool of ``jobs`` single-threaded workers (reused: importing torch + the compiled
+    simulator costs seconds per process)."""
+
+    def __init__(self, trainer, data_dir, jobs):
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        self.trainer, self.data_dir, self.capacity = trainer, data_dir, jobs
+        self._new_pool = lambda: ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"),
+                                                     initializer=limit_threads)
+        self.pool = self._new_pool()
+        self.futures = {}
+        self.retries: dict[RunSpec, int] = {}
+
+    def submit(self, spec):
+        fut = self.pool.submit(_worker, self.trainer, spec, self.data_dir)
+        self.futures[fut] = spec
+        return fut
+
+    def wait(self, timeout):
+        from concurrent.futures import FIRST_COMPLETED
+        from concurrent.futures import wait as fwait
+        from concurrent.futures.process import BrokenProcessPool
+
+        if not self.futures:
+            return []
+        done, _ = fwait(list(self.futures), timeout=timeout, return_when=FIRST_COMPLETED)
+        out, broken = [], []
+        for fut in done:
+            spec = self.futures.pop(fut)
+            exc = fut.exception()
+            if isinstance(exc, BrokenProcessPool):
+                broken.append(spec)
+            else:
+                out.append((spec, None if exc else fut.result(), exc))
+        if broken:
+            # a worker died (OOM kill, segfault): the pool is unusable; restart it and resubmit the runs
+            # that were in flight, twice at most each (they resume from their checkpoints)
+            pending = broken + list(self.futures.values())
+            self.futures.clear()
+            self.pool.shutdown(wait=False, cancel_futures=True)
+            self.pool = self._new_pool()
+            for spec in pending:
+                self.retries[spec] = self.retries.get(spec, 0) + 1
+                if self.retries[spec] > 2:
+                    out.append((spec, None, RuntimeError("worker process died 3 times")))
+                else:
+                    self.submit(spec)
+        return out
+
+    def close(self):
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+class RayLauncher:
+    """The same worker as Ray tasks (1 CPU each). ``data_dir`` must be a filesystem every node sees."""
+
+    def __init__(self, trainer, data_dir, jobs):
+        try:
+            import ray
+        except ImportError:
+            raise ReproUsageError("executor 'ray' needs the optional extra: pip install 'repro[ray]'") \
+                from None
+        self.ray = ray
+        if not ray.is_initialized():
+            ray.init(address=os.environ.get("RAY_ADDRESS"), num_cpus=None if os.environ.get("RAY_ADDRESS")
+                     else jobs, log_to_driver=False)
+        self.task = ray.remote(num_cpus=1, max_retries=2)(_worker)
+        self.capacity = max(int(ray.cluster_resources().get("CPU", jobs)), 1)
+        self.trainer, self.data_dir = trainer, Path(data_dir).resolve()
+        self.refs = {}
+
+    def submit(self, spec):
+        ref = self.task.remote(self.trainer, spec, self.data_dir)
+        self.refs[ref] = spec
+        return ref
+
+    def wait(self, timeout):
+        if not self.refs:
+            return []
+        ready, _ = self.ray.wait(list(self.refs), num_returns=1, timeout=timeout)
+        out = []
+        for ref in ready:
+            spec = self.refs.pop(ref)
+            try:
+                out.append((spec, self.ray.get(ref), None))
+            except Exception as e:  # noqa: BLE001
+                out.append((spec, None, e))
+        return out
+
+    def close(self):
+        pass
+
+
+# --- the sweep ----------------------------------------------------------------------------------
+@dataclass
+class PlannedRun:
+    spec: RunSpec
+    run_id: str
+    status: str  # before the sweep: complete | trained | partial | new
+
+
+@dataclass
+class SweepResult:
+    plan: list[PlannedRun]
+    done: list[str] = field(default_factory=list)
+    failed: dict[str, str] = field(default_factory=dict)  # run id -> one-line error
+    blocked: list[str] = field(default_factory=list)  # run ids whose parent failed
+    skipped_artifacts: list[str] = field(default_factory=list)  # "fig16: reason"
+    data_dir: Path = Path("data")
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed and not self.blocked
+
+
+def plan(artifact_ids="all", budget="full", data_dir: Path | str | None = None,
+         trainer: Trainer | None = None) -> tuple[list[PlannedRun], list[str]]:
+    trainer = trainer or Trainer()
+    data_dir = Path(data_dir) if data_dir is not None else default_data_dir(budget)
+    arts, skipped = registry.resolve(artifact_ids)
+    specs = registry.runs_for([a.id for a in arts], budget) if arts else []
+    out = []
+    for s in specs:
+        d = trainer.run_dir(s, data_dir)
+        status = trainer.status(d)
+        if status == "complete" and registry.needs_policy_episode(s) and not (d / POLICY_EPISODE).exists():
+            status = "tested"  # complete, but Fig. 15 also needs its recorded episode
+        out.append(PlannedRun(s, d.name, status))
+    return out, [msg for _, msg in skipped]
+
+
+def sweep(artifact_ids: Iterable[str] | str = "all", budget: str = "full", jobs: int = 1,
+          executor: str = "local", dry_run: bool = False, data_dir: Path | str | None = None,
+          trainer: Trainer | None = None, progress: bool = True, poll_s: float = 5.0) -> SweepResult:
+    """Make every run of the artifacts complete; see the module docstring. ``data_dir`` defaults to
+    ``data`` for the full budget and to the git-ignored ``runs/<budget>`` otherwise."""
+    from rich.console import Console
+
+    trainer = trainer or Trainer()
+    data_dir = Path(data_dir) if data_dir is not None else default_data_dir(budget)
+    console = Console(stderr=True, quiet=not progress)
+    planned, skipped = plan(artifact_ids, budget, data_dir, trainer)
+    result = SweepResult(planned, skipped_artifacts=skipped, data_dir=data_dir)
+    for msg in skipped:
+        console.print(f"[yellow]skipping[/] {msg}")
+    todo = [p for p in planned if p.status != "complete"]
+    n_done = len(planned) - len(todo)
+    console.print(f"{len(planned)} runs ({budget}) in {data_dir}: {n_done} complete, {len(todo)} to do")
+    if dry_run:
+        _print_plan(console, planned)
+        return result
+    if not todo:
+        write_index(data_dir)
+        return result
+
+    if executor == "ray":
+        launcher = RayLauncher(trainer, data_dir, jobs)
+    elif executor == "local":
+        launcher = InlineLauncher(trainer, data_dir) if jobs <= 1 else LocalLauncher(trainer, data_dir, jobs)
+    else:
+        raise ValueError(f"unknown executor {executor!r}; choose 'local' or 'ray'")
+    try:
+        _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s)
+    finally:
+        launcher.close()
+        write_index(data_dir)
+    if result.failed or result.blocked:
+        console.print(f"[red]{len(result.failed)} failed, {len(result.blocked)} not started "
+                      "(parent failed)[/]; re-run the same command to retry")
+    return result
+
+
+def _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s):
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    by_spec = {p.spec: p for p in planned}
+    pending = {p.spec: p for p in todo}
+    running: dict[RunSpec, int] = {}  # spec -> progress task
+    failed: set[RunSpec] = set()
+    total_eps = sum(max(p.spec.episodes, 1) for p in todo)
+    base_eps = {p.spec: _episodes_done(data_dir, p.run_id) for p in todo}
+
+    # runs with many descendants first, so curriculum chains do not end up alone on the last core
+    n_desc = {p.spec: sum(1 for q in todo if p.spec in q.spec.lineage()[:-1]) for p in todo}
+    order = {p.spec: i for i, p in enumerate(todo)}
+
+    def ready(s: RunSpec) -> bool:
+        return s.parent is None or (s.parent not in pending and s.parent not in running)
+
+    cols = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+            TimeRemainingColumn())
+    with Progress(*cols, console=console, disable=not progress, refresh_per_second=1) as bar:
+        overall = bar.add_task(f"runs 0/{len(todo)}", total=total_eps)
+        started = time.monotonic()
+        while pending or running:
+            for s in sorted((s for s in pending if ready(s)), key=lambda s: (-n_desc[s], order[s])):
+                if s.parent in failed:
+                    failed.add(s)
+                    result.blocked.append(pending.pop(s).run_id)
+                elif len(running) < launcher.capacity:
+                    running[s] = bar.add_task(f"  {s.name}", total=max(s.episodes, 1))
+                    pending.pop(s)
+                    launcher.submit(s)
+            if not running:
+                if pending:  # unreachable with a topological plan; never spin
+                    result.blocked += [p.run_id for p in pending.values()]
+                break
+            for spec, _rid, exc in launcher.wait(timeout=poll_s):
+                rid = by_spec[spec].run_id
+                bar.remove_task(running.pop(spec))
+                if exc is None:
+                    result.done.append(rid)
+                    write_index(data_dir)
+                    console.print(f"done {len(result.done)}/{len(todo)} {spec.name} ({rid}) "
+                                  f"after {_fmt(time.monotonic() - started)}", soft_wrap=True)
+                else:
+                    failed.add(spec)
+                    result.failed[rid] = f"{type(exc).__name__}: {exc}".splitlines()[0]
+                    console.print(f"[red]failed[/] {spec.name} ({rid}): {result.failed[rid]}", soft_wrap=True)
+            done_eps = sum(max(s.episodes, 1) for s in by_spec if by_spec[s].run_id in result.done)
+            live = 0
+            for s, task in running.items():
+                e = _episodes_done(data_dir, by_spec[s].run_id)
+                bar.update(task, completed=e)
+                live += e - base_eps.get(s, 0)
+            bar.update(overall, completed=done_eps + live,
+                       description=f"runs {len(result.done)}/{len(todo)}")
+
+
+def _episodes_done(data_dir: Path, run_id: str) -> int:
+    m = read_json(Path(data_dir) / "runs" / run_id / "manifest.json") or {}
+    return int(m.get("episodes_done") or 0)
+
+
+def _fmt(s: float) -> str:
+    h, r = divmod(int(s), 3600)
+    return f"{h}h{r // 60:02d}m" if h else f"{r // 60}m{r % 60:02d}s"
+
+
+def _print_plan(console, planned: list[PlannedRun]) -> None:
+    from rich.table import Table
+
+    t = Table("#", "run", "run id", "status", "parent")
+    ids = {p.spec: p.run_id for p in planned}
+    for i, p in enumerate(planned, 1):
+        parent = ids.get(p.spec.parent, "") if p.spec.parent else ""
+        t.add_row(str(i), p.spec.name, p.run_id, p.status, parent)
+    console.print(t)
+
+
+def cached_status(artifact_ids="all", budget="full", data_dir=None) -> dict[str, str]:
+    """run name -> status from the cache alone (no torch); used by notebooks."""
+    data_dir = Path(data_dir) if data_dir is not None else default_data_dir(budget)
+    cache = Cache(data_dir)
+    arts, _ = registry.resolve(artifact_ids)
+    out = {}
+    for s in registry.runs_for([a.id for a in arts], budget):
+        r = cache.find(s)
+        out[s.name] = r.status if r else "new"
+    return out
+
+
+__all__ = ["PlannedRun", "SweepResult", "Trainer", "cached_status", "limit_threads", "plan", "run_one",
+           "sweep"]

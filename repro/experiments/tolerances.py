@@ -1,0 +1,112 @@
+"""Bounds on our own headline numbers (``data/tolerances.toml``), checked against the cache.
+
+The file pins what the committed full runs produced, so a change of the code that moves a headline number
+is caught. Each ``[[bound]]`` names one cell of a generated table, or the final point of a figure's curve::
+
+    [[bound]]
+    artifact = "table1"           # table1 | table2 | table3
+    mode = "medium"
+    method = "w_c=200"            # a column of the table
+    metric = "collision_rate"     # collision_rate | avg_speed | decision_time_ms
+    min = 0.0                     # either bound may be omitted
+    max = 0.05
+
+    [[bound]]
+    artifact = "fig10"            # a curve figure: bound on the final smoothed value of a series
+    mode = "hard"
+    series = "bs + curriculum"
+    min = 20.0
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from repro.experiments import registry
+from repro.experiments.specs import default_data_dir
+
+DEFAULT_PATH = Path("data/tolerances.toml")
+
+
+@dataclass(frozen=True)
+class Bound:
+    artifact: str
+    mode: str
+    method: str | None = None  # tables
+    metric: str | None = None  # tables
+    series: str | None = None  # figures
+    min: float | None = None
+    max: float | None = None
+
+    @property
+    def label(self) -> str:
+        what = f"{self.method} {self.metric}" if self.series is None else f"{self.series} (final)"
+        return f"{self.artifact} {self.mode} {what}"
+
+
+@dataclass(frozen=True)
+class Violation:
+    bound: Bound
+    value: float | None  # None: not in the cache
+    reason: str
+
+    def __str__(self) -> str:
+        return f"{self.bound.label}: {self.reason}"
+
+
+def load(path: Path | str = DEFAULT_PATH) -> list[Bound]:
+    """Parse and validate the bounds file (``ValueError`` with a one-line message on a bad entry)."""
+    with open(path, "rb") as f:
+        data = tomllib.load(f)
+    known = set(Bound.__dataclass_fields__)
+    bounds = []
+    for i, entry in enumerate(data.get("bound", [])):
+        where = f"{path}: bound #{i + 1}"
+        unknown = set(entry) - known
+        if unknown:
+            raise ValueError(f"{where}: unknown key(s) {', '.join(sorted(unknown))}")
+        try:
+            b = Bound(**entry)
+        except TypeError as e:
+            raise ValueError(f"{where}: {e}") from None
+        art = registry.get(b.artifact)
+        if b.min is None and b.max is None:
+            raise ValueError(f"{where}: give min, max or both")
+        if art.kind == "table" and (b.method is None or b.metric is None):
+            raise ValueError(f"{where}: a table bound needs method and metric")
+        if art.kind == "figure" and b.series is None:
+            raise ValueError(f"{where}: a figure bound needs series")
+        if (b.mode, b.method or b.series) not in {(g.mode, g.label) for g in art.groups}:
+            raise ValueError(f"{where}: {art.id} has no {b.mode!r} / {b.method or b.series!r}")
+        bounds.append(b)
+    return bounds
+
+
+def check(data_dir: Path | str | None = None, path: Path | str = DEFAULT_PATH, budget: str = "full",
+          missing_ok: bool = False) -> list[Violation]:
+    """Every bound the cache violates (a value outside [min, max]; a missing run unless ``missing_ok``)."""
+    from repro.experiments.compare import curve_finals_for, table_results
+
+    data_dir = Path(data_dir) if data_dir is not None else default_data_dir(budget)
+    bounds = load(path)
+    tables = table_results(data_dir, budget) if any(b.series is None for b in bounds) else {}
+    finals = curve_finals_for({b.artifact for b in bounds if b.series is not None}, data_dir, budget)
+    out = []
+    for b in bounds:
+        if b.series is None:
+            row = tables.get((b.artifact, b.mode, b.method, b.metric))
+            value = None if row is None or row.n_seeds == 0 or math.isnan(row.mean) else float(row.mean)
+        else:
+            f = finals.get((b.artifact, b.mode, b.series))
+            value = None if f is None else f[0]
+        if value is None:
+            if not missing_ok:
+                out.append(Violation(b, None, "not in the cache"))
+        elif b.min is not None and value < b.min:
+            out.append(Violation(b, value, f"{value:.4g} < min {b.min:g}"))
+        elif b.max is not None and value > b.max:
+            out.append(Violation(b, value, f"{value:.4g} > max {b.max:g}"))
+    return out

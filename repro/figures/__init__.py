@@ -1,0 +1,185 @@
+"""Paper figures and tables, drawn from the run cache only.
+
+``figure(8)`` writes ``paper_figures/fig08.{png,pdf,csv}``, ``table(2)`` writes
+``paper_figures/table2.{csv,md,tex}``; the CSVs hold the plotted/tabulated numbers, which is what CI
+compares. A missing run raises ``MissingRunsError`` (message: the missing runs and the ``repro sweep``
+command that makes them); ``allow_partial=True`` draws what exists and lists the rest in ``.missing``.
+Imports stay lazy and torch-free so a figure takes a second or two from a fresh clone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from repro.experiments import registry
+from repro.experiments.errors import MissingRunsError, NotBuildableError, UnknownArtifactError
+from repro.experiments.specs import default_data_dir
+
+__all__ = ["Built", "MissingRunsError", "NotBuildableError", "build", "figure", "figure_list",
+           "print_figure_list", "table"]
+
+
+class Built(list):
+    """The written paths; ``missing`` names the runs left out (allow_partial)."""
+
+    missing: list[str]
+
+    def __init__(self, paths, missing=()):
+        super().__init__(paths)
+        self.missing = list(missing)
+
+
+def default_out(budget: str) -> Path:
+    """Full-budget outputs go to the committed ``paper_figures/``; others next to their git-ignored runs."""
+    d = default_data_dir(budget)
+    return Path("paper_figures") if d == Path("data") else d / "paper_figures"
+
+
+def stem(art: registry.Artifact) -> str:
+    return f"fig{int(art.id[3:]):02d}" if art.kind == "figure" else art.id
+
+
+def _paths(budget, out, data_dir):
+    return (Path(out) if out is not None else default_out(budget),
+            Path(data_dir) if data_dir is not None else default_data_dir(budget))
+
+
+def figure(n, budget: str = "full", out: Path | None = None, allow_partial: bool = False,
+           data_dir: Path | None = None) -> Built:
+    """Draw figure ``n`` (int or "fig8") into ``out``; returns [png, pdf, csv]."""
+    from repro.figures import draw
+    from repro.figures.data import curve_frame, find_runs
+    from repro.figures.style import paper_style, save
+
+    art = registry.get(n, "figure")
+    if art.kind != "figure":
+        raise UnknownArtifactError(f"{art.id} is a table; use table()")
+    out, data_dir = _paths(budget, out, data_dir)
+    missing: list[str] = []
+    if art.source == "not_buildable":
+        raise NotBuildableError(f"{art.id} is not buildable yet: {art.reason}")
+    if art.source == "analytic":
+        df = draw.merging_cost_frame()
+        render = draw.merging_cost
+    elif art.metric == "policy":
+        df, missing = _policy_episode(art, budget, data_dir, allow_partial)
+        render = draw.policy
+    else:
+        found = find_runs(art, budget, data_dir, allow_partial, need="trained")
+        missing = found.missing
+        df = curve_frame(art, found)
+
+        def render(d, plt):
+            return draw.curves(art, d, plt)
+
+    out.mkdir(parents=True, exist_ok=True)
+    csv = out / f"{stem(art)}.csv"
+    df.to_csv(csv, index=False, float_format="%.6f", lineterminator="\n")
+    with paper_style() as plt:
+        paths = save(render(df, plt), out, stem(art))
+    _report(art.id, missing)
+    return Built(paths + [csv], missing)
+
+
+def _policy_episode(art, budget, data_dir, allow_partial):
+    import pandas as pd
+
+    from repro.figures.data import find_runs, sweep_command
+
+    found = find_runs(art, budget, data_dir, allow_partial=False, need="complete")
+    rec = next(iter(found.records.values()))[0]
+    f = rec.path / "policy_episode.csv"
+    if not f.exists():
+        raise MissingRunsError(art.id, [f"{rec.run_id}/{f.name}"], 1, sweep_command(art.id, budget), data_dir)
+    return pd.read_csv(f), []
+
+
+def table(n, budget: str = "full", out: Path | None = None, allow_partial: bool = False,
+          data_dir: Path | None = None, show: bool = True) -> Built:
+    """Tabulate table ``n`` (int or "table2") into ``out``; returns [csv, md, tex] and prints it."""
+    from repro.figures import tables
+    from repro.figures.data import find_runs, table_frame
+
+    art = registry.get(n, "table")
+    if art.kind != "table":
+        raise UnknownArtifactError(f"{art.id} is a figure; use figure()")
+    out, data_dir = _paths(budget, out, data_dir)
+    found = find_runs(art, budget, data_dir, allow_partial, need="complete")
+    df = table_frame(art, found)
+    paths = tables.write(art, df, out, found.missing)
+    if show:
+        from rich.console import Console
+
+        Console().print(tables.rich_table(art, df))
+    _report(art.id, found.missing)
+    return Built(paths, found.missing)
+
+
+def build(artifact_id: str, **kw) -> Built:
+    art = registry.get(artifact_id)
+    return (figure if art.kind == "figure" else table)(art.id, **kw)
+
+
+def _report(artifact_id: str, missing) -> None:
+    if missing:
+        from rich.console import Console
+
+        Console(stderr=True).print(f"[yellow]{artifact_id}: drawn without {len(missing)} missing runs:[/] "
+                                   + ", ".join(missing), soft_wrap=True)
+
+
+@dataclass(frozen=True)
+class ArtifactStatus:
+    id: str
+    kind: str
+    title: str
+    paper: str
+    status: str  # complete | partial k of n | not run (0 of n) | analytic | not buildable: ...
+    cached: int
+    total: int
+
+
+def figure_list(budget: str = "full", data_dir: Path | None = None) -> list[ArtifactStatus]:
+    """Every artifact with its cache status."""
+    from repro.experiments.cache import Cache
+
+    data_dir = Path(data_dir) if data_dir is not None else default_data_dir(budget)
+    cache = Cache(data_dir)
+    out = []
+    for a in registry.ARTIFACTS.values():
+        specs = [s.with_budget(budget) for s in a.specs()]
+        ok = {"complete"} if a.kind == "table" or a.metric == "policy" else {"complete", "trained"}
+        k = sum(1 for s in specs if (r := cache.find(s)) is not None and r.status in ok)
+        n = len(specs)
+        if a.source == "analytic":
+            status = "analytic"
+        elif k == n and n:
+            status = "complete"
+        else:
+            try:
+                registry.check_buildable(a)
+                status = f"partial {k} of {n}" if k else f"not run (0 of {n})"
+            except NotBuildableError as e:
+                status = f"not buildable ({k} of {n} cached): " + str(e).split(": ", 1)[-1]
+        out.append(ArtifactStatus(a.id, a.kind, a.title, a.paper, status, k, n))
+    return out
+
+
+def figure_list_table(statuses):
+    from rich.table import Table
+
+    t = Table("artifact", "paper", "title", "status")
+    for s in statuses:
+        t.add_row(s.id, s.paper, s.title, s.status)
+    return t
+
+
+def print_figure_list(budget: str = "full", data_dir: Path | None = None,
+                      console=None) -> list[ArtifactStatus]:
+    """Print every artifact with its cache status (``repro figure list``); returns the statuses."""
+    from rich.console import Console
+
+    statuses = figure_list(budget, data_dir)
+    (console or Console()).print(figure_list_table(statuses))
+    return statuses

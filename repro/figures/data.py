@@ -1,0 +1,155 @@
+"""The numbers behind every figure and table, from the run cache only (pandas + numpy, no torch).
+
+Curves (evaluation reward, training speed) follow the authors' plot script: one value per evaluation
+epoch per seed, a trailing mean over the current and up to 9 previous epochs, then mean +- population std
+over seeds. Training speed is first averaged over each 200-episode epoch of train.csv.gz (one point per
+evaluation epoch, on the same x axis), then smoothed the same way.
+
+Table cells pool the 30 test episodes of each of the 3 seeds (90 episodes) and report the mean with a 95 %
+bootstrap CI that resamples episodes within each seed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from repro.experiments import registry
+from repro.experiments.cache import Cache, RunRecord
+from repro.experiments.errors import MissingRunsError, NotBuildableError
+from repro.experiments.specs import RunSpec, default_data_dir, get_budget
+
+SMOOTH_WINDOW = 10
+CURVE_COLUMNS = ["panel", "series", "epoch", "mean", "std", "n_seeds"]
+TABLE_COLUMNS = ["mode", "method", "metric", "mean", "ci_low", "ci_high", "n_seeds", "n_episodes"]
+# metric -> (test.csv column, scale)
+TEST_METRICS = {"collision_rate": "crashed", "avg_speed": "avg_speed", "decision_time_ms": "supervisor_ms"}
+
+
+@dataclass
+class Found:
+    """Runs of an artifact found in the cache: group -> records, and what is missing (by spec name)."""
+
+    records: dict = field(default_factory=dict)  # (mode, label) -> list[RunRecord]
+    missing: list[str] = field(default_factory=list)
+    total: int = 0
+
+
+def sweep_command(artifact_id: str, budget: str) -> str:
+    return f"repro sweep {artifact_id}" + ("" if get_budget(budget).name == "full" else f" --budget {budget}")
+
+
+def find_runs(art: registry.Artifact, budget="full", data_dir=None, allow_partial=False,
+              need="complete") -> Found:
+    """Look up every group's runs; raise ``MissingRunsError`` unless all are there or ``allow_partial``.
+
+    ``need``: "trained" for training curves, "complete" (trained and tested) for tables.
+    """
+    data_dir = Path(data_dir) if data_dir is not None else default_data_dir(budget)
+    cache = Cache(data_dir)
+    out = Found()
+    ok = {"complete"} if need == "complete" else {"complete", "trained"}
+    for g in art.groups:
+        recs = []
+        for spec in g.specs:
+            spec = spec.with_budget(budget)
+            out.total += 1
+            r = cache.find(spec)
+            if r is not None and (r.status in ok or (allow_partial and need != "complete")):
+                recs.append(r)
+            if r is None or r.status not in ok:
+                out.missing.append(spec.name)
+        out.records[(g.mode, g.label)] = recs
+    if out.missing and not allow_partial:
+        unbuilt = [a for a in art.algos if not registry.algorithm_available(a)]
+        if art.source == "not_buildable" or unbuilt:
+            why = art.reason or f"algorithm(s) not implemented yet: {', '.join(unbuilt)}"
+            raise NotBuildableError(f"{art.id}: {len(out.missing)} of {out.total} runs missing and {why}")
+        raise MissingRunsError(art.id, out.missing, out.total, sweep_command(art.id, budget), data_dir)
+    return out
+
+
+# --- curves -------------------------------------------------------------------------------------
+def eval_curve(rec: RunRecord):
+    """(epoch, mean evaluation return) of one run: the mean of the evaluation episodes at each epoch."""
+    import numpy as np
+
+    ev = rec.evals()
+    if ev.empty:
+        return np.array([], dtype=int), np.array([])
+    every = int(rec.config.get("eval_every") or 200)
+    g = ev.groupby("train_episode", sort=True)["return"].mean()
+    return (g.index.to_numpy() // every).astype(int), g.to_numpy(dtype=float)
+
+
+def speed_curve(rec: RunRecord):
+    """(epoch, mean training avg_speed per epoch of ``eval_every`` episodes) of one run."""
+    from repro.experiments.stats import epoch_means
+
+    tr = rec.train_log(["episode", "avg_speed"])
+    return epoch_means(tr["episode"].to_numpy(), tr["avg_speed"].to_numpy(),
+                       int(rec.config.get("eval_every") or 200))
+
+
+def curve_frame(art: registry.Artifact, found: Found):
+    """Long frame panel/series/epoch/mean/std/n_seeds: smoothed per seed, mean +- std over seeds."""
+    import numpy as np
+    import pandas as pd
+
+    from repro.experiments.stats import smoothed_band
+
+    per_run = eval_curve if art.metric == "eval_return" else speed_curve
+    parts = []
+    for g in art.groups:
+        curves = [per_run(r) for r in found.records.get((g.mode, g.label), [])]
+        curves = [c for c in curves if len(c[1])]
+        if not curves:
+            continue
+        n = min(len(c[1]) for c in curves)
+        mean, std = smoothed_band([c[1][:n] for c in curves], SMOOTH_WINDOW)
+        parts.append(pd.DataFrame({"panel": g.mode, "series": g.label, "epoch": curves[0][0][:n],
+                                   "mean": mean, "std": std, "n_seeds": len(curves)}))
+    if not parts:
+        return pd.DataFrame(columns=CURVE_COLUMNS)
+    df = pd.concat(parts, ignore_index=True)
+    df["epoch"] = df["epoch"].astype(np.int64)
+    return df[CURVE_COLUMNS]
+
+
+# --- tables -------------------------------------------------------------------------------------
+def table_metrics(art: registry.Artifact) -> tuple[str, ...]:
+    return ("collision_rate", "avg_speed", "decision_time_ms") if art.id == "table2" \
+        else ("collision_rate", "avg_speed")
+
+
+def table_frame(art: registry.Artifact, found: Found, n_boot: int = 10_000):
+    """Long frame mode/method/metric/mean/ci_low/ci_high/n_seeds/n_episodes in declaration order."""
+    import numpy as np
+    import pandas as pd
+
+    from repro.experiments.stats import stratified_bootstrap_ci
+
+    rows = []
+    for g in art.groups:
+        recs = found.records.get((g.mode, g.label), [])
+        tests = [r.test_episodes() for r in recs]
+        for metric in table_metrics(art):
+            col = TEST_METRICS[metric]
+            if metric == "decision_time_ms" and g.specs[0].tn is None:
+                continue  # no supervisor, no decision time ("-" in the paper)
+            groups = [t[col].to_numpy(dtype=float) for t in tests if col in t.columns]
+            if not groups and metric == "decision_time_ms":  # older test.csv: per-run mean only
+                vals = [(r.test_summary() or {}).get("supervisor_ms_mean") for r in recs]
+                groups = [np.array([v]) for v in vals if v is not None]
+            mean, lo, hi = stratified_bootstrap_ci(groups, n_boot=n_boot) if groups else (np.nan,) * 3
+            rows.append({"mode": g.mode, "method": g.label, "metric": metric, "mean": mean, "ci_low": lo,
+                         "ci_high": hi, "n_seeds": len(groups),
+                         "n_episodes": int(sum(len(x) for x in groups))})
+    return pd.DataFrame(rows, columns=TABLE_COLUMNS)
+
+
+def spec_of(art: registry.Artifact, mode: str, label: str) -> tuple[RunSpec, ...]:
+    for g in art.groups:
+        if (g.mode, g.label) == (mode, label):
+            return g.specs
+    raise KeyError((art.id, mode, label))

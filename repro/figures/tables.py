@@ -1,0 +1,103 @@
+"""Table writers: tidy CSV (what CI compares), Markdown and LaTeX laid out like the paper, a rich table."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+METRIC_NAMES = {"collision_rate": "collision rate", "avg_speed": "avg. speed (m/s)",
+                "decision_time_ms": "decision time (ms)"}
+MODE_TITLES = {"easy": "Easy", "medium": "Medium", "hard": "Hard"}
+CSV_FLOAT = "%.6f"
+
+
+def _fmt(x: float) -> str:
+    return "–" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.2f}"
+
+
+def layout(art, df):
+    """(methods, [(mode, metric, {method: row or None})]) in the paper's row/column order."""
+    from repro.figures.data import table_metrics
+
+    methods = list(dict.fromkeys(g.label for g in art.groups))
+    modes = list(dict.fromkeys(g.mode for g in art.groups))
+    rows = []
+    for mode in modes:
+        for metric in table_metrics(art):
+            cells = {}
+            for m in methods:
+                hit = df[(df["mode"] == mode) & (df.method == m) & (df.metric == metric)]
+                cells[m] = None if hit.empty else hit.iloc[0]
+            rows.append((mode, metric, cells))
+    return methods, rows
+
+
+def _cell(row, with_ci=True) -> str:
+    if row is None:
+        return "–"
+    if row.n_seeds == 0:
+        return "missing"
+    if not with_ci or math.isnan(row.ci_low):
+        return _fmt(row["mean"])
+    return f"{_fmt(row['mean'])} [{_fmt(row.ci_low)}, {_fmt(row.ci_high)}]"
+
+
+def markdown(art, df, missing=()) -> str:
+    methods, rows = layout(art, df)
+    lines = [f"# {art.paper.split(',')[0]}: {art.title}", "",
+             "Mean over 3 seeds x 30 test episodes, [95 % bootstrap CI] (episodes resampled within seeds).",
+             "",
+             "| Mode | Metric | " + " | ".join(methods) + " |",
+             "|---|---|" + "---|" * len(methods)]
+    for mode, metric, cells in rows:
+        lines.append(f"| {MODE_TITLES.get(mode, mode)} | {METRIC_NAMES[metric]} | "
+                     + " | ".join(_cell(cells[m]) for m in methods) + " |")
+    if missing:
+        lines += ["", f"Missing runs ({len(missing)}): " + ", ".join(missing)]
+    return "\n".join(lines) + "\n"
+
+
+def latex(art, df) -> str:
+    methods, rows = layout(art, df)
+    esc = {"w_c": r"$w_c$", "T_n": r"$T_n$"}
+
+    def head(m):
+        for k, v in esc.items():
+            m = m.replace(k, v)
+        return m.replace("=", " = ")
+
+    out = [r"\begin{tabular}{c|c|" + "c|" * (len(methods) - 1) + "c}", r"\hline",
+           "Scenarios & Metrics & " + " & ".join(head(m) for m in methods) + r" \\ \hline"]
+    for mode, metric, cells in rows:
+        vals = []
+        for m in methods:
+            r = cells[m]
+            if r is None or r.n_seeds == 0 or math.isnan(r["mean"]):
+                vals.append("-")
+            elif math.isnan(r.ci_low):
+                vals.append(_fmt(r["mean"]))
+            else:
+                vals.append(f"{_fmt(r['mean'])} {{\\scriptsize [{_fmt(r.ci_low)}, {_fmt(r.ci_high)}]}}")
+        out.append(f"{MODE_TITLES.get(mode, mode)} & {METRIC_NAMES[metric]} & " + " & ".join(vals)
+                   + r" \\ \hline")
+    out.append(r"\end{tabular}")
+    return "\n".join(out) + "\n"
+
+
+def rich_table(art, df):
+    from rich.table import Table
+
+    methods, rows = layout(art, df)
+    t = Table("Mode", "Metric", *methods, title=f"{art.id}: {art.title}")
+    for mode, metric, cells in rows:
+        t.add_row(MODE_TITLES.get(mode, mode), METRIC_NAMES[metric], *(_cell(cells[m]) for m in methods))
+    return t
+
+
+def write(art, df, out: Path, missing=()) -> list[Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    csv, md, tex = (out / f"{art.id}.{ext}" for ext in ("csv", "md", "tex"))
+    df.to_csv(csv, index=False, float_format=CSV_FLOAT, lineterminator="\n")
+    md.write_text(markdown(art, df, missing))
+    tex.write_text(latex(art, df))
+    return [csv, md, tex]

@@ -1,0 +1,460 @@
+"""Priority-based safety supervisor: the paper's Algorithm 1 (DECISIONS.md §4), predicted with the
+simulator's own dynamics.
+
+At every policy step, before the CAVs' proposed meta-actions are executed:
+
+1. every CAV gets a priority p = p_m + p_d + p_h + sigma (paper Eq. 10, alpha = 1): p_m = 0.5 and
+   p_d = (x - 320) / 100 on the merge section (lane b-c-1), p_h = -log(headway / (1.2 v)) with the shared
+   headway rule (0 when v <= 0), sigma ~ Normal(0, 0.001) (0.001 = standard deviation);
+2. in descending priority, each CAV (the "ego") is checked: the state is copied and the real dynamics
+   (:func:`repro.sim.dynamics.substep`) are run for 3 T_n sub-steps, the HDVs with their acceleration and
+   steering commands multiplied by factors drawn once per HDV per call from U[0.95, 1.05]; every CAV's
+   meta-action is applied once at the start (the motion primitive), IDLE at the later policy steps.
+   Already-checked CAVs use their decided action, not-yet-checked ones the action they executed at the
+   previous policy step, the ego its proposal;
+3. conflict = the ego becomes crashed (the shared collision rule, against any vehicle or the obstacle) at
+   any predicted sub-step.  Then every mask-valid action is predicted the same way and ranked: the latest
+   predicted crash first (never = best), then the largest min-over-horizon safety margin (Eq. 11), ties
+   to the proposal, then IDLE, SLOWER, FASTER, LANE_LEFT, LANE_RIGHT.
+
+The whole decision is one numba call (:func:`decide_kernel`) on the state arrays; the random draws are
+made beforehand in Python from the environment's generator (:func:`draw_noise`), in a fixed order:
+sigma for each CAV in index order, then [acceleration, steering] factors per HDV in index order.
+docs/supervisor.md gives every choice and how it differs from the authors' code.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from repro.sim import dynamics as dyn
+from repro.sim import rules
+from repro.sim.road import BC1, MERGE_START, OBSTACLE_X
+from repro.sim.scene import MAX_CAV
+
+# --- parameters (DECISIONS.md §4) -----------------------------------------------------------------
+P_MERGE = 0.5  # p_m on the merge section
+MERGE_LENGTH = 100.0  # L of p_d = x / L (the merge section b-c-1)
+HEADWAY_TIME = rules.HEADWAY_TIME  # t_h = 1.2 s of p_h
+SIGMA_STD = 0.001  # sigma ~ Normal(0, 0.001): read as the standard deviation (docs/supervisor.md)
+NOISE = 0.05  # HDV command factors ~ U[1 - NOISE, 1 + NOISE]
+MARGIN_CAP = rules.HEADWAY_CAP  # 60 m: the headway rule's cap, also the lane-change margin's
+# Tie order after the proposal (paper: none; DECISIONS.md §4).
+TIE_ORDER = (rules.IDLE, rules.SLOWER, rules.FASTER, rules.LANE_LEFT, rules.LANE_RIGHT)
+_TIE_ORDER = np.array(TIE_ORDER, np.int64)
+MAX_CAV_ALL = max(MAX_CAV.values())
+
+# Rows of the integer output array ``out_i`` (n_cav columns) and the float one ``out_f``.
+R_EXEC, R_ORDER, R_CONFLICT, R_ROLLOUTS = range(4)
+NI = 4
+F_PRIO, F_PM, F_PD, F_PH = range(4)
+NFO = 4
+# Candidate status (``cand_i[..., C_STATE]``).
+NOT_EVALUATED, EVALUATED, PRUNED = 0, 1, 2
+C_STATE, C_STEP = range(2)
+
+
+# --- kernel ------------------------------------------------------------------------------------------
+@njit(cache=True)
+def priority_terms(f, k, n, i):
+    """(p_m, p_d, p_h) of CAV i on the state (f, k)."""
+    x, y, v, lane = f[dyn.X], f[dyn.Y], f[dyn.V], k[dyn.LANE]
+    pm = pd = 0.0
+    if lane[i] == BC1:
+        pm = P_MERGE
+        pd = (x[i] - MERGE_START) / MERGE_LENGTH
+    ph = 0.0
+    if v[i] > 0:
+        ph = -math.log(rules.headway_distance(i, x, y, lane, n) / (HEADWAY_TIME * v[i]))
+    return pm, pd, ph
+
+
+@njit(cache=True)
+def safety_margin(f, k, n, ego, lane_change):
+    """Eq. 11 at one (predicted) state: for a lane change the smallest centre x-distance to the vehicles in
+    the ego's 4 neighbour slots (front/rear on the current and the target lane, shared rule), else the
+    distance headway (shared rule); both capped at 60 m and, while the ego is on the merge section, by the
+    distance to the obstacle."""
+    x, lane = f[dyn.X], k[dyn.LANE]
+    if lane_change:
+        m = MARGIN_CAP
+        fl, rl, fr, rr = rules.neighbour_slots(ego, x, lane, n)
+        for j in (fl, rl, fr, rr):
+            if j >= 0:
+                d = abs(x[j] - x[ego])
+                if d < m:
+                    m = d
+    else:
+        m = rules.headway_distance(ego, x, f[dyn.Y], lane, n)
+    if lane[ego] == BC1:
+        d = OBSTACLE_X - x[ego]
+        if d < m:
+            m = d
+    return m
+
+
+@njit(cache=True)
+def _beats(step_a, margin_a, step_b, margin_b, nsub):
+    """Candidate a strictly better than b: later predicted crash (-1 = none = best), then larger margin."""
+    ka = nsub + 1 if step_a < 0 else step_a
+    kb = nsub + 1 if step_b < 0 else step_b
+    if ka != kb:
+        return ka > kb
+    return margin_a > margin_b
+
+
+@njit(cache=True)
+def rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, full, best_step, best_margin, traj, cav_step):
+    """Predict 3 T_n = ``nsub`` sub-steps from (f0, k0) with the CAV meta-actions ``acts`` (applied once,
+    IDLE at later policy steps) into the scratch state (fs, ks).
+
+    Returns (ego crash sub-step or -1, min margin of the ego over sub-steps 1..crash or 1..nsub, sub-steps
+    run).  ``cav_step[i]`` gets the first crash sub-step of every CAV (-1 none) among the sub-steps run.
+    Unless ``full``, stops at the ego's crash, and, given a best candidate so far (``best_step`` >= -1;
+    -2 = none), as soon as this one cannot beat it.  ``traj`` (nsub + 1, >= n, 2) gets x, y when it has
+    room for them (a (1, 1, 2) dummy otherwise).
+    """
+    fs[:, :n] = f0[:, :n]
+    ks[:, :n] = k0[:, :n]
+    record = traj.shape[0] > nsub
+    if record:
+        for j in range(n):
+            traj[0, j, 0] = fs[dyn.X, j]
+            traj[0, j, 1] = fs[dyn.Y, j]
+    for i in range(n_cav):
+        cav_step[i] = -1
+    lane_change = acts[ego] == rules.LANE_LEFT or acts[ego] == rules.LANE_RIGHT
+    was_crashed = k0[dyn.CRASHED, ego] != 0
+    ego_step = -1
+    rmin = np.inf
+    for s in range(nsub):
+        if s > 0 and s % dyn.SUBSTEPS == 0:
+            for i in range(n_cav):
+                dyn.apply_meta_action(fs, ks, i, rules.IDLE)
+        else:
+            if s == 0:
+                for i in range(n_cav):
+                    dyn.apply_meta_action(fs, ks, i, acts[i])
+        dyn.substep(fs, ks, n, gain)
+        for i in range(n_cav):
+            if cav_step[i] < 0 and ks[dyn.CRASHED, i] != 0 and k0[dyn.CRASHED, i] == 0:
+                cav_step[i] = s + 1
+        if record:
+            for j in range(n):
+                traj[s + 1, j, 0] = fs[dyn.X, j]
+                traj[s + 1, j, 1] = fs[dyn.Y, j]
+        if ego_step < 0:
+            m = safety_margin(fs, ks, n, ego, lane_change)
+            if m < rmin:
+                rmin = m
+            if ks[dyn.CRASHED, ego] != 0 and not was_crashed:
+                ego_step = s + 1
+        if full:
+            continue
+        if ego_step >= 0 and best_step < -1:
+            return ego_step, rmin, s + 1
+        if best_step >= -1:
+            # prune: this candidate can no longer be strictly better than the best one
+            if best_step == -1:
+                if ego_step >= 0 or rmin <= best_margin:
+                    return ego_step, rmin, -(s + 1)
+            elif ego_step >= 0:
+                if ego_step < best_step or rmin <= best_margin:
+                    return ego_step, rmin, -(s + 1)
+                return ego_step, rmin, s + 1
+    return ego_step, rmin, nsub
+
+
+@njit(cache=True)
+def decide_kernel(f0, k0, n, n_cav, proposed, last, sigma, gain, nsub, full, fs, ks, acts, cav_step,
+                  cache_acts, cache_step, mask, out_i, out_f, cand_i, cand_f, joint, traj):
+    """The whole supervisor decision (see the module doc).  Inputs: state (f0, k0, n, n_cav), proposed and
+    last-executed actions, sigma (n_cav), gain (2, >= n), nsub = 3 T_n.  ``full`` = report mode: every
+    mask-valid candidate of every CAV predicted over the whole horizon, no pruning, no reuse (decisions
+    are the same).  Scratch: fs, ks (like f0, k0), acts, cav_step, cache_acts (n_cav int64), cache_step
+    (n_cav + 1 int64), mask (5 bool).  Outputs: ``out_i`` rows R_EXEC (executed action), R_ORDER (CAV
+    indices, highest priority first), R_CONFLICT (predicted crash sub-step of the proposal, -1 none),
+    R_ROLLOUTS (rollouts simulated for that CAV); ``out_f`` rows F_PRIO, F_PM, F_PD, F_PH;
+    ``cand_i`` (n_cav, 5, 2) [status, crash sub-step], ``cand_f`` (n_cav, 5) margins, ``joint`` (n_cav,
+    n_cav) the CAV actions assumed while checking each CAV; ``traj`` (n_cav, 5, nsub + 1, >= n, 2) or a
+    (1, 1, 1, 1, 2) dummy.  Returns the number of rollouts simulated."""
+    # 1. priorities, highest first (ties: lower index first)
+    for i in range(n_cav):
+        pm, pd, ph = priority_terms(f0, k0, n, i)
+        out_f[F_PM, i] = pm
+        out_f[F_PD, i] = pd
+        out_f[F_PH, i] = ph
+        out_f[F_PRIO, i] = pm + pd + ph + sigma[i]
+    order = out_i[R_ORDER]
+    for i in range(n_cav):
+        order[i] = i
+    for a in range(1, n_cav):  # insertion sort, stable
+        c = order[a]
+        b = a
+        while b > 0 and out_f[F_PRIO, order[b - 1]] < out_f[F_PRIO, c]:
+            order[b] = order[b - 1]
+            b -= 1
+        order[b] = c
+    record = traj.shape[0] >= n_cav and traj.shape[2] > nsub
+    dummy = np.zeros((1, 1, 2))
+    # 2. the CAVs in priority order; ``acts`` = the committed joint prediction (decided / last executed)
+    for i in range(n_cav):
+        acts[i] = last[i]
+        out_i[R_EXEC, i] = proposed[i]
+        out_i[R_CONFLICT, i] = -1
+        out_i[R_ROLLOUTS, i] = 0
+        for a in range(rules.N_ACTIONS):
+            cand_i[i, a, C_STATE] = NOT_EVALUATED
+            cand_i[i, a, C_STEP] = -1
+            cand_f[i, a] = np.nan
+    cache_valid = False
+    rollouts = 0
+    for r in range(n_cav):
+        ego = order[r]
+        p = proposed[ego]
+        acts[ego] = p
+        for j in range(n_cav):
+            joint[ego, j] = acts[j]
+        rules.action_mask_row(f0[dyn.X, ego], f0[dyn.Y, ego], k0[dyn.LANE, ego], k0[dyn.SIDX, ego], mask)
+        # the proposal's prediction, reused when the joint actions equal those of a complete rollout kept
+        # in the cache (exact: a rollout is a function of the joint actions; the gains are per call)
+        reuse = False
+        if cache_valid and not full and cache_step[ego] < 0:
+            reuse = True
+            for j in range(n_cav):
+                if cache_acts[j] != acts[j]:
+                    reuse = False
+                    break
+        if reuse:
+            step, margin = -1, np.nan
+        else:
+            tr = traj[ego, p] if record else dummy
+            step, margin, ran = rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, full, -2, 0.0, tr,
+                                        cav_step)
+            rollouts += 1
+            out_i[R_ROLLOUTS, ego] += 1
+            if ran == nsub:
+                cache_valid = True
+                for j in range(n_cav):
+                    cache_acts[j] = acts[j]
+                    cache_step[j] = cav_step[j]
+        cand_i[ego, p, C_STATE] = EVALUATED
+        cand_i[ego, p, C_STEP] = step
+        cand_f[ego, p] = margin
+        out_i[R_CONFLICT, ego] = step
+        if step < 0 and not full:
+            continue  # safe: the proposal stands
+        # 3. conflict (or report mode): predict the mask-valid candidates, keep the best
+        best_a = -1
+        best_step, best_margin = -2, 0.0
+        if mask[p]:
+            best_a, best_step, best_margin = p, step, margin
+        for t in range(_TIE_ORDER.shape[0]):
+            a = _TIE_ORDER[t]
+            if a == p or not mask[a]:
+                continue
+            acts[ego] = a
+            tr = traj[ego, a] if record else dummy
+            bs = -2 if full else best_step
+            s_a, m_a, ran = rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, full, bs, best_margin, tr,
+                                    cav_step)
+            rollouts += 1
+            out_i[R_ROLLOUTS, ego] += 1
+            cand_i[ego, a, C_STATE] = EVALUATED if ran > 0 else PRUNED
+            cand_i[ego, a, C_STEP] = s_a
+            cand_f[ego, a] = m_a
+            if ran > 0 and (best_a < 0 or _beats(s_a, m_a, best_step, best_margin, nsub)):
+                best_a, best_step, best_margin = a, s_a, m_a
+                if ran == nsub:
+                    cache_valid = True
+                    for j in range(n_cav):
+                        cache_acts[j] = acts[j]
+                        cache_step[j] = cav_step[j]
+        if step < 0:
+            best_a = p  # report mode: a safe proposal stands whatever the candidates' margins
+        out_i[R_EXEC, ego] = best_a
+        acts[ego] = best_a
+    return rollouts
+
+
+# --- Python side -------------------------------------------------------------------------------------
+def draw_noise(rng: np.random.Generator, n_cav: int, n: int, n_max: int | None = None):
+    """The supervisor's random draws for one call, in the documented order: sigma ~ Normal(0, 0.001) for
+    each CAV in index order, then U[0.95, 1.05] factors [acceleration, steering] per HDV in index order.
+    Returns (sigma (n_cav,), gain (2, n_max)) with gain = 1 for the CAVs and unused slots."""
+    sigma = rng.normal(0.0, SIGMA_STD, n_cav)
+    u = rng.uniform(1.0 - NOISE, 1.0 + NOISE, (n - n_cav, 2))
+    gain = np.ones((2, n if n_max is None else n_max))
+    gain[:, n_cav:n] = u.T
+    return sigma, gain
+
+
+class Workspace:
+    """Preallocated scratch and output arrays of :func:`decide_kernel` for states of up to ``n_max``
+    vehicles and ``cav_max`` CAVs."""
+
+    def __init__(self, n_max: int, cav_max: int):
+        self.n_max, self.cav_max = n_max, cav_max
+        c = max(cav_max, 1)
+        self.fs = np.zeros((dyn.NF, n_max))
+        self.ks = np.zeros((dyn.NK, n_max), np.int64)
+        self.acts = np.zeros(c, np.int64)
+        self.cav_step = np.zeros(c, np.int64)
+        self.cache_acts = np.zeros(c, np.int64)
+        self.cache_step = np.zeros(c + 1, np.int64)
+        self.mask = np.zeros(rules.N_ACTIONS, np.bool_)
+        self.out_i = np.zeros((NI, c), np.int64)
+        self.out_f = np.zeros((NFO, c))
+        self.cand_i = np.zeros((c, rules.N_ACTIONS, 2), np.int64)
+        self.cand_f = np.zeros((c, rules.N_ACTIONS))
+        self.joint = np.zeros((c, c), np.int64)
+        self.no_traj = np.zeros((1, 1, 1, 1, 2))
+
+    def fits(self, n_max: int, n_cav: int) -> bool:
+        return self.n_max >= n_max and self.cav_max >= n_cav
+
+
+def _views(ws: Workspace):
+    # whole arrays (the kernel uses the first n_cav entries): one array layout, one compiled signature
+    return (ws.acts, ws.cav_step, ws.cache_acts, ws.cache_step, ws.mask, ws.out_i, ws.out_f, ws.cand_i,
+            ws.cand_f, ws.joint)
+
+
+def run_kernel(state, proposed, last_executed, tn: int, sigma, gain, ws: Workspace, full: bool = False,
+               traj=None) -> int:
+    """Call :func:`decide_kernel` on a :class:`~repro.sim.fast.TrafficState` with a workspace (no checks,
+    no allocation beyond numba's: the fast path and the benchmark's timed call)."""
+    n, n_cav = state.n, state.n_cav
+    return decide_kernel(state.f, state.k, n, n_cav, proposed, last_executed, sigma, gain, 3 * int(tn), full,
+                         ws.fs, ws.ks, *_views(ws), ws.no_traj if traj is None else traj)
+
+
+@dataclass
+class SupervisorReport:
+    """Everything one supervisor call decided and predicted (for notebooks and the paper's Fig. 5).
+
+    Arrays are per CAV in index order unless said otherwise; sub-steps count from 1 (sub-step s is at
+    s / 15 s); candidate arrays are indexed by action (LANE_LEFT, IDLE, LANE_RIGHT, FASTER, SLOWER).
+    """
+
+    tn: int
+    proposed: np.ndarray
+    last_executed: np.ndarray
+    executed: np.ndarray
+    order: list[int]  # CAV indices, highest priority first
+    priority: np.ndarray  # p = p_m + p_d + p_h + sigma
+    p_m: np.ndarray
+    p_d: np.ndarray
+    p_h: np.ndarray
+    sigma: np.ndarray
+    gain: np.ndarray  # (2, n): [acceleration, steering] factors (1 for the CAVs)
+    conflict: list[int | None]  # predicted crash sub-step of the proposal, None = safe
+    valid: np.ndarray  # (n_cav, 5) the action mask on the current state
+    margins: np.ndarray  # (n_cav, 5) min-over-horizon safety margin (NaN = not a candidate)
+    candidate_conflict: np.ndarray  # (n_cav, 5) predicted crash sub-step, -1 = none, -2 = not predicted
+    joint: np.ndarray  # (n_cav, n_cav) the CAV actions assumed while checking each CAV (row = ego)
+    trajectories: np.ndarray  # (n_cav, 5, 3 tn + 1, n, 2) predicted x, y of every vehicle (NaN = none)
+    ms: float = 0.0
+    notes: dict = field(default_factory=dict)
+
+    @property
+    def interventions(self) -> np.ndarray:
+        return self.executed != self.proposed
+
+    def trajectory(self, cav: int, action: int | None = None) -> np.ndarray:
+        """(3 tn + 1, n, 2) predicted x, y of every vehicle when checking ``cav`` with ``action``
+        (default: its proposal); row 0 is the current state."""
+        return self.trajectories[cav, self.proposed[cav] if action is None else action]
+
+    def executed_trajectory(self, cav: int) -> np.ndarray:
+        return self.trajectories[cav, self.executed[cav]]
+
+
+def decide(state, proposed, last_executed, tn: int, sigma, gain, report: bool = False,
+           workspace: Workspace | None = None):
+    """The supervisor's decision on a state (``TrafficState``-like: ``f``, ``k``, ``n``, ``n_cav``) given
+    the random draws (:func:`draw_noise`).  Returns (executed actions int64 (n_cav,), SupervisorReport or
+    None).  With ``report=True`` every mask-valid action of every CAV is predicted over the whole horizon
+    and the trajectories are kept; the decisions are the same as without."""
+    n, n_cav = int(state.n), int(state.n_cav)
+    if tn < 1:
+        raise ValueError(f"supervisor horizon T_n must be >= 1 policy step, got {tn}")
+    proposed = np.ascontiguousarray(proposed, np.int64).reshape(-1)
+    last_executed = np.ascontiguousarray(last_executed, np.int64).reshape(-1)
+    if proposed.shape[0] != n_cav or last_executed.shape[0] != n_cav:
+        raise ValueError(f"expected {n_cav} proposed and last-executed actions, got {proposed.shape[0]} and "
+                         f"{last_executed.shape[0]}")
+    sigma = np.ascontiguousarray(sigma, np.float64)
+    gain = np.ascontiguousarray(gain, np.float64)
+    n_max = state.f.shape[1]
+    ws = workspace if workspace is not None and workspace.fits(n_max, n_cav) else Workspace(n_max, n_cav)
+    traj = None
+    if report:
+        traj = np.full((n_cav, rules.N_ACTIONS, 3 * tn + 1, n_max, 2), np.nan)
+    t0 = time.perf_counter()
+    run_kernel(state, proposed, last_executed, tn, sigma, gain, ws, full=report, traj=traj)
+    ms = (time.perf_counter() - t0) * 1e3
+    executed = ws.out_i[R_EXEC, :n_cav].copy()
+    if not report:
+        return executed, None
+    out_i, out_f = ws.out_i[:, :n_cav], ws.out_f[:, :n_cav]
+    cand_i = ws.cand_i[:n_cav]
+    evaluated = cand_i[..., C_STATE] == EVALUATED
+    valid = np.zeros((n_cav, rules.N_ACTIONS), bool)
+    m = np.zeros(rules.N_ACTIONS, np.bool_)
+    for i in range(n_cav):
+        rules.action_mask_row(state.f[dyn.X, i], state.f[dyn.Y, i], state.k[dyn.LANE, i],
+                              state.k[dyn.SIDX, i], m)
+        valid[i] = m
+    rep = SupervisorReport(
+        tn=int(tn), proposed=proposed.copy(), last_executed=last_executed.copy(), executed=executed,
+        order=[int(i) for i in out_i[R_ORDER]], priority=out_f[F_PRIO].copy(), p_m=out_f[F_PM].copy(),
+        p_d=out_f[F_PD].copy(), p_h=out_f[F_PH].copy(), sigma=sigma[:n_cav].copy(), gain=gain[:, :n].copy(),
+        conflict=[None if s < 0 else int(s) for s in out_i[R_CONFLICT]], valid=valid,
+        margins=np.where(evaluated, ws.cand_f[:n_cav], np.nan),
+        candidate_conflict=np.where(evaluated, cand_i[..., C_STEP], -2),
+        joint=ws.joint[:n_cav, :n_cav].copy(), trajectories=traj[:, :, :, :n, :], ms=ms)
+    return executed, rep
+
+
+def _workspace(env, state) -> Workspace:
+    """The env's workspace (kept in ``env._supervisor``), reallocated when the scene outgrows it."""
+    ws = getattr(env, "_supervisor", None)
+    n_max = state.f.shape[1]
+    if not isinstance(ws, Workspace) or not ws.fits(n_max, state.n_cav):
+        ws = Workspace(n_max, max(state.n_cav, MAX_CAV_ALL))
+        env._supervisor = ws
+    return ws
+
+
+def supervise(env, actions, report: bool = False):
+    """The supervisor as the environment calls it (``MergeEnv._supervise``): the env's traffic state, the
+    randoms drawn from ``env.rng``, horizon ``env.supervisor_tn``, previous actions ``env.last_executed``.
+
+    Returns (executed actions int64 (n_cav,), info) with info = {"proposed_actions", "executed_actions",
+    "interventions" (bool per CAV), "supervisor_ms"} (+ "supervisor_report" when ``report``).
+    """
+    state = env.traffic_state()
+    proposed = np.ascontiguousarray(actions, np.int64).reshape(-1)
+    ws = _workspace(env, state)
+    t0 = time.perf_counter()
+    sigma, gain = draw_noise(env.rng, state.n_cav, state.n, state.f.shape[1])
+    if report:
+        executed, rep = decide(state, proposed, env.last_executed, env.supervisor_tn, sigma, gain, report=True,
+                               workspace=ws)
+    else:
+        run_kernel(state, proposed, np.ascontiguousarray(env.last_executed, np.int64), env.supervisor_tn,
+                   sigma, gain, ws)
+        executed = ws.out_i[R_EXEC, :state.n_cav].copy()
+        rep = None
+    ms = (time.perf_counter() - t0) * 1e3
+    info = {"proposed_actions": proposed.copy(), "executed_actions": executed.copy(),
+            "interventions": executed != proposed, "supervisor_ms": ms}
+    if rep is not None:
+        info["supervisor_report"] = rep
+    return executed, info

@@ -1,0 +1,75 @@
+"""One scripted episode written as a CSV of per-step vehicle states: the common currency for comparing
+backends and for looking at what the dynamics do.
+
+Columns: ``step, vehicle, kind, x, y, heading, speed, lane, crashed, action, reward``.  Step 0 is the
+initial scene (no action, no reward); row ``t >= 1`` is the state after policy step ``t`` with the
+action the CAV executed at that step and its per-agent reward; HDV rows leave ``action`` and
+``reward`` empty.  Floats are written with ``repr`` (round-trip exact), lanes as ``from-to-id``.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from repro.sim import road, rules
+from repro.sim.env import make_env
+
+COLUMNS = ("step", "vehicle", "kind", "x", "y", "heading", "speed", "lane", "crashed", "action", "reward")
+POLICIES = ("idle", "random")
+
+
+def _rows(step: int, env, actions=None, rewards=None):
+    x, y, h, v, lane, crashed, is_cav, _ = env.arrays()
+    for i in range(env.n):
+        cav = bool(is_cav[i])
+        yield (step, i, "cav" if cav else "hdv", repr(float(x[i])), repr(float(y[i])), repr(float(h[i])),
+               repr(float(v[i])), "-".join(map(str, road.LANES[int(lane[i])].index)), int(crashed[i]),
+               int(actions[i]) if cav and actions is not None else "",
+               repr(float(rewards[i])) if cav and rewards is not None else "")
+
+
+def rollout(backend: str, mode: str, seed: int, policy: str, out: Path, **config) -> Path:
+    """Run one episode of ``mode`` (scene drawn with ``seed``) under ``policy`` and write it to ``out``.
+
+    ``policy``: ``"idle"`` (every CAV always IDLE) or ``"random"`` (each CAV uniform over its valid
+    actions under the mask, drawn from ``np.random.default_rng(seed)``).  ``config`` goes to
+    :func:`repro.sim.env.make_env`.  The file is written atomically (temporary file + ``os.replace``).
+    """
+    if policy not in POLICIES:
+        raise ValueError(f"unknown policy {policy!r}; choose one of {', '.join(POLICIES)}")
+    out = Path(out)
+    env = make_env(mode, backend=backend, **config)
+    rng = np.random.default_rng(seed)
+    _, info = env.reset(seed=seed)
+    rows = list(_rows(0, env))
+    done = False
+    while not done:
+        if policy == "idle":
+            actions = np.full(env.n_cav, rules.IDLE, np.int64)
+        else:
+            actions = np.empty(env.n_cav, np.int64)
+            for i, mask in enumerate(info["action_mask"]):
+                valid = np.flatnonzero(mask)
+                actions[i] = valid[rng.integers(valid.size)]
+        _, _, done, _, info = env.step(actions)
+        rows.extend(_rows(env.steps, env, info["executed_actions"], info["agent_rewards"]))
+    env.close()
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(COLUMNS)
+            writer.writerows(rows)
+        os.replace(tmp, out)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return out

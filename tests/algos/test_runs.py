@@ -1,0 +1,81 @@
+"""Run ids, config hashes, atomic writes and run-directory status."""
+
+import dataclasses
+import gzip
+import json
+
+import pytest
+
+from repro.algos import runs
+from repro.algos.config import TrainConfig
+
+
+def test_run_name_is_readable():
+    assert runs.run_name(TrainConfig(mode="hard", tn=8)) == "ma2c-hard-local-wc200-tn8-s0"
+    assert runs.run_name(TrainConfig(mode="medium", reward="global", w_c=0.5, seed=2021)) == \
+        "ma2c-medium-global-wc0.5-s2021"
+    child = TrainConfig(init_from="/x/y/ma2c-medium-local-wc200-tn8-s0-0123abcd")
+    assert runs.run_name(child) == "ma2c-hard-local-wc200-s0-cur"
+
+
+def test_config_hash_covers_every_field():
+    base = TrainConfig()
+    h = runs.config_hash(base)
+    assert len(h) == 8 and int(h, 16) >= 0
+    assert runs.config_hash(TrainConfig()) == h
+    changes = {"mode": "easy", "seed": 1, "reward": "global", "w_c": 100.0, "tn": 8, "episodes": 10,
+               "init_from": "p", "backend": "highway", "eval_every": 100, "eval_episodes": 2, "lr": 1e-3,
+               "rms_alpha": 0.9, "rms_eps": 1e-8, "grad_clip": 1.0, "gamma": 0.9, "reward_scale": 1.0,
+               "entropy_coef": 0.0, "value_coef": 0.5}
+    assert set(changes) | {"algo"} == {f.name for f in dataclasses.fields(TrainConfig)}
+    for name, value in changes.items():
+        assert runs.config_hash(dataclasses.replace(base, **{name: value})) != h, name
+
+
+def test_hash_depends_on_the_parent_run_id_not_on_where_it_lives():
+    a = TrainConfig(init_from="/data/runs/ma2c-medium-local-wc200-s0-12345678")
+    b = TrainConfig(init_from="elsewhere/ma2c-medium-local-wc200-s0-12345678/")
+    c = TrainConfig(init_from="/data/runs/ma2c-medium-local-wc200-s0-87654321")
+    assert runs.config_hash(a) == runs.config_hash(b) != runs.config_hash(c)
+    assert runs.run_id(a) == f"{runs.run_name(a)}-{runs.config_hash(a)}"
+
+
+def test_atomic_writes_leave_no_temp_files_and_gzip_is_reproducible(tmp_path):
+    cols = {"a": [1, 2], "b": [0.1, 1 / 3], "c": [True, False]}
+    p1 = runs.atomic_write_csv(tmp_path / "x.csv.gz", cols, ("a", "b", "c"))
+    data1 = p1.read_bytes()
+    p2 = runs.atomic_write_csv(tmp_path / "x.csv.gz", cols, ("a", "b", "c"))
+    assert p2.read_bytes() == data1
+    text = gzip.decompress(data1).decode()
+    assert text.splitlines()[0] == "a,b,c" and "0.3333333333333333" in text
+    runs.atomic_write_json(tmp_path / "m.json", {"k": 1})
+    assert json.loads((tmp_path / "m.json").read_text()) == {"k": 1}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.json", "x.csv.gz"]
+
+
+def test_failed_write_keeps_the_old_file(tmp_path):
+    p = tmp_path / "f.json"
+    runs.atomic_write_json(p, {"v": 1})
+    with pytest.raises(TypeError):
+        runs.atomic_write_json(p, {"v": object()})
+    assert json.loads(p.read_text()) == {"v": 1}
+    assert [q.name for q in tmp_path.iterdir()] == ["f.json"]
+
+
+def test_status_helpers(tmp_path):
+    d = tmp_path / "run"
+    assert runs.read_manifest(d) is None and not runs.is_trained(d) and not runs.is_complete(d)
+    m = runs.new_manifest(TrainConfig(episodes=5))
+    assert set(m) >= {"run_id", "name", "config", "config_hash", "seed", "status", "versions", "git_sha",
+                      "machine", "episodes_done", "wall_time_s", "steps_per_s", "created", "finished"}
+    assert set(m["versions"]) == {"python", "torch", "numpy", "numba", "highway_env", "repro"}
+    assert set(m["machine"]) == {"platform", "processor", "cpu_count"}
+    runs.atomic_write_json(d / runs.MANIFEST, m)
+    assert runs.read_manifest(d)["status"] == "running" and not runs.is_trained(d)
+    m["status"] = "complete"
+    runs.atomic_write_json(d / runs.MANIFEST, m)
+    assert not runs.is_trained(d)  # no model.pt yet
+    (d / runs.MODEL).write_bytes(b"x")
+    assert runs.is_trained(d) and not runs.is_complete(d)
+    (d / runs.TEST_JSON).write_text("{}")
+    assert runs.is_complete(d)

@@ -1,0 +1,104 @@
+"""Scorecard and tolerance checks on fake caches."""
+
+import pytest
+
+from repro.experiments import compare, tolerances
+from repro.experiments.paper_numbers import CLAIMS, TABLE_CELLS
+from repro.experiments.testing import fake_cache
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cache")
+    fake_cache(d, ["fig8", "table1", "fig9", "fig11"], budget="smoke",
+               missing=("ma2c-medium-local-wc1000-s0",))
+    return d
+
+
+def test_paper_numbers_cover_the_three_tables():
+    assert sum(k[0] == "table1" for k in TABLE_CELLS) == 10
+    assert sum(k[0] == "table2" for k in TABLE_CELLS) == 3 * (9 + 9 + 8)
+    assert sum(k[0] == "table3" for k in TABLE_CELLS) == 3 * 5 * 2
+    assert TABLE_CELLS[("table2", "hard", "bs + T_n=8", "decision_time_ms")] == 28.13
+    assert TABLE_CELLS[("table1", "medium", "w_c=10", "collision_rate")] == 0.1
+
+
+def test_scorecard_without_runs_says_not_run_yet(tmp_path):
+    out = compare.compare(tmp_path, out=tmp_path / "reproduction.md")
+    text = out.read_text()
+    assert text.count("| not run yet |") == len(TABLE_CELLS) + len(CLAIMS)
+    assert f"{len(TABLE_CELLS)} not run yet" in text
+
+
+def test_scorecard_with_runs(cache, tmp_path):
+    text = compare.compare(cache, out=tmp_path / "r.md", budget="smoke").read_text()
+    assert "w_c=1000 | 0 | " in text and "(2/3 seeds)" in text  # one seed missing
+    assert "**outside" in text or "within ±" in text
+    lines = [ln for ln in text.splitlines() if "local reward beats global" in ln]
+    assert len(lines) == 3 and all("holds" in ln for ln in lines)  # the fake data follow the paper here
+    assert compare.scorecard(cache, "smoke") == compare.scorecard(cache, "smoke")  # deterministic
+
+
+def test_cell_verdicts():
+    class Row:
+        mean, ci_low, ci_high, n_seeds = 0.1, 0.05, 0.15, 3
+
+    assert "outside" in compare.cell_verdict("collision_rate", 0.0, Row)[2]
+    assert "within" in compare.cell_verdict("collision_rate", 0.07, Row)[2]
+    assert compare.cell_verdict("decision_time_ms", 5.0, Row)[2] == "machine-dependent"
+    assert compare.cell_verdict("avg_speed", 20.0, None)[2] == "not run yet"
+
+
+def write(tmp_path, text):
+    p = tmp_path / "tolerances.toml"
+    p.write_text(text)
+    return p
+
+
+def test_tolerances(cache, tmp_path):
+    p = write(tmp_path, """
+[[bound]]
+artifact = "table1"
+mode = "medium"
+method = "w_c=200"
+metric = "avg_speed"
+min = 0.0
+max = 100.0
+
+[[bound]]
+artifact = "table1"
+mode = "medium"
+method = "w_c=10"
+metric = "collision_rate"
+max = -1.0
+
+[[bound]]
+artifact = "fig9"
+mode = "hard"
+series = "bs + curriculum"
+min = 1000.0
+
+[[bound]]
+artifact = "table3"
+mode = "hard"
+method = "MAPPO"
+metric = "collision_rate"
+max = 0.05
+""")
+    assert len(tolerances.load(p)) == 4
+    v = tolerances.check(cache, p, budget="smoke")
+    assert [x.bound.artifact for x in v] == ["table1", "fig9", "table3"]
+    assert "> max -1" in str(v[0]) and "< min 1000" in str(v[1]) and "not in the cache" in str(v[2])
+    assert len(tolerances.check(cache, p, budget="smoke", missing_ok=True)) == 2
+
+
+@pytest.mark.parametrize("body, msg", [
+    ('artifact = "table1"\nmode = "medium"\nmethod = "w_c=200"\nmetric = "avg_speed"\nmax = 1\nfoo = 1',
+     "unknown key"),
+    ('artifact = "table1"\nmode = "medium"\nmethod = "w_c=200"\nmetric = "avg_speed"', "give min, max"),
+    ('artifact = "table1"\nmode = "medium"\nmethod = "w_c=7"\nmetric = "avg_speed"\nmax = 1', "has no"),
+    ('artifact = "fig9"\nmode = "hard"\nmax = 1', "needs series"),
+])
+def test_tolerances_reject_bad_entries(tmp_path, body, msg):
+    with pytest.raises(ValueError, match=msg):
+        tolerances.load(write(tmp_path, "[[bound]]\n" + body + "\n"))

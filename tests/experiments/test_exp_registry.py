@@ -1,0 +1,137 @@
+"""The artifact registry: run counts per artifact, sharing, curriculum parents, order, ids."""
+
+import dataclasses
+
+import pytest
+
+from repro.algos import runs
+from repro.algos.config import TrainConfig
+from repro.experiments import ids, registry
+from repro.experiments.errors import AlgorithmNotImplementedError, NotBuildableError, UnknownArtifactError
+from repro.experiments.specs import SEEDS, Budget, topological
+
+BENCHMARKS_MISSING = not registry.algorithm_available("maa2c")
+
+
+def runs_of(*artifact_ids):
+    return set(topological(s for a in artifact_ids for s in registry.get(a).specs()))
+
+
+def test_every_paper_artifact_is_declared():
+    assert set(registry.ARTIFACTS) == {"fig3", "fig8", "table1", "fig9", "fig10", "fig11", "fig12", "table2",
+                                       "fig13", "fig14", "table3", "fig15", "fig16"}
+    assert registry.get("fig3").source == "analytic"
+    assert registry.get("fig16").source == "not_buildable"
+
+
+def test_run_counts_and_sharing():
+    fig8 = runs_of("fig8")
+    assert len(fig8) == 18
+    assert len(runs_of("fig8", "table1") - fig8) == 12  # w_c = 200 is fig8's Medium local run
+    before = runs_of("fig8", "table1")
+    assert len(runs_of("fig9") - before) == 3  # Hard from scratch is fig8's; the parents too
+    assert runs_of("fig10") == runs_of("fig9")
+    before |= runs_of("fig9")
+    assert len(runs_of("fig11") - before) == 72  # 8 T_n x 3 modes x 3 seeds; bs is shared
+    assert runs_of("fig12") == runs_of("table2") == runs_of("fig11")
+    before |= runs_of("fig11")
+    assert len(runs_of("fig13") - before) == 27  # 3 MARL benchmarks x 3 modes x 3 seeds
+    assert len(runs_of("table3") - before) == 36  # + MPC
+    assert runs_of("fig15") <= before
+    assert len(runs_of(*registry.ARTIFACTS)) == 18 + 12 + 3 + 72 + 36
+
+
+def test_table1_w_c_200_is_the_fig8_medium_local_run():
+    t1 = {g.label: g.specs for g in registry.get("table1").groups}
+    fig8 = {(g.mode, g.label): g.specs for g in registry.get("fig8").groups}
+    assert t1["w_c=200"] == fig8[("medium", "bs (local reward)")]
+
+
+def test_curriculum_parents_are_the_medium_runs_with_same_config_and_seed():
+    for aid in ("fig9", "fig11", "table3"):
+        for g in registry.get(aid).groups:
+            for s in g.specs:
+                if s.algo != "ma2c":
+                    assert s.parent is None  # benchmarks start from scratch
+                    continue
+                if aid == "fig9" and g.label == "bs":
+                    assert s.parent is None
+                    continue
+                if s.mode != "hard":
+                    assert s.parent is None
+                    continue
+                p = s.parent
+                assert p is not None and p.mode == "medium" and p.parent is None
+                assert (p.seed, p.reward, p.w_c, p.tn) == (s.seed, s.reward, s.w_c, s.tn)
+    # fig8 and table1 are from scratch
+    assert all(s.parent is None for a in ("fig8", "table1") for s in registry.get(a).specs())
+
+
+def test_seeds_and_budgets():
+    for g in registry.get("table2").groups:
+        assert tuple(s.seed for s in g.specs) == SEEDS
+    smoke = registry.runs_for(["fig9"], "smoke")
+    assert all(s.episodes == 400 and s.eval_every == 200 for s in smoke)
+    assert all(s.parent.episodes == 400 for s in smoke if s.parent)
+    full = registry.runs_for(["fig9"], "full")
+    assert all(s.episodes == 20000 and s.eval_every == 200 and s.eval_episodes == 3 for s in full)
+
+
+def test_runs_for_is_topological_and_unique():
+    order = registry.runs_for(["fig11", "fig9", "fig8"], "full")
+    assert len(order) == len(set(order)) == 18 + 3 + 72  # the medium parents are fig8 and fig11 runs
+    pos = {s: i for i, s in enumerate(order)}
+    for s in order:
+        if s.parent is not None:
+            assert pos[s.parent] < pos[s]
+
+
+def test_run_ids_match_the_training_api():
+    specs = registry.runs_for(["fig11", "table1", "fig8"], "full")
+    rids = [ids.run_id(s) for s in specs]
+    assert len(set(rids)) == len(specs)
+    child = next(s for s in specs if s.parent is not None and s.tn == 8)
+    cfg = ids.train_config(child, "somewhere")
+    assert isinstance(cfg, TrainConfig)
+    assert cfg.init_from == f"somewhere/runs/{ids.run_id(child.parent)}"
+    assert runs.run_id(cfg) == ids.run_id(child)
+    # the id does not depend on where the data lives
+    assert runs.run_id(ids.train_config(child, "/elsewhere")) == ids.run_id(child)
+    assert ids.run_id(child).startswith("ma2c-hard-local-wc200-tn8-s0-cur-")
+    # every other TrainConfig field keeps its default
+    defaults = TrainConfig()
+    for f in dataclasses.fields(TrainConfig):
+        if f.name not in ("mode", "seed", "reward", "w_c", "tn", "episodes", "init_from", "eval_every",
+                          "eval_episodes", "algo", "backend"):
+            assert getattr(cfg, f.name) == getattr(defaults, f.name)
+
+
+def test_get_and_unknown():
+    assert registry.get(8).id == "fig8"
+    assert registry.get(1, "table").id == "table1"
+    assert registry.get("FIG9").id == "fig9"
+    with pytest.raises(UnknownArtifactError, match="unknown artifact 'fig99'"):
+        registry.get(99)
+
+
+@pytest.mark.skipif(not BENCHMARKS_MISSING, reason="benchmarks implemented")
+def test_unbuildable_artifacts_fail_with_one_line_naming_the_algorithm():
+    for aid in ("fig13", "fig14", "table3"):
+        with pytest.raises(AlgorithmNotImplementedError) as e:
+            registry.runs_for([aid])
+        msg = str(e.value)
+        assert "\n" not in msg and "maa2c" in msg and aid in msg
+    with pytest.raises(NotBuildableError, match="multi-lane"):
+        registry.runs_for(["fig16"])
+    ok, skipped = registry.resolve("all")
+    assert {a.id for a, _ in skipped} == {"fig13", "fig14", "table3", "fig16"}
+    assert {a.id for a in ok} == {"fig8", "table1", "fig9", "fig10", "fig11", "fig12", "table2", "fig15"}
+
+
+def test_policy_episode_only_for_fig15_run():
+    (spec,) = registry.get("fig15").specs()
+    assert registry.needs_policy_episode(spec)
+    assert registry.needs_policy_episode(spec.with_budget("smoke"))
+    assert registry.needs_policy_episode(spec.with_budget(Budget("tiny", 20, 10)))
+    assert not registry.needs_policy_episode(spec.parent)
+    assert not registry.needs_policy_episode(registry.bs("hard", 0, tn=8))

@@ -1,0 +1,141 @@
+"""The sweep: dry run, dependency order, idempotence, failure isolation, resume, INDEX.csv, launchers."""
+
+import csv
+import json
+import os
+
+import pytest
+
+from repro.algos import runs
+from repro.experiments import ids, registry
+from repro.experiments.cache import INDEX_COLUMNS
+from repro.experiments.errors import AlgorithmNotImplementedError
+from repro.experiments.specs import Budget
+from repro.experiments.sweep import limit_threads, plan, run_one, sweep
+from repro.experiments.testing import FakeTrainer, write_fake_run
+
+TINY = Budget("tiny", episodes=10, eval_every=5)
+
+
+def calls(path):
+    return path.read_text().split() if path.exists() else []
+
+
+def index(data_dir):
+    with open(data_dir / "INDEX.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def test_dry_run_lists_the_plan_and_writes_nothing(tmp_path):
+    res = sweep(["fig9"], budget="smoke", data_dir=tmp_path, trainer=FakeTrainer(), dry_run=True, progress=False)
+    assert len(res.plan) == 9  # 3 Hard from scratch, 3 Medium parents, 3 Hard with curriculum
+    assert {p.status for p in res.plan} == {"new"}
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "INDEX.csv").exists()
+    pos = {p.spec: i for i, p in enumerate(res.plan)}
+    assert all(pos[p.spec.parent] < pos[p.spec] for p in res.plan if p.spec.parent)
+    # the real trainer names runs with the training API's ids
+    planned, _ = plan(["fig9"], "smoke", tmp_path)
+    assert [p.run_id for p in planned] == [ids.run_id(p.spec) for p in planned]
+
+
+def test_sweep_then_rerun_trains_nothing(tmp_path):
+    log = tmp_path / "calls.txt"
+    data = tmp_path / "data"
+    res = sweep(["fig9"], budget="smoke", data_dir=data, trainer=FakeTrainer(calls=log), progress=False)
+    assert res.ok and len(res.done) == 9 and len(calls(log)) == 9
+    trained = calls(log)
+    # parents are trained before their children
+    for p in res.plan:
+        if p.spec.parent is not None:
+            parent_id = next(q.run_id for q in res.plan if q.spec == p.spec.parent)
+            assert trained.index(parent_id) < trained.index(p.run_id)
+    rows = index(data)
+    assert tuple(rows[0]) == INDEX_COLUMNS and len(rows) == 9
+    assert {r["status"] for r in rows} == {"complete"}
+    assert all(r["collision_rate"] != "" for r in rows)
+    cur = [r for r in rows if r["init_from"]]
+    assert len(cur) == 3 and all(r["mode"] == "hard" and "medium" in r["init_from"] for r in cur)
+
+    again = sweep(["fig9", "fig10"], budget="smoke", data_dir=data, trainer=FakeTrainer(calls=log),
+                  progress=False)
+    assert again.ok and again.done == [] and len(calls(log)) == 9
+    assert {p.status for p in again.plan} == {"complete"}
+
+
+def test_shared_runs_are_trained_once(tmp_path):
+    log = tmp_path / "calls.txt"
+    sweep(["fig8", "table1"], budget="smoke", data_dir=tmp_path, trainer=FakeTrainer(calls=log), progress=False)
+    assert len(calls(log)) == len(set(calls(log))) == 18 + 12
+
+
+def test_a_failed_run_loses_nothing_and_blocks_only_its_children(tmp_path):
+    bad = "ma2c-medium-local-wc200-s2000"
+    res = sweep(["fig9"], budget="smoke", data_dir=tmp_path, trainer=FakeTrainer(fail={bad}), progress=False)
+    assert not res.ok
+    assert len(res.failed) == 1 and bad in next(iter(res.failed)) and "fake failure" in next(iter(res.failed.values()))
+    assert len(res.blocked) == 1 and "hard" in res.blocked[0] and "s2000" in res.blocked[0]
+    assert len(res.done) == 7
+    assert sum(r["status"] == "complete" for r in index(tmp_path)) == 7
+    # the same command resumes: only the two missing runs are made
+    log = tmp_path / "calls.txt"
+    again = sweep(["fig9"], budget="smoke", data_dir=tmp_path, trainer=FakeTrainer(calls=log), progress=False)
+    assert again.ok and len(again.done) == 2 and len(calls(log)) == 2
+
+
+def test_partial_and_untested_runs_are_resumed(tmp_path):
+    t = FakeTrainer()
+    (spec,) = [s for s in registry.runs_for(["fig9"], "smoke") if s.mode == "hard" and s.parent is None][:1]
+    d = t.run_dir(spec, tmp_path)
+    write_fake_run(d, spec, episodes_done=200, test=False)
+    assert t.status(d) == "partial"
+    planned, _ = plan(["fig9"], "smoke", tmp_path, trainer=t)
+    assert {p.run_id: p.status for p in planned}[d.name] == "partial"
+    res = sweep(["fig9"], budget="smoke", data_dir=tmp_path, trainer=t, progress=False)
+    assert res.ok and t.status(d) == "complete"
+
+
+def test_process_pool(tmp_path):
+    res = sweep(["fig9"], budget="smoke", data_dir=tmp_path, trainer=FakeTrainer(), jobs=2, progress=False)
+    assert res.ok and len(res.done) == 9
+    assert len(index(tmp_path)) == 9
+
+
+@pytest.mark.skipif(registry.algorithm_available("maa2c"), reason="benchmarks implemented")
+def test_unbuildable_artifact_fails_before_training(tmp_path):
+    with pytest.raises(AlgorithmNotImplementedError, match="maa2c"):
+        sweep(["fig13"], budget="smoke", data_dir=tmp_path, progress=False)
+    assert not tmp_path.joinpath("runs").exists()
+    res = sweep("all", budget="smoke", data_dir=tmp_path, dry_run=True, progress=False)
+    assert any(m.startswith("fig13") for m in res.skipped_artifacts)
+    assert all(p.spec.algo == "ma2c" for p in res.plan)
+
+
+def test_run_one_trains_tests_and_is_idempotent(tmp_path):
+    """The real training API at a tiny budget: parent first, ids, files, a second call does nothing."""
+    (spec,) = registry.get("fig9").groups[1].specs[:1]  # Hard with curriculum, seed 0
+    spec = spec.with_budget(TINY)
+    rid = run_one(spec, tmp_path)
+    d = tmp_path / "runs" / rid
+    assert rid == ids.run_id(spec) and runs.is_complete(d)
+    parent = tmp_path / "runs" / ids.run_id(spec.parent)
+    assert runs.is_complete(parent)
+    manifest = runs.read_manifest(d)
+    assert manifest["config"]["init_from"] == str(parent) and manifest["config"]["episodes"] == 10
+    assert json.loads((d / "test.json").read_text())["episodes"] == 30
+    stamp = {f: os.stat(f).st_mtime_ns for f in d.iterdir()}
+    assert run_one(spec, tmp_path) == rid
+    assert {f: os.stat(f).st_mtime_ns for f in d.iterdir()} == stamp
+
+
+def test_limit_threads(monkeypatch):
+    import torch
+
+    for v in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        monkeypatch.delenv(v, raising=False)
+    threads = torch.get_num_threads()
+    try:
+        limit_threads()
+        assert os.environ["OMP_NUM_THREADS"] == os.environ["MKL_NUM_THREADS"] == "1"
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(threads)

@@ -1,0 +1,185 @@
+"""Figures and tables from fake caches: data, layout files, errors, determinism, speed."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from repro import figures
+from repro.experiments import registry
+from repro.experiments.cache import Cache
+from repro.experiments.errors import MissingRunsError, NotBuildableError
+from repro.experiments.stats import trailing_mean
+from repro.experiments.testing import fake_cache
+
+RUN_ARTIFACTS = [a for a, art in registry.ARTIFACTS.items() if art.source == "runs"]
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cache")
+    fake_cache(d, RUN_ARTIFACTS, budget="smoke")
+    return d
+
+
+def test_fig3_is_the_merging_cost(tmp_path):
+    from repro.sim.road import MERGE_END, MERGE_START
+    from repro.sim.rules import merging_cost
+
+    paths = figures.figure(3, out=tmp_path)
+    assert [p.name for p in paths] == ["fig03.png", "fig03.pdf", "fig03.csv"]
+    df = pd.read_csv(tmp_path / "fig03.csv")
+    assert df.distance_m.iloc[0] == 0 and df.distance_m.iloc[-1] == MERGE_END - MERGE_START
+    np.testing.assert_allclose(df.r_m, [merging_cost(x) for x in df.x_m], atol=1e-6)
+    assert df.r_m.iloc[-1] == pytest.approx(-1.0) and df.r_m.iloc[0] > -0.01
+
+
+def test_missing_runs_name_the_runs_and_the_command(tmp_path):
+    with pytest.raises(MissingRunsError) as e:
+        figures.figure(8, data_dir=tmp_path / "data", out=tmp_path)
+    msg = str(e.value)
+    assert "\n" not in msg
+    assert "18 of 18 runs missing" in msg and "ma2c-easy-local-wc200-s0" in msg
+    assert msg.endswith("make them with: repro sweep fig8")
+    assert e.value.exit_code == 2
+    with pytest.raises(MissingRunsError, match=r"repro sweep table1 --budget smoke$"):
+        figures.table(1, budget="smoke", data_dir=tmp_path / "data", out=tmp_path)
+    assert not (tmp_path / "fig08.png").exists()
+
+
+def test_allow_partial_draws_what_exists(tmp_path):
+    fake_cache(tmp_path / "data", ["fig9"], budget="smoke", missing=("ma2c-hard-local-wc200-s0",),
+               partial=("ma2c-hard-local-wc200-cl-s2021",))
+    with pytest.raises(MissingRunsError, match="2 of 6 runs missing"):
+        figures.figure(9, budget="smoke", data_dir=tmp_path / "data", out=tmp_path)
+    built = figures.figure(9, budget="smoke", data_dir=tmp_path / "data", out=tmp_path, allow_partial=True)
+    assert sorted(built.missing) == ["ma2c-hard-local-wc200-cl-s2021", "ma2c-hard-local-wc200-s0"]
+    df = pd.read_csv(tmp_path / "fig09.csv")
+    assert set(df.groupby("series").n_seeds.first()) == {2, 3}  # the half-trained run is drawn too
+    status = {s.id: s.status for s in figures.figure_list("smoke", tmp_path / "data")}
+    assert status["fig9"] == "partial 4 of 6" and status["fig8"].startswith("not run (0 of 18)")
+
+
+def test_unbuildable_figures(tmp_path, cache):
+    with pytest.raises(NotBuildableError, match="multi-lane"):
+        figures.figure(16, data_dir=cache, out=tmp_path)
+    if not registry.algorithm_available("maa2c"):
+        with pytest.raises(NotBuildableError, match="maa2c"):
+            figures.figure(13, data_dir=tmp_path / "empty", out=tmp_path)
+
+
+@pytest.mark.parametrize("aid", [a for a in RUN_ARTIFACTS])
+def test_every_artifact_builds_from_a_complete_cache(aid, cache, tmp_path):
+    art = registry.get(aid)
+    built = figures.build(aid, budget="smoke", data_dir=cache, out=tmp_path)
+    assert built.missing == [] and all(p.exists() for p in built)
+    stem = figures.stem(art)
+    df = pd.read_csv(tmp_path / f"{stem}.csv")
+    if art.kind == "table":
+        assert {p.suffix for p in built} == {".csv", ".md", ".tex"}
+        assert set(df.method) == {g.label for g in art.groups}
+        assert (df.n_seeds == 3).all() and (df.n_episodes == 90).all()
+        md = (tmp_path / f"{stem}.md").read_text()
+        assert all(g.label in md for g in art.groups) and "missing" not in md.lower()
+        assert "\\begin{tabular}" in (tmp_path / f"{stem}.tex").read_text()
+    elif art.metric in ("eval_return", "train_speed"):
+        assert {p.suffix for p in built} == {".png", ".pdf", ".csv"}
+        assert set(zip(df.panel, df.series, strict=True)) == {(g.mode, g.label) for g in art.groups}
+        assert (df.n_seeds == 3).all()
+
+
+def test_curve_numbers(cache, tmp_path):
+    """fig8's csv = per-seed mean evaluation return per epoch, trailing 10-mean, mean/std over seeds."""
+    figures.figure(8, budget="smoke", data_dir=cache, out=tmp_path)
+    df = pd.read_csv(tmp_path / "fig08.csv")
+    art = registry.get("fig8")
+    g = next(g for g in art.groups if g.mode == "hard" and "global" in g.label)
+    c = Cache(cache)
+    per_seed = []
+    for s in g.specs:
+        ev = c.find(s.with_budget("smoke")).evals()
+        per_seed.append(trailing_mean(ev.groupby("train_episode")["return"].mean().to_numpy()))
+    got = df[(df.panel == "hard") & (df.series == g.label)]
+    np.testing.assert_allclose(got["mean"], np.mean(per_seed, axis=0), atol=1e-5)
+    np.testing.assert_allclose(got["std"], np.std(per_seed, axis=0), atol=1e-5)
+    assert list(got.epoch) == [1, 2]
+
+
+def test_speed_curve_uses_epoch_means(cache, tmp_path):
+    figures.figure(10, budget="smoke", data_dir=cache, out=tmp_path)
+    df = pd.read_csv(tmp_path / "fig10.csv")
+    g = registry.get("fig10").groups[0]
+    c = Cache(cache)
+    per_seed = []
+    for s in g.specs:
+        tr = c.find(s.with_budget("smoke")).train_log()
+        per_seed.append(trailing_mean(tr.groupby(tr.episode // 200).avg_speed.mean().to_numpy()))
+    np.testing.assert_allclose(df[df.series == g.label]["mean"], np.mean(per_seed, axis=0), atol=1e-5)
+
+
+def test_table_numbers(cache, tmp_path):
+    figures.table(1, budget="smoke", data_dir=cache, out=tmp_path, show=False)
+    df = pd.read_csv(tmp_path / "table1.csv")
+    c = Cache(cache)
+    g = next(g for g in registry.get("table1").groups if g.label == "w_c=10")
+    tests = pd.concat([c.find(s.with_budget("smoke")).test_episodes() for s in g.specs])
+    row = df[(df.method == "w_c=10") & (df.metric == "collision_rate")].iloc[0]
+    assert row["mean"] == pytest.approx(tests.crashed.mean(), abs=1e-6)
+    assert row.ci_low <= row["mean"] <= row.ci_high
+    speed = df[(df.method == "w_c=10") & (df.metric == "avg_speed")].iloc[0]
+    assert speed["mean"] == pytest.approx(tests.avg_speed.mean(), abs=1e-6)
+
+
+def test_table2_decision_time_only_with_supervisor(cache, tmp_path):
+    figures.table(2, budget="smoke", data_dir=cache, out=tmp_path, show=False)
+    df = pd.read_csv(tmp_path / "table2.csv")
+    assert set(df[df.metric == "decision_time_ms"].method) == {f"bs + T_n={t}" for t in registry.T_N}
+    assert "| Hard | decision time (ms) | – |" in (tmp_path / "table2.md").read_text()
+
+
+def test_rendering_is_deterministic(cache, tmp_path):
+    for out in ("a", "b"):
+        figures.figure(9, budget="smoke", data_dir=cache, out=tmp_path / out)
+        figures.table(3, budget="smoke", data_dir=cache, out=tmp_path / out, show=False)
+    for name in ("fig09.png", "fig09.pdf", "fig09.csv", "table3.csv", "table3.md", "table3.tex"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+
+
+def test_figure_list(cache, tmp_path):
+    status = {s.id: s for s in figures.figure_list("smoke", cache)}
+    assert status["fig3"].status == "analytic"
+    assert status["fig16"].status.startswith("not buildable")
+    assert all(status[a].status == "complete" for a in RUN_ARTIFACTS)
+    assert status["fig11"].total == 81 and status["fig9"].total == 6
+    empty = {s.id: s.status for s in figures.figure_list("full", tmp_path)}
+    assert empty["table2"] == "not run (0 of 81)"
+
+
+def test_policy_figure(cache, tmp_path):
+    built = figures.figure(15, budget="smoke", data_dir=cache, out=tmp_path)
+    assert (tmp_path / "fig15.png").exists() and built.missing == []
+    rec = Cache(cache).find(registry.get("fig15").specs()[0].with_budget("smoke"))
+    (rec.path / "policy_episode.csv").rename(rec.path / "moved.csv")
+    try:
+        with pytest.raises(MissingRunsError, match="policy_episode.csv"):
+            figures.figure(15, budget="smoke", data_dir=cache, out=tmp_path)
+    finally:
+        (rec.path / "moved.csv").rename(rec.path / "policy_episode.csv")
+
+
+def test_road_constants_of_the_policy_figure():
+    from repro.figures import draw
+    from repro.sim import road
+
+    assert (draw.ROAD_END, draw.RAMP_Y) == (road.ROAD_END, road.RAMP_Y)
+
+
+def test_a_figure_is_fast_and_torch_free(cache, tmp_path):
+    code = ("import sys, time; t = time.perf_counter(); from repro.figures import figure; "
+            f"figure(11, budget='smoke', data_dir={str(cache)!r}, out={str(tmp_path)!r}); "
+            "print(time.perf_counter() - t, 'torch' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out[1] == "False"
+    assert float(out[0]) < 5.0
