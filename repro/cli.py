@@ -65,7 +65,7 @@ def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."
 
 
 @app.command()
-def sweep(artifact: str = typer.Argument(..., help="Artifact id (e.g. fig8, table1) or 'all'."),
+def sweep(artifact: str = typer.Argument(..., help="Artifact id (e.g. fig8, table1), a comma-separated list, or 'all'."),
           budget: str = typer.Option("full", help="full (20,000 episodes) or smoke (a few hundred)."),
           jobs: int = typer.Option(2, help="Runs trained in parallel (one core each)."),
           executor: str = typer.Option("local", help="local (process pool) or ray."),
@@ -74,7 +74,8 @@ def sweep(artifact: str = typer.Argument(..., help="Artifact id (e.g. fig8, tabl
     """Train and test every missing run of an artifact, parents first; complete runs are skipped."""
     from repro.experiments.sweep import sweep as run_sweep
 
-    run_sweep([artifact] if artifact != "all" else "all", budget=budget, jobs=jobs, executor=executor,
+    ids = "all" if artifact == "all" else [a.strip() for a in artifact.split(",") if a.strip()]
+    run_sweep(ids, budget=budget, jobs=jobs, executor=executor,
               dry_run=dry_run, data_dir=data_dir)
 
 

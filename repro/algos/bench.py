@@ -52,8 +52,7 @@ def print_train(rows: list[dict], console) -> None:
     from rich.table import Table
 
     table = Table(title="MA2C training throughput (one core)")
-    for col in ("mode", "T_n", "episodes", "episodes/s", "steps/s", "steps/episode", "20k run (min)",
-                "20k x 100 steps (min)"):
+    for col in ("mode", "T_n", "episodes", "eps/s", "steps/s", "steps/ep", "20k (min)", "20k x 100 (min)"):
         table.add_column(col, justify="right")
     for r in rows:
         table.add_row(r["mode"], "-" if r["tn"] is None else str(r["tn"]), str(r["episodes"]),

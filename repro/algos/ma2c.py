@@ -13,10 +13,12 @@ DECISIONS.md §3 (paper §III-B/C, Fig. 4, Algorithm 2):
 Randomness (DECISIONS.md §1): no global RNG.  Training episode k resets the env with
 ``SeedSequence([seed, k])``; the policy samples from its own ``torch.Generator`` (streams derived from the
 run seed: init, training, evaluation at each training episode, test); evaluation never touches the
-training stream, so runs are bit-identical, also across an interruption and resume.
+training stream, so runs are bit-identical (on one machine and BLAS), also across an interruption
+and resume.
 
-Acting is a NumPy forward (weights copied once per update, the first three layers fused into one
-block matrix) fed with torch-generated uniforms; the update is one vectorised torch pass per episode.
+Acting is a NumPy forward (weights copied once per update; the three encoders fused into one block
+matrix; BLAS matmuls plus one numba kernel for head, mask, softmax and sampling) driven by uniforms from
+the torch generator; the update is one vectorised torch pass per episode.
 """
 
 from __future__ import annotations
@@ -47,6 +49,8 @@ MASKED_LOGIT = -1e8
 
 
 # --- 1. config: repro.algos.config.TrainConfig (torch-free, so the CLI imports it cheaply) ----------
+
+
 # --- 2. network (paper Fig. 4) ------------------------------------------------------------------------
 def _linear(n_in: int, n_out: int, generator: torch.Generator) -> nn.Linear:
     """nn.Linear with PyTorch's default init U(+-1/sqrt(fan_in)), drawn from ``generator``."""

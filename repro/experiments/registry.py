@@ -154,7 +154,9 @@ ARTIFACTS: dict[str, Artifact] = _declare()
 
 
 def get(artifact_id: str | int, kind: str = "figure") -> Artifact:
-    """``get("fig8")``, ``get(8)`` (a figure), ``get(1, "table")``."""
+    """``get("fig8")``, ``get(8)`` or ``get("8")`` (a figure), ``get(1, "table")``."""
+    if isinstance(artifact_id, str) and artifact_id.strip().isdigit():
+        artifact_id = int(artifact_id)
     key = f"{'fig' if kind == 'figure' else 'table'}{artifact_id}" if isinstance(artifact_id, int) \
         else str(artifact_id).lower()
     if key not in ARTIFACTS:

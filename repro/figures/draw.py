@@ -39,10 +39,15 @@ def curves(art: registry.Artifact, df, plt):
             dlo, dhi = float((sub["mean"] - sub["std"]).min()), float((sub["mean"] + sub["std"]).max())
             ax.set_ylim(min(lo, dlo - 0.05 * span), max(hi, dhi + 0.05 * span))
     n_series = len({g.label for g in art.groups})
-    last = axes[0][-1]
-    if last.get_legend_handles_labels()[0]:
-        last.legend(loc="lower right", ncol=2 if n_series <= 4 else 3, fontsize=15 if n_series <= 4 else 10)
-    fig.tight_layout()
+    handles, labels = axes[0][-1].get_legend_handles_labels()
+    if handles and n_series <= 4:  # the authors' legend: lower right, 2 columns
+        axes[0][-1].legend(loc="lower right", ncol=2, fontsize=15)
+        fig.tight_layout()
+    elif handles:  # the T_n sweep has 9 curves: one row under the panels, clear of the data
+        fig.tight_layout(rect=(0, 0.1, 1, 1))
+        fig.legend(handles, labels, loc="lower center", ncol=len(handles), fontsize=13, frameon=False)
+    else:
+        fig.tight_layout()
     return fig
 
 

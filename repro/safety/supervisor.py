@@ -33,8 +33,8 @@ import numpy as np
 from numba import njit
 
 from repro.sim import dynamics as dyn
-from repro.sim import rules
-from repro.sim.road import BC1, MERGE_START, OBSTACLE_X
+from repro.sim import road, rules
+from repro.sim.road import BC1, MERGE_START, OBSTACLE_X, OBSTACLE_Y
 from repro.sim.scene import MAX_CAV
 
 # --- parameters (DECISIONS.md §4) -----------------------------------------------------------------
@@ -52,6 +52,9 @@ MAX_CAV_ALL = max(MAX_CAV.values())
 # Rows of the integer output array ``out_i`` (n_cav columns) and the float one ``out_f``.
 R_EXEC, R_ORDER, R_CONFLICT, R_ROLLOUTS = range(4)
 NI = 4
+# Rows of the integer scratch ``iw``.
+W_ACTS, W_CAVSTEP, W_BASEACTS, W_BASESTEP, W_IND, W_JOIN, W_DLIST = range(7)
+IW_ROWS = 7
 F_PRIO, F_PM, F_PD, F_PH = range(4)
 NFO = 4
 # Candidate status (``cand_i[..., C_STATE]``).
@@ -109,38 +112,193 @@ def _beats(step_a, margin_a, step_b, margin_b, nsub):
 
 
 @njit(cache=True)
-def rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, full, best_step, best_margin, traj, cav_step):
-    """Predict 3 T_n = ``nsub`` sub-steps from (f0, k0) with the CAV meta-actions ``acts`` (applied once,
-    IDLE at later policy steps) into the scratch state (fs, ks).
+def _prune(ego_step, rmin, best_step, best_margin):
+    """Whether a candidate (so far: crash sub-step ``ego_step`` or -1, running min margin ``rmin``) can no
+    longer be strictly better than the best one (``best_step`` -1 = safe, >= 1 = crash sub-step)."""
+    if best_step == -1:
+        return ego_step >= 0 or rmin <= best_margin
+    return ego_step >= 0 and (ego_step < best_step or (ego_step == best_step and rmin <= best_margin))
 
-    Returns (ego crash sub-step or -1, min margin of the ego over sub-steps 1..crash or 1..nsub, sub-steps
-    run).  ``cav_step[i]`` gets the first crash sub-step of every CAV (-1 none) among the sub-steps run.
-    Unless ``full``, stops at the ego's crash, and, given a best candidate so far (``best_step`` >= -1;
-    -2 = none), as soon as this one cannot beat it.  ``traj`` (nsub + 1, >= n, 2) gets x, y when it has
-    room for them (a (1, 1, 2) dummy otherwise).
+
+@njit(cache=True)
+def _front_reach(lane, s_i, x, y):
+    """Whether a vehicle at (x, y) is a front-vehicle candidate on ``lane`` for an ego at s_i (the
+    acceptance test of ``dynamics.neighbour_vehicles``)."""
+    s_v, lat_v = road.local_coordinates(lane, x, y)
+    return road.on_lane(lane, s_v, lat_v, 1.0) and s_i <= s_v
+
+
+@njit(cache=True)
+def _may_differ(fs, ks, bf, i, dlist, nd):
+    """Conservative test: could the low-level command of HDV i (not re-simulated) differ from the base
+    rollout's?  Its command reads other vehicles only through the front-vehicle search on its lane, the
+    lane-change abort check and MOBIL; re-simulated vehicles (``dlist``) enter the first only as front
+    candidates (in this prediction or in the base one, ``bf`` = the base state at this phase); the other
+    two are rare and always re-computed."""
+    lane, tl = ks[dyn.LANE, i], ks[dyn.TLANE, i]
+    x, y = fs[dyn.X, i], fs[dyn.Y, i]
+    if lane != tl or road.after_end(tl, x, y) or dyn.LANE_CHANGE_DELAY < fs[dyn.TIMER, i]:
+        return True
+    s_i, _ = road.local_coordinates(lane, x, y)
+    for q in range(nd):
+        d = dlist[q]
+        if _front_reach(lane, s_i, fs[dyn.X, d], fs[dyn.Y, d]) or _front_reach(lane, s_i, bf[dyn.X, d],
+                                                                                 bf[dyn.Y, d]):
+            return True
+    return False
+
+
+CLOSE2 = rules.LENGTH ** 2 * (1 + 1e-9) + 1e-9  # > the collision pre-check's squared centre distance
+
+
+@njit(cache=True)
+def _near_anything(fx, fy, d, n):
+    for j in range(n):
+        if j != d and (fx[j] - fx[d]) ** 2 + (fy[j] - fy[d]) ** 2 <= CLOSE2:
+            return True
+    return (OBSTACLE_X - fx[d]) ** 2 + (OBSTACLE_Y - fy[d]) ** 2 <= CLOSE2
+
+
+@njit(cache=True)
+def _col(dst_f, dst_k, src_f, src_k, j):
+    """Copy vehicle j's state (scalar loops: numba slices cost more than the copy here)."""
+    for r in range(dyn.NF):
+        dst_f[r, j] = src_f[r, j]
+    for r in range(dyn.NK):
+        dst_k[r, j] = src_k[r, j]
+
+
+@njit(cache=True)
+def _all(dst_f, dst_k, src_f, src_k, n):
+    for r in range(dyn.NF):
+        for j in range(n):
+            dst_f[r, j] = src_f[r, j]
+    for r in range(dyn.NK):
+        for j in range(n):
+            dst_k[r, j] = src_k[r, j]
+
+
+@njit(cache=True)
+def rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, tf, tk, src, dst, inc, base_acts, in_d, join,
+            dlist, stop, best_step, best_margin, traj, cav_step):
+    """Predict ``nsub`` = 3 T_n sub-steps from (f0, k0) with the CAV meta-actions ``acts`` (applied once at
+    the start, IDLE at the later policy steps), in the scratch state (fs, ks), with the real dynamics.
+
+    The prediction is taped in ``tf[dst], tk[dst]`` (4 phases per sub-step: after the meta-actions, after
+    ``act``, after ``integrate``, after the collisions).  With ``inc`` it is computed incrementally from the
+    base prediction taped in ``tf[src], tk[src]`` (made with the CAV actions ``base_acts``): only the
+    vehicles whose state can differ from the base one are re-simulated (``in_d``/``dlist``, from phase
+    ``join``), the others are copied; the result is bit for bit that of the full simulation.
+
+    Returns (ego crash sub-step or -1, min safety margin of the ego over sub-steps 1..crash (or 1..nsub),
+    sub-steps run (negative: pruned), number of re-simulated vehicles).  ``cav_step[i]`` gets each CAV's
+    first predicted crash sub-step (-1 none) among those run.  With ``stop`` it returns at the ego's crash
+    and, given a best candidate (``best_step`` >= -1; -2 = none), as soon as this one cannot beat it.
+    ``traj`` (nsub + 1, >= n, 2) gets x, y when it has room (a (1, 1, 2) dummy otherwise).
     """
-    fs[:, :n] = f0[:, :n]
-    ks[:, :n] = k0[:, :n]
+    _all(fs, ks, f0, k0, n)
+    for i in range(n_cav):
+        dyn.apply_meta_action(fs, ks, i, acts[i])
+        cav_step[i] = -1
+    nd = 0
+    for j in range(n):
+        d = not inc or (j < n_cav and acts[j] != base_acts[j])
+        in_d[j] = d
+        join[j] = 0
+        if d:
+            dlist[nd] = j
+            nd += 1
     record = traj.shape[0] > nsub
     if record:
         for j in range(n):
             traj[0, j, 0] = fs[dyn.X, j]
             traj[0, j, 1] = fs[dyn.Y, j]
-    for i in range(n_cav):
-        cav_step[i] = -1
     lane_change = acts[ego] == rules.LANE_LEFT or acts[ego] == rules.LANE_RIGHT
     was_crashed = k0[dyn.CRASHED, ego] != 0
     ego_step = -1
     rmin = np.inf
+    bf, bk, of, ok = tf[src], tk[src], tf[dst], tk[dst]
     for s in range(nsub):
+        p = 4 * s
+        b0f, b0k, b1f, b1k, b2f, b2k, b3f, b3k = bf[p], bk[p], bf[p + 1], bk[p + 1], bf[p + 2], bk[p + 2], \
+            bf[p + 3], bk[p + 3]
         if s > 0 and s % dyn.SUBSTEPS == 0:
             for i in range(n_cav):
-                dyn.apply_meta_action(fs, ks, i, rules.IDLE)
+                if in_d[i]:
+                    dyn.apply_meta_action(fs, ks, i, rules.IDLE)
+                elif inc:  # the base's IDLE meta-action (a non-re-simulated column equals the base's)
+                    ks[dyn.TLANE, i] = b0k[dyn.TLANE, i]
+        if not inc:
+            _all(of[p], ok[p], fs, ks, n)
         else:
-            if s == 0:
-                for i in range(n_cav):
-                    dyn.apply_meta_action(fs, ks, i, acts[i])
-        dyn.substep(fs, ks, n, gain)
+            for q in range(nd):
+                _col(of[p], ok[p], fs, ks, dlist[q])
+        # act, in vehicle order
+        if not inc:
+            dyn.act(fs, ks, n, gain)
+        else:
+            for i in range(n):
+                if in_d[i]:
+                    dyn.act_one(fs, ks, n, i, gain)
+                elif ks[dyn.CAV, i] == 0 and ks[dyn.CRASHED, i] == 0 and _may_differ(fs, ks, b0f, i, dlist, nd):
+                    dyn.act_one(fs, ks, n, i, gain)
+                    if (ks[dyn.TLANE, i] != b1k[dyn.TLANE, i] or fs[dyn.TIMER, i] != b1f[dyn.TIMER, i]
+                            or fs[dyn.STEER, i] != b1f[dyn.STEER, i] or fs[dyn.ACC, i] != b1f[dyn.ACC, i]):
+                        in_d[i] = True
+                        join[i] = p + 1
+                        dlist[nd] = i
+                        nd += 1
+                else:
+                    ks[dyn.TLANE, i] = b1k[dyn.TLANE, i]
+                    fs[dyn.TIMER, i] = b1f[dyn.TIMER, i]
+                    fs[dyn.STEER, i] = b1f[dyn.STEER, i]
+                    fs[dyn.ACC, i] = b1f[dyn.ACC, i]
+        # integrate
+        if not inc:
+            _all(of[p + 1], ok[p + 1], fs, ks, n)
+            dyn.integrate(fs, ks, n, dyn.DT)
+            _all(of[p + 2], ok[p + 2], fs, ks, n)
+        else:
+            for q in range(nd):
+                d = dlist[q]
+                _col(of[p + 1], ok[p + 1], fs, ks, d)
+                dyn.integrate_one(fs, ks, d, dyn.DT)
+                _col(of[p + 2], ok[p + 2], fs, ks, d)
+            for j in range(n):
+                if not in_d[j]:
+                    fs[dyn.X, j] = b2f[dyn.X, j]
+                    fs[dyn.Y, j] = b2f[dyn.Y, j]
+                    fs[dyn.H, j] = b2f[dyn.H, j]
+                    fs[dyn.V, j] = b2f[dyn.V, j]
+                    fs[dyn.TIMER, j] = b2f[dyn.TIMER, j]
+                    ks[dyn.LANE, j] = b2k[dyn.LANE, j]
+        # collisions: the shared rule; in an incremental prediction it can only differ from the base one
+        # if a re-simulated vehicle is within the rule's pre-check distance of something (here or there)
+        if not inc:
+            rules.resolve_collisions(fs[dyn.X], fs[dyn.Y], fs[dyn.H], fs[dyn.V], ks[dyn.CRASHED], n)
+            _all(of[p + 3], ok[p + 3], fs, ks, n)
+        else:
+            near = False
+            for q in range(nd):
+                d = dlist[q]
+                if _near_anything(fs[dyn.X], fs[dyn.Y], d, n) or _near_anything(b2f[dyn.X], b2f[dyn.Y], d, n):
+                    near = True
+                    break
+            if near:
+                rules.resolve_collisions(fs[dyn.X], fs[dyn.Y], fs[dyn.H], fs[dyn.V], ks[dyn.CRASHED], n)
+                for j in range(n):
+                    if not in_d[j] and (fs[dyn.V, j] != b3f[dyn.V, j] or ks[dyn.CRASHED, j] != b3k[dyn.CRASHED, j]):
+                        in_d[j] = True
+                        join[j] = p + 3
+                        dlist[nd] = j
+                        nd += 1
+            else:
+                for j in range(n):
+                    if not in_d[j]:
+                        fs[dyn.V, j] = b3f[dyn.V, j]
+                        ks[dyn.CRASHED, j] = b3k[dyn.CRASHED, j]
+            for q in range(nd):
+                _col(of[p + 3], ok[p + 3], fs, ks, dlist[q])
         for i in range(n_cav):
             if cav_step[i] < 0 and ks[dyn.CRASHED, i] != 0 and k0[dyn.CRASHED, i] == 0:
                 cav_step[i] = s + 1
@@ -154,35 +312,47 @@ def rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, full, best_step, be
                 rmin = m
             if ks[dyn.CRASHED, ego] != 0 and not was_crashed:
                 ego_step = s + 1
-        if full:
-            continue
-        if ego_step >= 0 and best_step < -1:
-            return ego_step, rmin, s + 1
-        if best_step >= -1:
-            # prune: this candidate can no longer be strictly better than the best one
-            if best_step == -1:
-                if ego_step >= 0 or rmin <= best_margin:
-                    return ego_step, rmin, -(s + 1)
-            elif ego_step >= 0:
-                if ego_step < best_step or rmin <= best_margin:
-                    return ego_step, rmin, -(s + 1)
-                return ego_step, rmin, s + 1
-    return ego_step, rmin, nsub
+        if stop:
+            if best_step >= -1 and _prune(ego_step, rmin, best_step, best_margin):
+                return ego_step, rmin, -(s + 1), nd
+            if ego_step >= 0:
+                return ego_step, rmin, s + 1, nd
+    return ego_step, rmin, nsub, nd
 
 
 @njit(cache=True)
-def decide_kernel(f0, k0, n, n_cav, proposed, last, sigma, gain, nsub, full, fs, ks, acts, cav_step,
-                  cache_acts, cache_step, mask, out_i, out_f, cand_i, cand_f, joint, traj):
-    """The whole supervisor decision (see the module doc).  Inputs: state (f0, k0, n, n_cav), proposed and
-    last-executed actions, sigma (n_cav), gain (2, >= n), nsub = 3 T_n.  ``full`` = report mode: every
-    mask-valid candidate of every CAV predicted over the whole horizon, no pruning, no reuse (decisions
-    are the same).  Scratch: fs, ks (like f0, k0), acts, cav_step, cache_acts (n_cav int64), cache_step
-    (n_cav + 1 int64), mask (5 bool).  Outputs: ``out_i`` rows R_EXEC (executed action), R_ORDER (CAV
-    indices, highest priority first), R_CONFLICT (predicted crash sub-step of the proposal, -1 none),
-    R_ROLLOUTS (rollouts simulated for that CAV); ``out_f`` rows F_PRIO, F_PM, F_PD, F_PH;
-    ``cand_i`` (n_cav, 5, 2) [status, crash sub-step], ``cand_f`` (n_cav, 5) margins, ``joint`` (n_cav,
-    n_cav) the CAV actions assumed while checking each CAV; ``traj`` (n_cav, 5, nsub + 1, >= n, 2) or a
-    (1, 1, 1, 1, 2) dummy.  Returns the number of rollouts simulated."""
+def _rebase(tf, tk, src, dst, inc, dlist, nd, join, phases):
+    """Make a complete prediction the base one; returns the new base tape index."""
+    if not inc:
+        return dst
+    for q in range(nd):
+        d = dlist[q]
+        for p in range(join[d], phases):
+            for r in range(dyn.NF):
+                tf[src, p, r, d] = tf[dst, p, r, d]
+            for r in range(dyn.NK):
+                tk[src, p, r, d] = tk[dst, p, r, d]
+    return src
+
+
+@njit(cache=True)
+def decide_kernel(f0, k0, n, n_cav, proposed, last, sigma, gain, nsub, full, fs, ks, tf, tk, iw, mask, out_i,
+                  out_f, cand_i, cand_f, joint, traj):
+    """The whole supervisor decision (see the module doc).
+
+    Inputs: state (f0, k0, n, n_cav), proposed and last-executed actions, sigma (n_cav), gain (2, >= n),
+    nsub = 3 T_n.  ``full`` = report mode: every mask-valid candidate of every CAV predicted over the
+    whole horizon by full simulations, no pruning, no reuse (the decisions are the same).  Scratch: fs, ks
+    (like f0, k0), the tapes tf (2, >= 4 nsub, NF, >= n) and tk (2, >= 4 nsub, NK, >= n), iw (IW_ROWS,
+    >= n) int64, mask (5,) bool.  Outputs: ``out_i`` rows R_EXEC (executed action), R_ORDER (CAV indices,
+    highest priority first), R_CONFLICT (predicted crash sub-step of the proposal, -1 none), R_ROLLOUTS
+    (predictions run for that CAV); ``out_f`` rows F_PRIO, F_PM, F_PD, F_PH; ``cand_i`` (n_cav, 5, 2)
+    [status, crash sub-step], ``cand_f`` (n_cav, 5) margins, ``joint`` (n_cav, n_cav) the CAV actions
+    assumed while checking each CAV; ``traj`` (n_cav, 5, nsub + 1, >= n, 2) or a (1, 1, 1, 1, 2) dummy.
+    Returns the number of predictions run."""
+    acts, cav_step, base_acts, base_step = iw[W_ACTS], iw[W_CAVSTEP], iw[W_BASEACTS], iw[W_BASESTEP]
+    in_d, join, dlist = iw[W_IND], iw[W_JOIN], iw[W_DLIST]
+    phases = 4 * nsub
     # 1. priorities, highest first (ties: lower index first)
     for i in range(n_cav):
         pm, pd, ph = priority_terms(f0, k0, n, i)
@@ -212,7 +382,8 @@ def decide_kernel(f0, k0, n, n_cav, proposed, last, sigma, gain, nsub, full, fs,
             cand_i[i, a, C_STATE] = NOT_EVALUATED
             cand_i[i, a, C_STEP] = -1
             cand_f[i, a] = np.nan
-    cache_valid = False
+    have_base = False  # a complete prediction taped in tf[src] (CAV actions base_acts, crashes base_step)
+    src = 0
     rollouts = 0
     for r in range(n_cav):
         ego = order[r]
@@ -221,28 +392,30 @@ def decide_kernel(f0, k0, n, n_cav, proposed, last, sigma, gain, nsub, full, fs,
         for j in range(n_cav):
             joint[ego, j] = acts[j]
         rules.action_mask_row(f0[dyn.X, ego], f0[dyn.Y, ego], k0[dyn.LANE, ego], k0[dyn.SIDX, ego], mask)
-        # the proposal's prediction, reused when the joint actions equal those of a complete rollout kept
-        # in the cache (exact: a rollout is a function of the joint actions; the gains are per call)
-        reuse = False
-        if cache_valid and not full and cache_step[ego] < 0:
-            reuse = True
+        # the proposal's prediction; nothing to simulate if the joint actions are the base prediction's
+        same = have_base and not full
+        if same:
             for j in range(n_cav):
-                if cache_acts[j] != acts[j]:
-                    reuse = False
+                if base_acts[j] != acts[j]:
+                    same = False
                     break
-        if reuse:
+        if same and base_step[ego] < 0:
             step, margin = -1, np.nan
         else:
+            inc = have_base and not full
             tr = traj[ego, p] if record else dummy
-            step, margin, ran = rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, full, -2, 0.0, tr,
-                                        cav_step)
+            # the first prediction runs the whole horizon even after a crash: it becomes the base
+            step, margin, ran, nd = rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, tf, tk, src,
+                                            1 - src, inc, base_acts, in_d, join, dlist, have_base and not full,
+                                            -2, 0.0, tr, cav_step)
             rollouts += 1
             out_i[R_ROLLOUTS, ego] += 1
-            if ran == nsub:
-                cache_valid = True
+            if ran == nsub and not full:
+                src = _rebase(tf, tk, src, 1 - src, inc, dlist, nd, join, phases)
+                have_base = True
                 for j in range(n_cav):
-                    cache_acts[j] = acts[j]
-                    cache_step[j] = cav_step[j]
+                    base_acts[j] = acts[j]
+                    base_step[j] = cav_step[j]
         cand_i[ego, p, C_STATE] = EVALUATED
         cand_i[ego, p, C_STEP] = step
         cand_f[ego, p] = margin
@@ -260,9 +433,10 @@ def decide_kernel(f0, k0, n, n_cav, proposed, last, sigma, gain, nsub, full, fs,
                 continue
             acts[ego] = a
             tr = traj[ego, a] if record else dummy
-            bs = -2 if full else best_step
-            s_a, m_a, ran = rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, full, bs, best_margin, tr,
-                                    cav_step)
+            inc = have_base and not full
+            s_a, m_a, ran, nd = rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, tf, tk, src, 1 - src,
+                                        inc, base_acts, in_d, join, dlist, not full,
+                                        -2 if full else best_step, best_margin, tr, cav_step)
             rollouts += 1
             out_i[R_ROLLOUTS, ego] += 1
             cand_i[ego, a, C_STATE] = EVALUATED if ran > 0 else PRUNED
@@ -270,11 +444,12 @@ def decide_kernel(f0, k0, n, n_cav, proposed, last, sigma, gain, nsub, full, fs,
             cand_f[ego, a] = m_a
             if ran > 0 and (best_a < 0 or _beats(s_a, m_a, best_step, best_margin, nsub)):
                 best_a, best_step, best_margin = a, s_a, m_a
-                if ran == nsub:
-                    cache_valid = True
+                if ran == nsub and not full:
+                    src = _rebase(tf, tk, src, 1 - src, inc, dlist, nd, join, phases)
+                    have_base = True
                     for j in range(n_cav):
-                        cache_acts[j] = acts[j]
-                        cache_step[j] = cav_step[j]
+                        base_acts[j] = acts[j]
+                        base_step[j] = cav_step[j]
         if step < 0:
             best_a = p  # report mode: a safe proposal stands whatever the candidates' margins
         out_i[R_EXEC, ego] = best_a
@@ -296,17 +471,17 @@ def draw_noise(rng: np.random.Generator, n_cav: int, n: int, n_max: int | None =
 
 class Workspace:
     """Preallocated scratch and output arrays of :func:`decide_kernel` for states of up to ``n_max``
-    vehicles and ``cav_max`` CAVs."""
+    vehicles, ``cav_max`` CAVs and horizons up to ``tn_max`` policy steps."""
 
-    def __init__(self, n_max: int, cav_max: int):
-        self.n_max, self.cav_max = n_max, cav_max
+    def __init__(self, n_max: int, cav_max: int, tn_max: int = 14):
+        self.n_max, self.cav_max, self.tn_max = n_max, cav_max, tn_max
         c = max(cav_max, 1)
+        phases = 4 * 3 * tn_max
         self.fs = np.zeros((dyn.NF, n_max))
         self.ks = np.zeros((dyn.NK, n_max), np.int64)
-        self.acts = np.zeros(c, np.int64)
-        self.cav_step = np.zeros(c, np.int64)
-        self.cache_acts = np.zeros(c, np.int64)
-        self.cache_step = np.zeros(c + 1, np.int64)
+        self.tf = np.zeros((2, phases, dyn.NF, n_max))
+        self.tk = np.zeros((2, phases, dyn.NK, n_max), np.int64)
+        self.iw = np.zeros((IW_ROWS, max(n_max, c)), np.int64)
         self.mask = np.zeros(rules.N_ACTIONS, np.bool_)
         self.out_i = np.zeros((NI, c), np.int64)
         self.out_f = np.zeros((NFO, c))
@@ -315,14 +490,8 @@ class Workspace:
         self.joint = np.zeros((c, c), np.int64)
         self.no_traj = np.zeros((1, 1, 1, 1, 2))
 
-    def fits(self, n_max: int, n_cav: int) -> bool:
-        return self.n_max >= n_max and self.cav_max >= n_cav
-
-
-def _views(ws: Workspace):
-    # whole arrays (the kernel uses the first n_cav entries): one array layout, one compiled signature
-    return (ws.acts, ws.cav_step, ws.cache_acts, ws.cache_step, ws.mask, ws.out_i, ws.out_f, ws.cand_i,
-            ws.cand_f, ws.joint)
+    def fits(self, n_max: int, n_cav: int, tn: int) -> bool:
+        return self.n_max >= n_max and self.cav_max >= n_cav and self.tn_max >= tn
 
 
 def run_kernel(state, proposed, last_executed, tn: int, sigma, gain, ws: Workspace, full: bool = False,
@@ -330,8 +499,10 @@ def run_kernel(state, proposed, last_executed, tn: int, sigma, gain, ws: Workspa
     """Call :func:`decide_kernel` on a :class:`~repro.sim.fast.TrafficState` with a workspace (no checks,
     no allocation beyond numba's: the fast path and the benchmark's timed call)."""
     n, n_cav = state.n, state.n_cav
+    # whole workspace arrays (the kernel uses the first n / n_cav entries): one layout, one compilation
     return decide_kernel(state.f, state.k, n, n_cav, proposed, last_executed, sigma, gain, 3 * int(tn), full,
-                         ws.fs, ws.ks, *_views(ws), ws.no_traj if traj is None else traj)
+                         ws.fs, ws.ks, ws.tf, ws.tk, ws.iw, ws.mask, ws.out_i, ws.out_f, ws.cand_i, ws.cand_f,
+                         ws.joint, ws.no_traj if traj is None else traj)
 
 
 @dataclass
@@ -392,7 +563,8 @@ def decide(state, proposed, last_executed, tn: int, sigma, gain, report: bool = 
     sigma = np.ascontiguousarray(sigma, np.float64)
     gain = np.ascontiguousarray(gain, np.float64)
     n_max = state.f.shape[1]
-    ws = workspace if workspace is not None and workspace.fits(n_max, n_cav) else Workspace(n_max, n_cav)
+    ws = workspace if workspace is not None and workspace.fits(n_max, n_cav, tn) else \
+        Workspace(n_max, n_cav, max(tn, 14))
     traj = None
     if report:
         traj = np.full((n_cav, rules.N_ACTIONS, 3 * tn + 1, n_max, 2), np.nan)
@@ -422,12 +594,12 @@ def decide(state, proposed, last_executed, tn: int, sigma, gain, report: bool = 
     return executed, rep
 
 
-def _workspace(env, state) -> Workspace:
+def _workspace(env, state, tn: int) -> Workspace:
     """The env's workspace (kept in ``env._supervisor``), reallocated when the scene outgrows it."""
     ws = getattr(env, "_supervisor", None)
     n_max = state.f.shape[1]
-    if not isinstance(ws, Workspace) or not ws.fits(n_max, state.n_cav):
-        ws = Workspace(n_max, max(state.n_cav, MAX_CAV_ALL))
+    if not isinstance(ws, Workspace) or not ws.fits(n_max, state.n_cav, tn):
+        ws = Workspace(n_max, max(state.n_cav, MAX_CAV_ALL), max(tn, 14))
         env._supervisor = ws
     return ws
 
@@ -441,7 +613,7 @@ def supervise(env, actions, report: bool = False):
     """
     state = env.traffic_state()
     proposed = np.ascontiguousarray(actions, np.int64).reshape(-1)
-    ws = _workspace(env, state)
+    ws = _workspace(env, state, env.supervisor_tn)
     t0 = time.perf_counter()
     sigma, gain = draw_noise(env.rng, state.n_cav, state.n, state.f.shape[1])
     if report:

@@ -216,10 +216,56 @@ def _change_lane_policy(f, k, n, i):
             k[TLANE, i] = cand
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
+def act(f, k, n, gain):
+    """Low-level commands of every vehicle, in vehicle order (later vehicles see earlier vehicles'
+    updated target lanes, as in highway-env's ``Road.act``)."""
+    for i in range(n):
+        if k[CAV, i]:
+            follow_road(f, k, i)
+            f[STEER, i] = _clip(steering_control(f, i, k[TLANE, i]), -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
+            f[ACC, i] = KP_A * (f[TSPEED, i] - f[V, i])
+        else:
+            if k[CRASHED, i]:
+                continue
+            front, _ = neighbour_vehicles(f, n, i, k[LANE, i])
+            follow_road(f, k, i)
+            _change_lane_policy(f, k, n, i)
+            steer = _clip(steering_control(f, i, k[TLANE, i]), -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
+            f[STEER, i] = _clip(steer * gain[1, i], -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
+            f[ACC, i] = _clip(idm_acceleration(f, k, i, front) * gain[0, i], -ACC_MAX, ACC_MAX)
+
+
+@njit(cache=True)
+def integrate(f, k, n, dt):
+    """Kinematic bicycle step of every vehicle, then its lane index (``Vehicle.step``)."""
+    for i in range(n):
+        if not k[CAV, i]:
+            f[TIMER, i] += dt
+        steer, acc, v = f[STEER, i], f[ACC, i], f[V, i]
+        if k[CRASHED, i]:
+            steer, acc = 0.0, -1.0 * v
+        if v > MAX_SPEED:
+            acc = min(acc, 1.0 * (MAX_SPEED - v))
+        elif v < -MAX_SPEED:
+            acc = max(acc, 1.0 * (MAX_SPEED - v))  # sic, as in the fork
+        beta = np.arctan(1 / 2 * np.tan(steer))
+        h = f[H, i]
+        f[X, i] += v * np.cos(h + beta) * dt
+        f[Y, i] += v * np.sin(h + beta) * dt
+        f[H, i] = h + v * np.sin(beta) / (rules.LENGTH / 2) * dt
+        f[V, i] = v + acc * dt
+        k[LANE, i] = road.closest_lane(f[X, i], f[Y, i], f[H, i])
+
+
+# Per-vehicle versions of the two loops above, for the safety supervisor's incremental predictions
+# (repro/safety/supervisor.py re-simulates only the vehicles a changed action can reach).  They MUST
+# stay identical to the loop bodies of ``act`` and ``integrate`` (kept separate because folding the loops
+# onto them costs the real simulation ~20 % in numba); tests/safety/test_incremental.py pins them
+# bit for bit.
+@njit(cache=True)
 def act_one(f, k, n, i, gain):
-    """Low-level command of vehicle i (reads the others' positions, speeds and target lanes; writes only
-    its own TLANE, TIMER, STEER, ACC)."""
+    """``act`` for vehicle i alone: reads the others' state, writes only its own TLANE, TIMER, STEER, ACC."""
     if k[CAV, i]:
         follow_road(f, k, i)
         f[STEER, i] = _clip(steering_control(f, i, k[TLANE, i]), -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
@@ -236,16 +282,8 @@ def act_one(f, k, n, i, gain):
 
 
 @njit(cache=True)
-def act(f, k, n, gain):
-    """Low-level commands of every vehicle, in vehicle order (later vehicles see earlier vehicles'
-    updated target lanes, as in highway-env's ``Road.act``)."""
-    for i in range(n):
-        act_one(f, k, n, i, gain)
-
-
-@njit(cache=True, inline="always")
 def integrate_one(f, k, i, dt):
-    """Kinematic bicycle step of vehicle i, then its lane index (``Vehicle.step``); own state only."""
+    """``integrate`` for vehicle i alone (own state only)."""
     if not k[CAV, i]:
         f[TIMER, i] += dt
     steer, acc, v = f[STEER, i], f[ACC, i], f[V, i]
@@ -262,13 +300,6 @@ def integrate_one(f, k, i, dt):
     f[H, i] = h + v * np.sin(beta) / (rules.LENGTH / 2) * dt
     f[V, i] = v + acc * dt
     k[LANE, i] = road.closest_lane(f[X, i], f[Y, i], f[H, i])
-
-
-@njit(cache=True)
-def integrate(f, k, n, dt):
-    """Kinematic bicycle step of every vehicle, then its lane index (``Vehicle.step``)."""
-    for i in range(n):
-        integrate_one(f, k, i, dt)
 
 
 @njit(cache=True)

@@ -107,7 +107,7 @@ def test_run_ids_match_the_training_api():
 
 
 def test_get_and_unknown():
-    assert registry.get(8).id == "fig8"
+    assert registry.get(8).id == registry.get("8").id == "fig8"
     assert registry.get(1, "table").id == "table1"
     assert registry.get("FIG9").id == "fig9"
     with pytest.raises(UnknownArtifactError, match="unknown artifact 'fig99'"):

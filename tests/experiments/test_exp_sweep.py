@@ -12,7 +12,7 @@ from repro.experiments.cache import INDEX_COLUMNS
 from repro.experiments.errors import AlgorithmNotImplementedError
 from repro.experiments.specs import Budget
 from repro.experiments.sweep import limit_threads, plan, run_one, sweep
-from repro.experiments.testing import FakeTrainer, write_fake_run
+from repro.experiments.testing import FakeTrainer, fake_cache, write_fake_run
 
 TINY = Budget("tiny", episodes=10, eval_every=5)
 
@@ -92,6 +92,17 @@ def test_partial_and_untested_runs_are_resumed(tmp_path):
     assert {p.run_id: p.status for p in planned}[d.name] == "partial"
     res = sweep(["fig9"], budget="smoke", data_dir=tmp_path, trainer=t, progress=False)
     assert res.ok and t.status(d) == "complete"
+
+
+def test_a_complete_run_missing_its_policy_episode_is_revisited(tmp_path):
+    t = fake_cache(tmp_path, ["fig15"], budget="smoke")
+    (spec,) = registry.get("fig15").specs()
+    d = t.run_dir(spec.with_budget("smoke"), tmp_path)
+    (d / "policy_episode.csv").unlink()
+    planned, _ = plan(["fig15"], "smoke", tmp_path, trainer=t)
+    assert sorted(p.status for p in planned) == ["complete", "tested"]
+    res = sweep(["fig15"], budget="smoke", data_dir=tmp_path, trainer=t, progress=False)
+    assert res.done == [d.name] and (d / "policy_episode.csv").exists()
 
 
 def test_process_pool(tmp_path):

@@ -59,7 +59,8 @@ def test_allow_partial_draws_what_exists(tmp_path):
     df = pd.read_csv(tmp_path / "fig09.csv")
     assert set(df.groupby("series").n_seeds.first()) == {2, 3}  # the half-trained run is drawn too
     status = {s.id: s.status for s in figures.figure_list("smoke", tmp_path / "data")}
-    assert status["fig9"] == "partial 4 of 6" and status["fig8"].startswith("not run (0 of 18)")
+    assert status["fig9"] == "partial 4 of 6"
+    assert status["fig8"] == "partial 5 of 18"  # fig9 shares its Medium parents and Hard-from-scratch runs
 
 
 def test_unbuildable_figures(tmp_path, cache):

@@ -1,0 +1,46 @@
+"""Committed outputs equal what the committed cache regenerates (numbers, not image bytes).
+
+Iterates over whatever figNN.csv / tableN.csv exist in paper_figures/; an artifact whose cache in data/
+is not complete is skipped with the reason.
+"""
+
+import re
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from repro import figures
+
+ROOT = Path(__file__).resolve().parents[2]
+OUT = ROOT / "paper_figures"
+DATA = ROOT / "data"
+
+
+def committed():
+    files = sorted(OUT.glob("*.csv")) if OUT.is_dir() else []
+    return [f for f in files if re.fullmatch(r"(fig\d\d|table\d)\.csv", f.name)]
+
+
+def artifact_id(f: Path) -> str:
+    m = re.fullmatch(r"fig(\d\d)", f.stem)
+    return f"fig{int(m.group(1))}" if m else f.stem
+
+
+@pytest.mark.parametrize("path", committed() or [None], ids=lambda p: p.name if p else "none")
+def test_committed_output_matches_the_cache(path, tmp_path):
+    if path is None:
+        pytest.skip("no committed figure or table data in paper_figures/ yet")
+    aid = artifact_id(path)
+    status = {s.id: s.status for s in figures.figure_list("full", DATA)}[aid]
+    if status not in ("complete", "analytic"):
+        pytest.skip(f"{aid}: cache in data/ is {status}")
+    figures.build(aid, data_dir=DATA, out=tmp_path, **({"show": False} if aid.startswith("table") else {}))
+    ours, theirs = pd.read_csv(tmp_path / path.name), pd.read_csv(path)
+    assert list(ours.columns) == list(theirs.columns)
+    assert len(ours) == len(theirs)
+    for c in ours.columns:
+        if pd.api.types.is_numeric_dtype(theirs[c]):
+            pd.testing.assert_series_equal(ours[c].astype(float), theirs[c].astype(float), rtol=1e-6, atol=1e-6)
+        else:
+            assert ours[c].astype(str).tolist() == theirs[c].astype(str).tolist(), c
