@@ -75,14 +75,15 @@ def sweep(artifact: str = typer.Argument(..., help="Artifact id (e.g. fig8, tabl
     from repro.experiments.sweep import sweep as run_sweep
 
     ids = "all" if artifact == "all" else [a.strip() for a in artifact.split(",") if a.strip()]
-    run_sweep(ids, budget=budget, jobs=jobs, executor=executor,
-              dry_run=dry_run, data_dir=data_dir)
+    result = run_sweep(ids, budget=budget, jobs=jobs, executor=executor, dry_run=dry_run, data_dir=data_dir)
+    if not result.ok:
+        raise typer.Exit(1)
 
 
 @app.command()
 def figure(n: str = typer.Argument(..., help="Figure number of the paper, or 'list'."),
            budget: str = typer.Option("full", help="full or smoke."),
-           out: Path = typer.Option(Path("paper_figures"), help="Output directory."),
+           out: Path = typer.Option(None, help="Output directory (default: paper_figures/, smoke: runs/smoke/)."),
            allow_partial: bool = typer.Option(False, "--allow-partial", help="Draw what is cached."),
            data_dir: Path = typer.Option(None, help="Run cache (default by budget).")):
     """Draw a figure of the paper's Section V from cached runs (paper_figures/figNN.png/.pdf/.csv)."""
@@ -99,7 +100,7 @@ def figure(n: str = typer.Argument(..., help="Figure number of the paper, or 'li
 @app.command()
 def table(n: str = typer.Argument(..., help="Table number of the paper (1, 2, 3)."),
           budget: str = typer.Option("full", help="full or smoke."),
-          out: Path = typer.Option(Path("paper_figures"), help="Output directory."),
+          out: Path = typer.Option(None, help="Output directory (default: paper_figures/, smoke: runs/smoke/)."),
           allow_partial: bool = typer.Option(False, "--allow-partial", help="Fill what is cached."),
           data_dir: Path = typer.Option(None, help="Run cache (default by budget).")):
     """Build a table of the paper from cached runs (paper_figures/tableN.md/.csv/.tex)."""

@@ -2,8 +2,8 @@
 
 A ``RunSpec`` is found by its exact run id where its algorithm has a torch-free config class (MA2C),
 else by matching its fields against the ``config`` of every manifest. Status mirrors
-``repro.algos.runs``: *trained* = manifest status "complete" (and model.pt, where the algorithm writes
-one), *complete* = trained and ``test.json`` written.
+``repro.algos.runs`` from the files alone: *trained* = manifest status "complete", *complete* = trained
+and ``test.json`` written.
 """
 
 from __future__ import annotations

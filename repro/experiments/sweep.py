@@ -8,6 +8,10 @@ on whatever ``ray.init()`` finds: ``RAY_ADDRESS`` or a local instance). Every fi
 interruption continues where it stopped; a failed run is reported and its descendants are skipped, the
 other runs go on.
 
+Where runs live: the full budget in ``data/runs/`` (the committed cache), any other budget in the
+git-ignored ``runs/<budget>/`` (``runs/smoke/``), so smoke runs never mix with the committed results even
+though their run ids differ anyway (the episode count is part of the config hash).
+
 Module import stays light (no numpy / torch) so a worker can pin its thread counts before they load.
 """
 
@@ -22,7 +26,7 @@ from pathlib import Path
 from repro.experiments import ids, registry
 from repro.experiments.cache import Cache, read_json, write_index
 from repro.experiments.errors import ReproUsageError
-from repro.experiments.specs import RunSpec, default_data_dir
+from repro.experiments.specs import RunSpec, default_data_dir, get_budget
 
 POLICY_EPISODE = "policy_episode.csv"
 _THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS")
@@ -274,7 +278,8 @@ def sweep(artifact_ids: Iterable[str] | str = "all", budget: str = "full", jobs:
         console.print(f"[yellow]skipping[/] {msg}")
     todo = [p for p in planned if p.status != "complete"]
     n_done = len(planned) - len(todo)
-    console.print(f"{len(planned)} runs ({budget}) in {data_dir}: {n_done} complete, {len(todo)} to do")
+    console.print(f"{len(planned)} runs ({get_budget(budget).name} budget) in {data_dir}: {n_done} complete, "
+                  f"{len(todo)} to do")
     if dry_run:
         _print_plan(console, planned)
         return result
@@ -313,8 +318,9 @@ def _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s)
     pending = {p.spec: p for p in todo}
     running: dict[RunSpec, int] = {}  # spec -> progress task
     failed: set[RunSpec] = set()
-    total_eps = sum(max(p.spec.episodes, 1) for p in todo)
-    base_eps = {p.spec: _episodes_done(data_dir, p.run_id) for p in todo}
+    # ETA in training episodes still to do (resumed runs count only their remaining episodes)
+    base_eps = {p.spec: min(_episodes_done(data_dir, p.run_id), p.spec.episodes) for p in todo}
+    left = {p.spec: max(p.spec.episodes - base_eps[p.spec], 1) for p in todo}
 
     # runs with many descendants first, so curriculum chains do not end up alone on the last core
     n_desc = {p.spec: sum(1 for q in todo if p.spec in q.spec.lineage()[:-1]) for p in todo}
@@ -326,7 +332,7 @@ def _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s)
     cols = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
             TimeRemainingColumn())
     with Progress(*cols, console=console, disable=not progress, refresh_per_second=1) as bar:
-        overall = bar.add_task(f"runs 0/{len(todo)}", total=total_eps)
+        overall = bar.add_task(f"runs 0/{len(todo)}", total=sum(left.values()))
         started = time.monotonic()
         while pending or running:
             for s in sorted((s for s in pending if ready(s)), key=lambda s: (-n_desc[s], order[s])):
@@ -347,18 +353,18 @@ def _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s)
                 if exc is None:
                     result.done.append(rid)
                     write_index(data_dir)
-                    console.print(f"done {len(result.done)}/{len(todo)} {spec.name} ({rid}) "
-                                  f"after {_fmt(time.monotonic() - started)}", soft_wrap=True)
+                    console.print(f"done {len(result.done)}/{len(todo)} {rid} "
+                                  f"(sweep time {_fmt(time.monotonic() - started)})", soft_wrap=True)
                 else:
                     failed.add(spec)
                     result.failed[rid] = f"{type(exc).__name__}: {exc}".splitlines()[0]
                     console.print(f"[red]failed[/] {spec.name} ({rid}): {result.failed[rid]}", soft_wrap=True)
-            done_eps = sum(max(s.episodes, 1) for s in by_spec if by_spec[s].run_id in result.done)
+            done_eps = sum(left[s] for s in left if by_spec[s].run_id in result.done)
             live = 0
             for s, task in running.items():
                 e = _episodes_done(data_dir, by_spec[s].run_id)
                 bar.update(task, completed=e)
-                live += e - base_eps.get(s, 0)
+                live += max(e - base_eps[s], 0)
             bar.update(overall, completed=done_eps + live,
                        description=f"runs {len(result.done)}/{len(todo)}")
 
@@ -374,13 +380,13 @@ def _fmt(s: float) -> str:
 
 
 def _print_plan(console, planned: list[PlannedRun]) -> None:
-    from rich.table import Table
+    from rich.table import Column, Table
 
-    t = Table("#", "run", "run id", "status", "parent")
+    t = Table("#", Column("run id", overflow="fold"), "status", Column("curriculum parent", overflow="fold"))
     ids = {p.spec: p.run_id for p in planned}
     for i, p in enumerate(planned, 1):
         parent = ids.get(p.spec.parent, "") if p.spec.parent else ""
-        t.add_row(str(i), p.spec.name, p.run_id, p.status, parent)
+        t.add_row(str(i), p.run_id, p.status, parent)
     console.print(t)
 
 

@@ -20,7 +20,14 @@ At every policy step, before the CAVs' proposed meta-actions are executed:
 The whole decision is one numba call (:func:`decide_kernel`) on the state arrays; the random draws are
 made beforehand in Python from the environment's generator (:func:`draw_noise`), in a fixed order:
 sigma for each CAV in index order, then [acceleration, steering] factors per HDV in index order.
-docs/supervisor.md gives every choice and how it differs from the authors' code.
+
+The fast path takes the same decisions as predicting every candidate in full (tests/safety pin this)
+with three exact shortcuts: a prediction whose joint CAV actions equal those of the last complete one is
+not re-run; a prediction is computed incrementally from the last complete one, re-simulating only the
+vehicles its changed actions can reach (:func:`rollout`); a candidate's prediction stops as soon as it
+can no longer beat the best candidate so far.  ``decide(..., report=True)`` predicts everything in full
+and returns a :class:`SupervisorReport`.  docs/supervisor.md gives every choice and how it differs from
+the authors' code.
 """
 
 from __future__ import annotations
@@ -120,31 +127,62 @@ def _prune(ego_step, rmin, best_step, best_margin):
     return ego_step >= 0 and (ego_step < best_step or (ego_step == best_step and rmin <= best_margin))
 
 
+# Acceptance tests of ``dynamics.neighbour_vehicles`` (within 1 m of the lane's edges, inside its
+# longitudinal range, ahead of the ego for a front vehicle), widened by EPS so that they stay supersets of
+# the dynamics' own tests whatever their floating-point path (a superset costs a re-computation, never
+# exactness).
+EPS = 1e-6
+
+
+@njit(cache=True)
+def _on_lane(lane, x, y):
+    s_v, lat_v = road.local_coordinates(lane, x, y)
+    return abs(lat_v) <= road.LANE_WIDTH / 2 + 1.0 + EPS and \
+        -road.VEHICLE_LENGTH - EPS <= s_v < road.LANE_LENGTH[lane] + road.VEHICLE_LENGTH + EPS
+
+
 @njit(cache=True)
 def _front_reach(lane, s_i, x, y):
-    """Whether a vehicle at (x, y) is a front-vehicle candidate on ``lane`` for an ego at s_i (the
-    acceptance test of ``dynamics.neighbour_vehicles``)."""
-    s_v, lat_v = road.local_coordinates(lane, x, y)
-    return road.on_lane(lane, s_v, lat_v, 1.0) and s_i <= s_v
+    """Whether a vehicle at (x, y) can be a front-vehicle candidate on ``lane`` for an ego at s_i."""
+    s_v, _ = road.local_coordinates(lane, x, y)
+    return s_i - EPS <= s_v and _on_lane(lane, x, y)
 
 
 @njit(cache=True)
-def _may_differ(fs, ks, bf, i, dlist, nd):
-    """Conservative test: could the low-level command of HDV i (not re-simulated) differ from the base
-    rollout's?  Its command reads other vehicles only through the front-vehicle search on its lane, the
-    lane-change abort check and MOBIL; re-simulated vehicles (``dlist``) enter the first only as front
-    candidates (in this prediction or in the base one, ``bf`` = the base state at this phase); the other
-    two are rare and always re-computed."""
+def _may_differ(fs, ks, tf, tk, b, p, i, dlist, nd):
+    """Conservative test: could the low-level command of HDV i (not re-simulated, so its own state is the
+    base prediction's) differ from the base prediction's, given the re-simulated vehicles ``dlist``?
+
+    ``dynamics.act_one`` reads other vehicles only through (1) the front-vehicle search on its lane (a
+    vehicle matters only as a front candidate), (2) the lane-change abort check (vehicles whose target lane
+    is the ego's target lane) and (3) MOBIL (vehicles on its lane or a side lane).  Each is tested against
+    the re-simulated vehicles' state here (``fs``, ``ks``) and in the base prediction (tape b, phase p:
+    before ``act``; p + 1: after)."""
+    if nd == 0:
+        return False
     lane, tl = ks[dyn.LANE, i], ks[dyn.TLANE, i]
     x, y = fs[dyn.X, i], fs[dyn.Y, i]
-    if lane != tl or road.after_end(tl, x, y) or dyn.LANE_CHANGE_DELAY < fs[dyn.TIMER, i]:
-        return True
     s_i, _ = road.local_coordinates(lane, x, y)
     for q in range(nd):
         d = dlist[q]
-        if _front_reach(lane, s_i, fs[dyn.X, d], fs[dyn.Y, d]) or _front_reach(lane, s_i, bf[dyn.X, d],
-                                                                                 bf[dyn.Y, d]):
+        if _front_reach(lane, s_i, fs[dyn.X, d], fs[dyn.Y, d]) or \
+                _front_reach(lane, s_i, tf[b, p, dyn.X, d], tf[b, p, dyn.Y, d]):
             return True
+    tl2 = road.next_lane(tl, x, y) if road.after_end(tl, x, y) else tl  # follow_road
+    if lane != tl2:
+        for q in range(nd):
+            d = dlist[q]
+            if ks[dyn.TLANE, d] == tl2 or tk[b, p, dyn.TLANE, d] == tl2 or tk[b, p + 1, dyn.TLANE, d] == tl2:
+                return True
+        return False
+    if dyn.LANE_CHANGE_DELAY < fs[dyn.TIMER, i]:
+        for q in range(nd):
+            d = dlist[q]
+            for c in range(3):
+                ln = lane if c == 2 else road.LANE_SIDE[lane, c]
+                if ln >= 0 and (_on_lane(ln, fs[dyn.X, d], fs[dyn.Y, d])
+                                or _on_lane(ln, tf[b, p, dyn.X, d], tf[b, p, dyn.Y, d])):
+                    return True
     return False
 
 
@@ -152,30 +190,53 @@ CLOSE2 = rules.LENGTH ** 2 * (1 + 1e-9) + 1e-9  # > the collision pre-check's sq
 
 
 @njit(cache=True)
-def _near_anything(fx, fy, d, n):
+def _near_anything(fs, d, n):
+    """Whether vehicle d is within the collision pre-check distance of another vehicle or the obstacle."""
+    xd, yd = fs[dyn.X, d], fs[dyn.Y, d]
     for j in range(n):
-        if j != d and (fx[j] - fx[d]) ** 2 + (fy[j] - fy[d]) ** 2 <= CLOSE2:
+        if j != d and (fs[dyn.X, j] - xd) ** 2 + (fs[dyn.Y, j] - yd) ** 2 <= CLOSE2:
             return True
-    return (OBSTACLE_X - fx[d]) ** 2 + (OBSTACLE_Y - fy[d]) ** 2 <= CLOSE2
+    return (OBSTACLE_X - xd) ** 2 + (OBSTACLE_Y - yd) ** 2 <= CLOSE2
 
 
 @njit(cache=True)
-def _col(dst_f, dst_k, src_f, src_k, j):
-    """Copy vehicle j's state (scalar loops: numba slices cost more than the copy here)."""
+def _near_anything_taped(tf, b, p, d, n):
+    xd, yd = tf[b, p, dyn.X, d], tf[b, p, dyn.Y, d]
+    for j in range(n):
+        if j != d and (tf[b, p, dyn.X, j] - xd) ** 2 + (tf[b, p, dyn.Y, j] - yd) ** 2 <= CLOSE2:
+            return True
+    return (OBSTACLE_X - xd) ** 2 + (OBSTACLE_Y - yd) ** 2 <= CLOSE2
+
+
+# Tape access by explicit indices and scalar loops: numba array views and slices cost more than the
+# copies themselves at these sizes.
+@njit(cache=True)
+def _tape_col(tf, tk, b, p, fs, ks, j):
+    """Tape vehicle j's state at phase p of tape b."""
     for r in range(dyn.NF):
-        dst_f[r, j] = src_f[r, j]
+        tf[b, p, r, j] = fs[r, j]
     for r in range(dyn.NK):
-        dst_k[r, j] = src_k[r, j]
+        tk[b, p, r, j] = ks[r, j]
 
 
 @njit(cache=True)
-def _all(dst_f, dst_k, src_f, src_k, n):
+def _tape_all(tf, tk, b, p, fs, ks, n):
     for r in range(dyn.NF):
         for j in range(n):
-            dst_f[r, j] = src_f[r, j]
+            tf[b, p, r, j] = fs[r, j]
     for r in range(dyn.NK):
         for j in range(n):
-            dst_k[r, j] = src_k[r, j]
+            tk[b, p, r, j] = ks[r, j]
+
+
+@njit(cache=True)
+def _copy_all(fs, ks, f0, k0, n):
+    for r in range(dyn.NF):
+        for j in range(n):
+            fs[r, j] = f0[r, j]
+    for r in range(dyn.NK):
+        for j in range(n):
+            ks[r, j] = k0[r, j]
 
 
 @njit(cache=True)
@@ -196,7 +257,7 @@ def rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, tf, tk, src, dst, i
     and, given a best candidate (``best_step`` >= -1; -2 = none), as soon as this one cannot beat it.
     ``traj`` (nsub + 1, >= n, 2) gets x, y when it has room (a (1, 1, 2) dummy otherwise).
     """
-    _all(fs, ks, f0, k0, n)
+    _copy_all(fs, ks, f0, k0, n)
     for i in range(n_cav):
         dyn.apply_meta_action(fs, ks, i, acts[i])
         cav_step[i] = -1
@@ -217,22 +278,19 @@ def rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, tf, tk, src, dst, i
     was_crashed = k0[dyn.CRASHED, ego] != 0
     ego_step = -1
     rmin = np.inf
-    bf, bk, of, ok = tf[src], tk[src], tf[dst], tk[dst]
     for s in range(nsub):
         p = 4 * s
-        b0f, b0k, b1f, b1k, b2f, b2k, b3f, b3k = bf[p], bk[p], bf[p + 1], bk[p + 1], bf[p + 2], bk[p + 2], \
-            bf[p + 3], bk[p + 3]
         if s > 0 and s % dyn.SUBSTEPS == 0:
             for i in range(n_cav):
                 if in_d[i]:
                     dyn.apply_meta_action(fs, ks, i, rules.IDLE)
                 elif inc:  # the base's IDLE meta-action (a non-re-simulated column equals the base's)
-                    ks[dyn.TLANE, i] = b0k[dyn.TLANE, i]
+                    ks[dyn.TLANE, i] = tk[src, p, dyn.TLANE, i]
         if not inc:
-            _all(of[p], ok[p], fs, ks, n)
+            _tape_all(tf, tk, dst, p, fs, ks, n)
         else:
             for q in range(nd):
-                _col(of[p], ok[p], fs, ks, dlist[q])
+                _tape_col(tf, tk, dst, p, fs, ks, dlist[q])
         # act, in vehicle order
         if not inc:
             dyn.act(fs, ks, n, gain)
@@ -240,54 +298,58 @@ def rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, tf, tk, src, dst, i
             for i in range(n):
                 if in_d[i]:
                     dyn.act_one(fs, ks, n, i, gain)
-                elif ks[dyn.CAV, i] == 0 and ks[dyn.CRASHED, i] == 0 and _may_differ(fs, ks, b0f, i, dlist, nd):
+                elif ks[dyn.CAV, i] == 0 and ks[dyn.CRASHED, i] == 0 and \
+                        _may_differ(fs, ks, tf, tk, src, p, i, dlist, nd):
                     dyn.act_one(fs, ks, n, i, gain)
-                    if (ks[dyn.TLANE, i] != b1k[dyn.TLANE, i] or fs[dyn.TIMER, i] != b1f[dyn.TIMER, i]
-                            or fs[dyn.STEER, i] != b1f[dyn.STEER, i] or fs[dyn.ACC, i] != b1f[dyn.ACC, i]):
+                    if (ks[dyn.TLANE, i] != tk[src, p + 1, dyn.TLANE, i]
+                            or fs[dyn.TIMER, i] != tf[src, p + 1, dyn.TIMER, i]
+                            or fs[dyn.STEER, i] != tf[src, p + 1, dyn.STEER, i]
+                            or fs[dyn.ACC, i] != tf[src, p + 1, dyn.ACC, i]):
                         in_d[i] = True
                         join[i] = p + 1
                         dlist[nd] = i
                         nd += 1
                 else:
-                    ks[dyn.TLANE, i] = b1k[dyn.TLANE, i]
-                    fs[dyn.TIMER, i] = b1f[dyn.TIMER, i]
-                    fs[dyn.STEER, i] = b1f[dyn.STEER, i]
-                    fs[dyn.ACC, i] = b1f[dyn.ACC, i]
+                    ks[dyn.TLANE, i] = tk[src, p + 1, dyn.TLANE, i]
+                    fs[dyn.TIMER, i] = tf[src, p + 1, dyn.TIMER, i]
+                    fs[dyn.STEER, i] = tf[src, p + 1, dyn.STEER, i]
+                    fs[dyn.ACC, i] = tf[src, p + 1, dyn.ACC, i]
         # integrate
         if not inc:
-            _all(of[p + 1], ok[p + 1], fs, ks, n)
+            _tape_all(tf, tk, dst, p + 1, fs, ks, n)
             dyn.integrate(fs, ks, n, dyn.DT)
-            _all(of[p + 2], ok[p + 2], fs, ks, n)
+            _tape_all(tf, tk, dst, p + 2, fs, ks, n)
         else:
             for q in range(nd):
                 d = dlist[q]
-                _col(of[p + 1], ok[p + 1], fs, ks, d)
+                _tape_col(tf, tk, dst, p + 1, fs, ks, d)
                 dyn.integrate_one(fs, ks, d, dyn.DT)
-                _col(of[p + 2], ok[p + 2], fs, ks, d)
+                _tape_col(tf, tk, dst, p + 2, fs, ks, d)
             for j in range(n):
                 if not in_d[j]:
-                    fs[dyn.X, j] = b2f[dyn.X, j]
-                    fs[dyn.Y, j] = b2f[dyn.Y, j]
-                    fs[dyn.H, j] = b2f[dyn.H, j]
-                    fs[dyn.V, j] = b2f[dyn.V, j]
-                    fs[dyn.TIMER, j] = b2f[dyn.TIMER, j]
-                    ks[dyn.LANE, j] = b2k[dyn.LANE, j]
+                    fs[dyn.X, j] = tf[src, p + 2, dyn.X, j]
+                    fs[dyn.Y, j] = tf[src, p + 2, dyn.Y, j]
+                    fs[dyn.H, j] = tf[src, p + 2, dyn.H, j]
+                    fs[dyn.V, j] = tf[src, p + 2, dyn.V, j]
+                    fs[dyn.TIMER, j] = tf[src, p + 2, dyn.TIMER, j]
+                    ks[dyn.LANE, j] = tk[src, p + 2, dyn.LANE, j]
         # collisions: the shared rule; in an incremental prediction it can only differ from the base one
         # if a re-simulated vehicle is within the rule's pre-check distance of something (here or there)
         if not inc:
             rules.resolve_collisions(fs[dyn.X], fs[dyn.Y], fs[dyn.H], fs[dyn.V], ks[dyn.CRASHED], n)
-            _all(of[p + 3], ok[p + 3], fs, ks, n)
+            _tape_all(tf, tk, dst, p + 3, fs, ks, n)
         else:
             near = False
             for q in range(nd):
                 d = dlist[q]
-                if _near_anything(fs[dyn.X], fs[dyn.Y], d, n) or _near_anything(b2f[dyn.X], b2f[dyn.Y], d, n):
+                if _near_anything(fs, d, n) or _near_anything_taped(tf, src, p + 2, d, n):
                     near = True
                     break
             if near:
                 rules.resolve_collisions(fs[dyn.X], fs[dyn.Y], fs[dyn.H], fs[dyn.V], ks[dyn.CRASHED], n)
                 for j in range(n):
-                    if not in_d[j] and (fs[dyn.V, j] != b3f[dyn.V, j] or ks[dyn.CRASHED, j] != b3k[dyn.CRASHED, j]):
+                    if not in_d[j] and (fs[dyn.V, j] != tf[src, p + 3, dyn.V, j]
+                                        or ks[dyn.CRASHED, j] != tk[src, p + 3, dyn.CRASHED, j]):
                         in_d[j] = True
                         join[j] = p + 3
                         dlist[nd] = j
@@ -295,10 +357,10 @@ def rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, tf, tk, src, dst, i
             else:
                 for j in range(n):
                     if not in_d[j]:
-                        fs[dyn.V, j] = b3f[dyn.V, j]
-                        ks[dyn.CRASHED, j] = b3k[dyn.CRASHED, j]
+                        fs[dyn.V, j] = tf[src, p + 3, dyn.V, j]
+                        ks[dyn.CRASHED, j] = tk[src, p + 3, dyn.CRASHED, j]
             for q in range(nd):
-                _col(of[p + 3], ok[p + 3], fs, ks, dlist[q])
+                _tape_col(tf, tk, dst, p + 3, fs, ks, dlist[q])
         for i in range(n_cav):
             if cav_step[i] < 0 and ks[dyn.CRASHED, i] != 0 and k0[dyn.CRASHED, i] == 0:
                 cav_step[i] = s + 1
@@ -536,6 +598,11 @@ class SupervisorReport:
     @property
     def interventions(self) -> np.ndarray:
         return self.executed != self.proposed
+
+    @property
+    def candidate_collides(self) -> np.ndarray:
+        """(n_cav, 5) bool: the candidate's prediction has the CAV crash (False where not predicted)."""
+        return self.candidate_conflict > 0
 
     def trajectory(self, cav: int, action: int | None = None) -> np.ndarray:
         """(3 tn + 1, n, 2) predicted x, y of every vehicle when checking ``cav`` with ``action``

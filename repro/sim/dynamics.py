@@ -73,6 +73,9 @@ def _clip(x, lo, hi):
 
 
 # --- neighbours and IDM --------------------------------------------------------------------------
+# Performance note: numba wraps every call that passes an array to a (non-inlined) compiled function in
+# reference-count updates (atomic, a few ns each), so the per-vehicle hot path below calls scalar helpers
+# (``_leader``'s search aside); the public array functions are thin wrappers around the same helpers.
 @njit(cache=True)
 def _pos(f, j):
     if j == OBSTACLE:
@@ -81,48 +84,87 @@ def _pos(f, j):
 
 
 @njit(cache=True)
-def neighbour_vehicles(f, n, ego, lane):
-    """Preceding and following vehicle (or the obstacle) of ``ego`` projected on ``lane``:
-    candidates within 1 m of the lane's edge, the front one with the smallest s >= s_ego (last on ties),
-    the rear one with the largest s < s_ego (highway-env ``Road.neighbour_vehicles``, merge-v0)."""
-    s, _ = road.local_coordinates(lane, f[X, ego], f[Y, ego])
+def _velocity(speed, heading):
+    return speed * math.cos(heading), speed * math.sin(heading)
+
+
+@njit(cache=True)
+def _neighbours(f, n, ego, lane):
+    """``neighbour_vehicles`` plus the longitudinal coordinates on ``lane`` of the ego and of the front
+    vehicle (s_front - s_ego is then ``lane_distance_to`` when ``lane`` is the ego's lane)."""
+    s = road.longitudinal(lane, f[X, ego], f[Y, ego])
     front, rear = NONE, NONE
     s_front, s_rear = 0.0, 0.0
+    s_lo, s_hi = -road.VEHICLE_LENGTH, road.LANE_LENGTH[lane] + road.VEHICLE_LENGTH
     for j in range(n + 1):
         if j == ego:
             continue
         c = OBSTACLE if j == n else j
         px, py = _pos(f, c)
-        s_v, lat_v = road.local_coordinates(lane, px, py)
+        # cheap rejections first (same outcome as on_lane: its longitudinal range, then a lower bound of
+        # |lateral| that spares a sine lane's trigonometry)
+        s_v = road.longitudinal(lane, px, py)
+        if not s_lo <= s_v < s_hi:
+            continue
+        if road.lateral_lower_bound(lane, px, py) > road.LANE_WIDTH / 2 + 1.0:
+            continue
+        _, lat_v = road.local_coordinates(lane, px, py)
         if not road.on_lane(lane, s_v, lat_v, 1.0):
             continue
         if s <= s_v and (front == NONE or s_v <= s_front):
             s_front, front = s_v, c
         if s_v < s and (rear == NONE or s_v > s_rear):
             s_rear, rear = s_v, c
+    return front, rear, s, s_front
+
+
+@njit(cache=True)
+def neighbour_vehicles(f, n, ego, lane):
+    """Preceding and following vehicle (or the obstacle) of ``ego`` projected on ``lane``:
+    candidates within 1 m of the lane's edge, the front one with the smallest s >= s_ego (last on ties),
+    the rear one with the largest s < s_ego (highway-env ``Road.neighbour_vehicles``, merge-v0)."""
+    front, rear, _, _ = _neighbours(f, n, ego, lane)
     return front, rear
 
 
 @njit(cache=True)
-def desired_gap(f, ego, front):
-    if front == OBSTACLE:
-        fvx, fvy = 0.0, 0.0
-    else:
-        fvx, fvy = f[V, front] * math.cos(f[H, front]), f[V, front] * math.sin(f[H, front])
-    cx, cy = math.cos(f[H, ego]), math.sin(f[H, ego])
-    evx, evy = f[V, ego] * cx, f[V, ego] * cy
+def _desired_gap(v, h, fvx, fvy):
+    """IDM desired gap of a vehicle (speed v, heading h) behind one of velocity (fvx, fvy)."""
+    cx, cy = math.cos(h), math.sin(h)
+    evx, evy = v * cx, v * cy
     dv = (evx - fvx) * cx + (evy - fvy) * cy
     ab = -COMFORT_ACC_MAX * COMFORT_ACC_MIN
-    return DISTANCE_WANTED + f[V, ego] * TIME_WANTED + f[V, ego] * dv / (2 * np.sqrt(ab))
+    return DISTANCE_WANTED + v * TIME_WANTED + v * dv / (2 * np.sqrt(ab))
+
+
+@njit(cache=True)
+def _front_velocity(f, front):
+    if front == OBSTACLE:
+        return 0.0, 0.0
+    return _velocity(f[V, front], f[H, front])
+
+
+@njit(cache=True)
+def desired_gap(f, ego, front):
+    fvx, fvy = _front_velocity(f, front)
+    return _desired_gap(f[V, ego], f[H, ego], fvx, fvy)
 
 
 @njit(cache=True)
 def lane_distance_to(f, k, ego, other):
     lane = k[LANE, ego]
     ox, oy = _pos(f, other)
-    so, _ = road.local_coordinates(lane, ox, oy)
-    se, _ = road.local_coordinates(lane, f[X, ego], f[Y, ego])
-    return so - se
+    return road.longitudinal(lane, ox, oy) - road.longitudinal(lane, f[X, ego], f[Y, ego])
+
+
+@njit(cache=True)
+def _idm(v, target_speed, h, has_front, d, fvx, fvy):
+    """IDM on scalars: free-road term, minus the interaction term behind a front vehicle at lane
+    distance d with velocity (fvx, fvy)."""
+    acc = COMFORT_ACC_MAX * (1 - np.power(max(v, 0.0) / abs(not_zero(target_speed)), DELTA))
+    if has_front:
+        acc -= COMFORT_ACC_MAX * np.power(_desired_gap(v, h, fvx, fvy) / not_zero(d), 2)
+    return acc
 
 
 @njit(cache=True)
@@ -130,33 +172,44 @@ def idm_acceleration(f, k, ego, front):
     """IDM acceleration of ``ego`` behind ``front`` (NONE = free road); 0 for no/obstacle ego."""
     if ego < 0:
         return 0.0
-    acc = COMFORT_ACC_MAX * (1 - np.power(max(f[V, ego], 0.0) / abs(not_zero(f[TSPEED, ego])), DELTA))
-    if front != NONE:
-        d = lane_distance_to(f, k, ego, front)
-        acc -= COMFORT_ACC_MAX * np.power(desired_gap(f, ego, front) / not_zero(d), 2)
-    return acc
+    if front == NONE:
+        return _idm(f[V, ego], f[TSPEED, ego], f[H, ego], False, 0.0, 0.0, 0.0)
+    fvx, fvy = _front_velocity(f, front)
+    return _idm(f[V, ego], f[TSPEED, ego], f[H, ego], True, lane_distance_to(f, k, ego, front), fvx, fvy)
 
 
 # --- controllers -----------------------------------------------------------------------------------
 @njit(cache=True)
-def steering_control(f, i, target_lane):
-    """Cascade of P controllers toward the target lane's centre line; the fork uses the slip angle
-    directly as the wheel angle (no atan(2 tan beta) conversion)."""
-    s, r = road.local_coordinates(target_lane, f[X, i], f[Y, i])
-    future_heading = road.heading_at(target_lane, s + f[V, i] * TAU_PURSUIT)
+def _steering(target_lane, x, y, v, h):
+    """``steering_control`` on scalars."""
+    s, r = road.local_coordinates(target_lane, x, y)
+    future_heading = road.heading_at(target_lane, s + v * TAU_PURSUIT)
     lateral_speed_command = -KP_LATERAL * r
-    heading_command = np.arcsin(_clip(lateral_speed_command / not_zero(f[V, i]), -1.0, 1.0))
+    heading_command = np.arcsin(_clip(lateral_speed_command / not_zero(v), -1.0, 1.0))
     heading_ref = future_heading + _clip(heading_command, -np.pi / 4, np.pi / 4)
-    heading_rate_command = KP_HEADING * road.wrap_to_pi(heading_ref - f[H, i])
-    slip_angle = np.arcsin(_clip(rules.LENGTH / 2 / not_zero(f[V, i]) * heading_rate_command, -1.0, 1.0))
+    heading_rate_command = KP_HEADING * road.wrap_to_pi(heading_ref - h)
+    slip_angle = np.arcsin(_clip(rules.LENGTH / 2 / not_zero(v) * heading_rate_command, -1.0, 1.0))
     return _clip(slip_angle, -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
 
 
 @njit(cache=True)
+def steering_control(f, i, target_lane):
+    """Cascade of P controllers toward the target lane's centre line; the fork uses the slip angle
+    directly as the wheel angle (no atan(2 tan beta) conversion)."""
+    return _steering(target_lane, f[X, i], f[Y, i], f[V, i], f[H, i])
+
+
+@njit(cache=True)
+def _followed_lane(target_lane, x, y):
+    """The target lane after ``follow_road`` (scalars)."""
+    if road.after_end(target_lane, x, y):
+        return road.next_lane(target_lane, x, y)
+    return target_lane
+
+
+@njit(cache=True)
 def follow_road(f, k, i):
-    tl = k[TLANE, i]
-    if road.after_end(tl, f[X, i], f[Y, i]):
-        k[TLANE, i] = road.next_lane(tl, f[X, i], f[Y, i])
+    k[TLANE, i] = _followed_lane(k[TLANE, i], f[X, i], f[Y, i])
 
 
 @njit(cache=True)
@@ -167,9 +220,9 @@ def apply_meta_action(f, k, i, action):
         idx = min(max(idx, 0), rules.SPEED_LEVELS.shape[0] - 1)
         k[SIDX, i] = idx
         f[TSPEED, i] = rules.SPEED_LEVELS[idx]
-        follow_road(f, k, i)
+        k[TLANE, i] = _followed_lane(k[TLANE, i], f[X, i], f[Y, i])
         return
-    follow_road(f, k, i)
+    k[TLANE, i] = _followed_lane(k[TLANE, i], f[X, i], f[Y, i])
     if action == rules.LANE_LEFT or action == rules.LANE_RIGHT:
         side = road.LANE_SIDE[k[TLANE, i], 0 if action == rules.LANE_LEFT else 1]
         if side >= 0 and road.is_reachable_from(side, f[X, i], f[Y, i]):
@@ -190,6 +243,13 @@ def _mobil(f, k, n, ego, lane):
     old_fol_pred_a = idm_acceleration(f, k, old_fol, old_pre)
     jerk = self_pred_a - self_a + POLITENESS * (new_fol_pred_a - new_fol_a + old_fol_pred_a - old_fol_a)
     return not jerk < LANE_CHANGE_MIN_ACC_GAIN
+
+
+@njit(cache=True)
+def _lane_policy_active(lane, target_lane, timer):
+    """Whether ``_change_lane_policy`` does anything: a lane change under way, or the MOBIL timer due
+    (otherwise it returns at once, so callers may skip it)."""
+    return lane != target_lane or LANE_CHANGE_DELAY < timer
 
 
 @njit(cache=True)
@@ -217,23 +277,40 @@ def _change_lane_policy(f, k, n, i):
 
 
 @njit(cache=True)
+def _hdv_acceleration(v, target_speed, h, front, s_ego, s_front, front_speed, front_heading):
+    """``idm_acceleration(f, k, i, front)`` on scalars, from the leader search on the HDV's own lane
+    (``_neighbours``: s_front - s_ego is the lane distance; the front's speed and heading are read only
+    for a vehicle, as in ``_front_velocity``)."""
+    if front == NONE:
+        return _idm(v, target_speed, h, False, 0.0, 0.0, 0.0)
+    fvx, fvy = (0.0, 0.0) if front == OBSTACLE else _velocity(front_speed, front_heading)
+    return _idm(v, target_speed, h, True, s_front - s_ego, fvx, fvy)
+
+
+@njit(cache=True)
 def act(f, k, n, gain):
     """Low-level commands of every vehicle, in vehicle order (later vehicles see earlier vehicles'
     updated target lanes, as in highway-env's ``Road.act``)."""
     for i in range(n):
         if k[CAV, i]:
-            follow_road(f, k, i)
-            f[STEER, i] = _clip(steering_control(f, i, k[TLANE, i]), -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
+            tl = _followed_lane(k[TLANE, i], f[X, i], f[Y, i])  # follow_road
+            k[TLANE, i] = tl
+            f[STEER, i] = _clip(_steering(tl, f[X, i], f[Y, i], f[V, i], f[H, i]), -MAX_STEERING_ANGLE,
+                                MAX_STEERING_ANGLE)
             f[ACC, i] = KP_A * (f[TSPEED, i] - f[V, i])
         else:
             if k[CRASHED, i]:
                 continue
-            front, _ = neighbour_vehicles(f, n, i, k[LANE, i])
-            follow_road(f, k, i)
-            _change_lane_policy(f, k, n, i)
-            steer = _clip(steering_control(f, i, k[TLANE, i]), -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
+            front, _, s_ego, s_front = _neighbours(f, n, i, k[LANE, i])
+            k[TLANE, i] = _followed_lane(k[TLANE, i], f[X, i], f[Y, i])  # follow_road
+            if _lane_policy_active(k[LANE, i], k[TLANE, i], f[TIMER, i]):
+                _change_lane_policy(f, k, n, i)
+            steer = _clip(_steering(k[TLANE, i], f[X, i], f[Y, i], f[V, i], f[H, i]), -MAX_STEERING_ANGLE,
+                          MAX_STEERING_ANGLE)
             f[STEER, i] = _clip(steer * gain[1, i], -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
-            f[ACC, i] = _clip(idm_acceleration(f, k, i, front) * gain[0, i], -ACC_MAX, ACC_MAX)
+            fv, fh = (f[V, front], f[H, front]) if front >= 0 else (0.0, 0.0)
+            acc = _hdv_acceleration(f[V, i], f[TSPEED, i], f[H, i], front, s_ego, s_front, fv, fh)
+            f[ACC, i] = _clip(acc * gain[0, i], -ACC_MAX, ACC_MAX)
 
 
 @njit(cache=True)
@@ -267,18 +344,24 @@ def integrate(f, k, n, dt):
 def act_one(f, k, n, i, gain):
     """``act`` for vehicle i alone: reads the others' state, writes only its own TLANE, TIMER, STEER, ACC."""
     if k[CAV, i]:
-        follow_road(f, k, i)
-        f[STEER, i] = _clip(steering_control(f, i, k[TLANE, i]), -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
+        tl = _followed_lane(k[TLANE, i], f[X, i], f[Y, i])  # follow_road
+        k[TLANE, i] = tl
+        f[STEER, i] = _clip(_steering(tl, f[X, i], f[Y, i], f[V, i], f[H, i]), -MAX_STEERING_ANGLE,
+                            MAX_STEERING_ANGLE)
         f[ACC, i] = KP_A * (f[TSPEED, i] - f[V, i])
     else:
         if k[CRASHED, i]:
             return
-        front, _ = neighbour_vehicles(f, n, i, k[LANE, i])
-        follow_road(f, k, i)
-        _change_lane_policy(f, k, n, i)
-        steer = _clip(steering_control(f, i, k[TLANE, i]), -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
+        front, _, s_ego, s_front = _neighbours(f, n, i, k[LANE, i])
+        k[TLANE, i] = _followed_lane(k[TLANE, i], f[X, i], f[Y, i])  # follow_road
+        if _lane_policy_active(k[LANE, i], k[TLANE, i], f[TIMER, i]):
+            _change_lane_policy(f, k, n, i)
+        steer = _clip(_steering(k[TLANE, i], f[X, i], f[Y, i], f[V, i], f[H, i]), -MAX_STEERING_ANGLE,
+                      MAX_STEERING_ANGLE)
         f[STEER, i] = _clip(steer * gain[1, i], -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
-        f[ACC, i] = _clip(idm_acceleration(f, k, i, front) * gain[0, i], -ACC_MAX, ACC_MAX)
+        fv, fh = (f[V, front], f[H, front]) if front >= 0 else (0.0, 0.0)
+        acc = _hdv_acceleration(f[V, i], f[TSPEED, i], f[H, i], front, s_ego, s_front, fv, fh)
+        f[ACC, i] = _clip(acc * gain[0, i], -ACC_MAX, ACC_MAX)
 
 
 @njit(cache=True)

@@ -93,37 +93,45 @@ class FastMergeEnv(MergeEnv):
 def _vec_step(f, k, n, n_cav, steps, actions, gain, weights, obs, rew_agent, rew_local, rew_global, mask,
               done, crashed_out, speed_out):
     w_c, w_s, w_h, w_m = weights[0], weights[1], weights[2], weights[3]
+    cand = np.empty(f.shape[2], np.int64)
+    scratch = np.empty((3, f.shape[2]))
     for e in range(f.shape[0]):
         steps[e] += 1
         fe, ke = f[e], k[e]
         dyn.policy_step(fe, ke, n[e], n_cav[e], actions[e], steps[e] >= POLICY_STEPS, gain)
-        _vec_observe(e, fe, ke, n[e], n_cav[e], w_c, w_s, w_h, w_m, obs, rew_agent, rew_local, rew_global, mask,
-                     crashed_out, speed_out)
+        _vec_observe_scene(e, fe, ke, n[e], n_cav[e], w_c, w_s, w_h, w_m, obs, rew_agent, rew_local, rew_global,
+                           mask, crashed_out, speed_out, cand, scratch)
         done[e] = dyn.cav_crashed(ke, n_cav[e]) or steps[e] >= POLICY_STEPS
 
 
 @njit(cache=True)
 def _vec_observe(e, fe, ke, n, nc, w_c, w_s, w_h, w_m, obs, rew_agent, rew_local, rew_global, mask, crashed_out,
                  speed_out):
+    """Observation, rewards, masks, crash flags and speeds of scene e, written in place (rows past the
+    scene's CAV count zeroed)."""
+    _vec_observe_scene(e, fe, ke, n, nc, w_c, w_s, w_h, w_m, obs, rew_agent, rew_local, rew_global, mask,
+                       crashed_out, speed_out, np.empty(fe.shape[1], np.int64), np.empty((3, fe.shape[1])))
+
+
+@njit(cache=True)
+def _vec_observe_scene(e, fe, ke, n, nc, w_c, w_s, w_h, w_m, obs, rew_agent, rew_local, rew_global, mask,
+                       crashed_out, speed_out, cand, scratch):
     x, y, h, v = fe[dyn.X], fe[dyn.Y], fe[dyn.H], fe[dyn.V]
     lane, crashed, is_cav, sidx = ke[dyn.LANE], ke[dyn.CRASHED], ke[dyn.CAV], ke[dyn.SIDX]
-    o = rules.observe(x, y, h, v, lane, n, nc)
-    agent, local, glob = rules.rewards(x, y, v, lane, crashed, is_cav, n, nc, w_c, w_s, w_h, w_m)
-    m = rules.action_masks(x, y, lane, sidx, nc)
-    obs[e] = 0.0
-    mask[e] = False
-    rew_agent[e] = 0.0
-    rew_local[e] = 0.0
-    crashed_out[e] = False
-    speed_out[e] = 0.0
+    rules._observe_into(x, y, h, v, lane, n, nc, obs[e], cand, scratch)
+    rew_global[e] = rules.rewards_into(x, y, v, lane, crashed, is_cav, n, nc, w_c, w_s, w_h, w_m, rew_agent[e],
+                                       rew_local[e])
+    rules.action_masks_into(x, y, lane, sidx, nc, mask[e])
     for i in range(nc):
-        obs[e, i] = o[i]
-        mask[e, i] = m[i]
-        rew_agent[e, i] = agent[i]
-        rew_local[e, i] = local[i]
         crashed_out[e, i] = crashed[i] != 0
         speed_out[e, i] = v[i]
-    rew_global[e] = glob
+    for i in range(nc, obs.shape[1]):
+        obs[e, i] = 0.0
+        mask[e, i] = False
+        rew_agent[e, i] = 0.0
+        rew_local[e, i] = 0.0
+        crashed_out[e, i] = False
+        speed_out[e, i] = 0.0
 
 
 class FastVecEnv:

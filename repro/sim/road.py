@@ -148,6 +148,23 @@ def local_coordinates(lane, x, y):
 
 
 @njit(cache=True)
+def longitudinal(lane, x, y):
+    """The longitudinal coordinate of ``local_coordinates`` alone (same floats, no trigonometry)."""
+    return (x - LANE_START[lane, 0]) * LANE_DIR[lane, 0] + (y - LANE_START[lane, 1]) * LANE_DIR[lane, 1]
+
+
+@njit(cache=True)
+def lateral_lower_bound(lane, x, y):
+    """A lower bound of ``abs(local_coordinates(lane, x, y)[1])`` without trigonometry: |straight
+    lateral| - |amplitude| for a sine lane (rounded, it stays a bound: |amplitude * sin| <= |amplitude|
+    and rounding is monotone).  Exact for a straight lane."""
+    r = (x - LANE_START[lane, 0]) * -LANE_DIR[lane, 1] + (y - LANE_START[lane, 1]) * LANE_DIR[lane, 0]
+    if LANE_KIND[lane] == SINE:
+        return abs(r) - abs(LANE_SINE[lane, 0])
+    return abs(r)
+
+
+@njit(cache=True)
 def heading_at(lane, s):
     h = LANE_HEADING[lane]
     if LANE_KIND[lane] == SINE:
@@ -167,7 +184,12 @@ def lane_position(lane, s, r):
 
 @njit(cache=True)
 def wrap_to_pi(a):
-    return ((a + math.pi) % (2 * math.pi)) - math.pi
+    """highway-env's ``((a + pi) % (2 pi)) - pi``.  On (0, 2 pi) the float modulo is the identity (fmod
+    is exact), so the common case skips the library call; the result is the same float."""
+    t = a + math.pi
+    if 0.0 < t < 2 * math.pi:
+        return t - math.pi
+    return (t % (2 * math.pi)) - math.pi
 
 
 @njit(cache=True)
@@ -185,8 +207,7 @@ def is_reachable_from(lane, x, y):
 
 @njit(cache=True)
 def after_end(lane, x, y):
-    s, _ = local_coordinates(lane, x, y)
-    return s > LANE_LENGTH[lane] - VEHICLE_LENGTH / 2
+    return longitudinal(lane, x, y) > LANE_LENGTH[lane] - VEHICLE_LENGTH / 2
 
 
 @njit(cache=True)
@@ -198,12 +219,31 @@ def lane_distance(lane, x, y):
 
 @njit(cache=True)
 def closest_lane(x, y, heading):
-    """Lane minimising |lateral| + out-of-range distance + |heading error| (first one on ties)."""
+    """Lane minimising |lateral| + out-of-range distance + |heading error| (first one on ties).
+
+    Computes exactly highway-env's ``distance_with_heading`` for every lane that can still win, faster:
+    the heading error of a straight lane is reused for the next straight lanes of the same heading (here
+    all of them), and a sine lane whose trigonometry-free lower bound (``lateral_lower_bound``, heading
+    error >= 0) already reaches the best distance so far is skipped -- it could not pass ``d < best_d``.
+    """
     best, best_d = 0, np.inf
+    memo_heading, memo_err = np.nan, 0.0  # NaN: nothing memoised (NaN == h is False)
     for lane in range(LANE_KIND.shape[0]):
-        s, r = local_coordinates(lane, x, y)
-        d = abs(r) + max(s - LANE_LENGTH[lane], 0.0) + max(0.0 - s, 0.0)
-        d += abs(wrap_to_pi(heading - heading_at(lane, s)))
+        s = longitudinal(lane, x, y)
+        if LANE_KIND[lane] == SINE:
+            bound = lateral_lower_bound(lane, x, y) + max(s - LANE_LENGTH[lane], 0.0) + max(0.0 - s, 0.0)
+            if bound >= best_d:
+                continue
+            _, r = local_coordinates(lane, x, y)
+            d = abs(r) + max(s - LANE_LENGTH[lane], 0.0) + max(0.0 - s, 0.0)
+            d += abs(wrap_to_pi(heading - heading_at(lane, s)))
+        else:
+            _, r = local_coordinates(lane, x, y)
+            d = abs(r) + max(s - LANE_LENGTH[lane], 0.0) + max(0.0 - s, 0.0)
+            if LANE_HEADING[lane] != memo_heading:
+                memo_heading = LANE_HEADING[lane]
+                memo_err = abs(wrap_to_pi(heading - memo_heading))
+            d += memo_err
         if d < best_d:
             best, best_d = lane, d
     return best
@@ -220,7 +260,7 @@ def next_lane(lane, x, y):
         return lane
     if LANE_SUCC[lane, 1] < 0:
         return LANE_SUCC[lane, 0]
-    s, _ = local_coordinates(lane, x, y)
+    s = longitudinal(lane, x, y)
     px, py = lane_position(lane, s, 0.0)
     best, best_d = LANE_SUCC[lane, 0], np.inf
     for k in range(LANE_SUCC.shape[1]):

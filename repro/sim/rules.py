@@ -100,6 +100,9 @@ def boxes_collide(x1, y1, h1, l1, w1, x2, y2, h2, l2, w2):
     5 m (= the vehicle's length) centre-distance pre-check, then rectangles scaled to 90 % tested by
     9 sample points in both directions.
     """
+    # Far apart along one axis: the rounded centre distance is then > l1 too (a shortcut, same result).
+    if abs(x2 - x1) > 2 * l1 or abs(y2 - y1) > 2 * l1:
+        return False
     if math.sqrt((x2 - x1) ** 2 + (y2 - y1) ** 2) > l1:
         return False
     return _has_corner_inside(x1, y1, 0.9 * l1, 0.9 * w1, h1, x2, y2, 0.9 * l2, 0.9 * w2, h2) or \
@@ -151,7 +154,7 @@ def headway_distance(i, x, y, lane, n):
     """Centre x-distance to the nearest vehicle ahead on the ego's lane (or on its next lane unless the
     ego is on the merge section), capped at 60 m; the obstacle is ignored."""
     hd = HEADWAY_CAP
-    nxt = road.next_lane(lane[i], x[i], y[i])
+    nxt = road.next_lane(lane[i], x[i], y[i]) if lane[i] != BC1 else -1  # unused on the merge section
     for j in range(n):
         if j == i or x[j] <= x[i]:
             continue
@@ -217,9 +220,28 @@ def agent_reward(i, x, y, v, lane, crashed, n, w_c, w_s, w_h, w_m):
     lo, hi = REWARD_SPEED_RANGE
     r_s = min(max(0.0 + (v[i] - lo) * (1.0 - 0.0) / (hi - lo), 0.0), 1.0)
     r_m = merging_cost(x[i]) if lane[i] == BC1 else 0.0
-    hd = headway_distance(i, x, y, lane, n)
-    r_h = math.log(hd / (HEADWAY_TIME * v[i])) if v[i] > 0 else 0.0
+    r_h = 0.0
+    if v[i] > 0:
+        q = headway_distance(i, x, y, lane, n) / (HEADWAY_TIME * v[i])
+        if q < 1.0:  # log(q) >= 0 otherwise, and only min(r_h, 0) counts: the log is skipped
+            r_h = math.log(q)
     return w_c * (-1.0 * crashed[i]) + w_s * r_s + w_m * r_m + w_h * (r_h if r_h < 0 else 0.0)
+
+
+@njit(cache=True)
+def rewards_into(x, y, v, lane, crashed, is_cav, n, n_cav, w_c, w_s, w_h, w_m, agent, local):
+    """``rewards`` written into ``agent[:n_cav]`` and ``local[:n_cav]``; returns the global reward."""
+    for i in range(n_cav):
+        agent[i] = agent_reward(i, x, y, v, lane, crashed, n, w_c, w_s, w_h, w_m)
+    for i in range(n_cav):
+        fl, rl, fr, rr = neighbour_slots(i, x, lane, n)
+        total, count = agent[i], 1
+        for j in (fl, rl, fr, rr):
+            if j >= 0 and is_cav[j]:
+                total += agent[j]
+                count += 1
+        local[i] = total / count
+    return agent[:n_cav].sum() / n_cav if n_cav > 0 else 0.0
 
 
 @njit(cache=True)
@@ -230,18 +252,8 @@ def rewards(x, y, v, lane, crashed, is_cav, n, n_cav, w_c, w_s, w_h, w_m):
     its 4 neighbour slots; the global reward is the mean over all CAVs, crashed ones included.
     """
     agent = np.empty(n_cav)
-    for i in range(n_cav):
-        agent[i] = agent_reward(i, x, y, v, lane, crashed, n, w_c, w_s, w_h, w_m)
     local = np.empty(n_cav)
-    for i in range(n_cav):
-        fl, rl, fr, rr = neighbour_slots(i, x, lane, n)
-        total, count = agent[i], 1
-        for j in (fl, rl, fr, rr):
-            if j >= 0 and is_cav[j]:
-                total += agent[j]
-                count += 1
-        local[i] = total / count
-    glob = agent.sum() / n_cav if n_cav > 0 else 0.0
+    glob = rewards_into(x, y, v, lane, crashed, is_cav, n, n_cav, w_c, w_s, w_h, w_m, agent, local)
     return agent, local, glob
 
 
@@ -262,10 +274,16 @@ def action_mask_row(x, y, lane, speed_index, out):
 
 
 @njit(cache=True)
+def action_masks_into(x, y, lane, speed_index, n_cav, out):
+    """``action_masks`` written into ``out[:n_cav]``."""
+    for i in range(n_cav):
+        action_mask_row(x[i], y[i], lane[i], speed_index[i], out[i])
+
+
+@njit(cache=True)
 def action_masks(x, y, lane, speed_index, n_cav):
     mask = np.zeros((n_cav, N_ACTIONS), np.bool_)
-    for i in range(n_cav):
-        action_mask_row(x[i], y[i], lane[i], speed_index[i], mask[i])
+    action_masks_into(x, y, lane, speed_index, n_cav, mask)
     return mask
 
 
@@ -280,18 +298,33 @@ def observe_row(i, x, y, h, v, lane, n, out):
     """Kinematics observation of vehicle i into ``out`` (5 x 5): ego row absolute, 4 nearest others
     (Euclidean distance < 180 m, sorted by |longitudinal distance| on the ego's lane, stable) relative,
     normalised to [-1, 1] by the feature ranges without clipping, missing rows zero."""
+    scratch = np.empty((3, n))
+    _velocities(h, v, n, scratch[1], scratch[2])
+    _observe_row(i, x, y, scratch[1], scratch[2], lane, n, out, np.empty(n, np.int64), scratch[0])
+
+
+@njit(cache=True)
+def _velocities(h, v, n, vx, vy):
+    for j in range(n):
+        vx[j] = v[j] * math.cos(h[j])
+        vy[j] = v[j] * math.sin(h[j])
+
+
+@njit(cache=True)
+def _observe_row(i, x, y, vx, vy, lane, n, out, cand, key):
+    """``observe_row`` from the velocity components (``_velocities``) and with scratch arrays (``cand``,
+    ``key``: n entries) from the caller; ``out`` may be float32 (each value is rounded once, when
+    stored)."""
     out[:, :] = 0.0
     li = lane[i]
-    s_i, _ = road.local_coordinates(li, x[i], y[i])
-    vx_i, vy_i = v[i] * math.cos(h[i]), v[i] * math.sin(h[i])
-    cand = np.empty(n, np.int64)
-    key = np.empty(n)
+    s_i = road.longitudinal(li, x[i], y[i])
+    vx_i, vy_i = vx[i], vy[i]
     m = 0
     for j in range(n):
         if j == i:
             continue
         if math.sqrt((x[j] - x[i]) ** 2 + (y[j] - y[i]) ** 2) < PERCEPTION_DISTANCE:
-            s_j, _ = road.local_coordinates(li, x[j], y[j])
+            s_j = road.longitudinal(li, x[j], y[j])
             k = abs(s_j - s_i)
             # stable insertion sort by |lane distance|
             p = m
@@ -312,19 +345,29 @@ def observe_row(i, x, y, h, v, lane, n, out):
         out[r + 1, 0] = 1.0
         out[r + 1, 1] = _lmap(x[j] - x[i], -OBS_X_RANGE, OBS_X_RANGE)
         out[r + 1, 2] = _lmap(y[j] - y[i], -OBS_Y_RANGE, OBS_Y_RANGE)
-        out[r + 1, 3] = _lmap(v[j] * math.cos(h[j]) - vx_i, -OBS_V_RANGE, OBS_V_RANGE)
-        out[r + 1, 4] = _lmap(v[j] * math.sin(h[j]) - vy_i, -OBS_V_RANGE, OBS_V_RANGE)
+        out[r + 1, 3] = _lmap(vx[j] - vx_i, -OBS_V_RANGE, OBS_V_RANGE)
+        out[r + 1, 4] = _lmap(vy[j] - vy_i, -OBS_V_RANGE, OBS_V_RANGE)
+
+
+@njit(cache=True)
+def observe_into(x, y, h, v, lane, n, n_cav, out):
+    """``observe`` written into ``out[:n_cav]`` (float32 or float64, n_cav x 5 x 5 or more rows)."""
+    _observe_into(x, y, h, v, lane, n, n_cav, out, np.empty(n, np.int64), np.empty((3, n)))
+
+
+@njit(cache=True)
+def _observe_into(x, y, h, v, lane, n, n_cav, out, cand, scratch):
+    """``observe_into`` with scratch arrays from the caller: ``cand`` (>= n ints), ``scratch`` (3 x >= n)."""
+    key, vx, vy = scratch[0], scratch[1], scratch[2]
+    _velocities(h, v, n, vx, vy)
+    for i in range(n_cav):
+        _observe_row(i, x, y, vx, vy, lane, n, out[i], cand, key)
 
 
 @njit(cache=True)
 def observe(x, y, h, v, lane, n, n_cav):
     obs = np.zeros((n_cav, OBS_VEHICLES, OBS_FEATURES), np.float32)
-    row = np.zeros((OBS_VEHICLES, OBS_FEATURES))
-    for i in range(n_cav):
-        observe_row(i, x, y, h, v, lane, n, row)
-        for a in range(OBS_VEHICLES):
-            for b in range(OBS_FEATURES):
-                obs[i, a, b] = row[a, b]
+    observe_into(x, y, h, v, lane, n, n_cav, obs)
     return obs
 
 
