@@ -65,7 +65,7 @@ def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."
 
 
 @app.command()
-def sweep(artifact: str = typer.Argument(..., help="Artifact id (e.g. fig8, table1), a comma-separated list, or 'all'."),
+def sweep(artifact: str = typer.Argument(..., help="Artifact id (fig8, table1, ...), a comma list, or all."),
           budget: str = typer.Option("full", help="full (20,000 episodes) or smoke (a few hundred)."),
           jobs: int = typer.Option(2, help="Runs trained in parallel (one core each)."),
           executor: str = typer.Option("local", help="local (process pool) or ray."),

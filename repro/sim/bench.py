@@ -105,7 +105,8 @@ def print_sim(r: dict, console) -> None:
               f"{r['highway_stock_steps_per_s']:,.1f}")
     t.add_row("highway backend, policy steps/s", f"{r['highway_steps_per_s']:,.1f}")
     t.add_row("fast backend, single env, policy steps/s", f"{r['fast_steps_per_s']:,.0f}")
-    t.add_row(f"fast backend, batched ({r['batch_size']} envs), policy steps/s", f"{r['fast_batched_steps_per_s']:,.0f}")
+    t.add_row(f"fast backend, batched ({r['batch_size']} envs), policy steps/s",
+              f"{r['fast_batched_steps_per_s']:,.0f}")
     t.add_row("ratio batched / stock highway-env", f"{r['ratio_vs_stock']:,.0f}x")
     t.add_row("ratio single env / stock highway-env", f"{r['ratio_single_vs_stock']:,.0f}x")
     t.add_row("ratio batched / highway backend", f"{r['ratio']:,.0f}x")

@@ -213,20 +213,25 @@ def follow_road(f, k, i):
 
 
 @njit(cache=True)
+def _meta_action(action, x, y, v, target_lane, speed_index, target_speed):
+    """``apply_meta_action`` on scalars: the new (target lane, speed index, target speed)."""
+    if action == rules.FASTER or action == rules.SLOWER:
+        idx = rules.speed_to_index(v) + (1 if action == rules.FASTER else -1)
+        idx = min(max(idx, 0), rules.SPEED_LEVELS.shape[0] - 1)
+        return _followed_lane(target_lane, x, y), idx, rules.SPEED_LEVELS[idx]
+    tl = _followed_lane(target_lane, x, y)
+    if action == rules.LANE_LEFT or action == rules.LANE_RIGHT:
+        side = road.LANE_SIDE[tl, 0 if action == rules.LANE_LEFT else 1]
+        if side >= 0 and road.is_reachable_from(side, x, y):
+            tl = side
+    return tl, speed_index, target_speed
+
+
+@njit(cache=True)
 def apply_meta_action(f, k, i, action):
     """A CAV's high-level action, applied once per policy step (MDPVehicle.act)."""
-    if action == rules.FASTER or action == rules.SLOWER:
-        idx = rules.speed_to_index(f[V, i]) + (1 if action == rules.FASTER else -1)
-        idx = min(max(idx, 0), rules.SPEED_LEVELS.shape[0] - 1)
-        k[SIDX, i] = idx
-        f[TSPEED, i] = rules.SPEED_LEVELS[idx]
-        k[TLANE, i] = _followed_lane(k[TLANE, i], f[X, i], f[Y, i])
-        return
-    k[TLANE, i] = _followed_lane(k[TLANE, i], f[X, i], f[Y, i])
-    if action == rules.LANE_LEFT or action == rules.LANE_RIGHT:
-        side = road.LANE_SIDE[k[TLANE, i], 0 if action == rules.LANE_LEFT else 1]
-        if side >= 0 and road.is_reachable_from(side, f[X, i], f[Y, i]):
-            k[TLANE, i] = side
+    k[TLANE, i], k[SIDX, i], f[TSPEED, i] = _meta_action(action, f[X, i], f[Y, i], f[V, i], k[TLANE, i],
+                                                         k[SIDX, i], f[TSPEED, i])
 
 
 @njit(cache=True)
@@ -287,7 +292,7 @@ def _hdv_acceleration(v, target_speed, h, front, s_ego, s_front, front_speed, fr
     return _idm(v, target_speed, h, True, s_front - s_ego, fvx, fvy)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def act(f, k, n, gain):
     """Low-level commands of every vehicle, in vehicle order (later vehicles see earlier vehicles'
     updated target lanes, as in highway-env's ``Road.act``)."""
@@ -313,7 +318,7 @@ def act(f, k, n, gain):
             f[ACC, i] = _clip(acc * gain[0, i], -ACC_MAX, ACC_MAX)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def integrate(f, k, n, dt):
     """Kinematic bicycle step of every vehicle, then its lane index (``Vehicle.step``)."""
     for i in range(n):
@@ -404,8 +409,9 @@ def cav_crashed(k, n_cav):
 def policy_step(f, k, n, n_cav, actions, stop_on_time, gain):
     """One policy step: meta-actions, then 3 sub-steps, stopping after a sub-step with a crashed CAV or
     after the first one when ``stop_on_time`` (the fork's early break).  Returns sub-steps run."""
-    for i in range(n_cav):
-        apply_meta_action(f, k, i, actions[i])
+    for i in range(n_cav):  # apply_meta_action(f, k, i, actions[i])
+        k[TLANE, i], k[SIDX, i], f[TSPEED, i] = _meta_action(actions[i], f[X, i], f[Y, i], f[V, i], k[TLANE, i],
+                                                             k[SIDX, i], f[TSPEED, i])
     for s in range(SUBSTEPS):
         substep(f, k, n, gain)
         if cav_crashed(k, n_cav) or stop_on_time:

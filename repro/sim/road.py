@@ -227,7 +227,7 @@ def closest_lane(x, y, heading):
     error >= 0) already reaches the best distance so far is skipped -- it could not pass ``d < best_d``.
     """
     best, best_d = 0, np.inf
-    memo_heading, memo_err = np.nan, 0.0  # NaN: nothing memoised (NaN == h is False)
+    memo_heading, memo_err = np.nan, 0.0  # NaN: nothing memoised yet (NaN != h always holds)
     for lane in range(LANE_KIND.shape[0]):
         s = longitudinal(lane, x, y)
         if LANE_KIND[lane] == SINE:

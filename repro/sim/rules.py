@@ -120,7 +120,7 @@ def hits_obstacle(x, y, h, i):
                          OBSTACLE_WIDTH)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def resolve_collisions(x, y, h, v, crashed, n):
     """Collision handling after a simulation sub-step; mutates ``v`` and ``crashed``.
 
@@ -149,12 +149,18 @@ def resolve_collisions(x, y, h, v, crashed, n):
 
 
 # --- headway and neighbour slots (reference-code.md §4.1, §6.3) ------------------------------------
+# (numba wraps calls that pass arrays in reference-count updates: the per-CAV work calls scalar helpers
+# and one loop per query.)
 @njit(cache=True)
-def headway_distance(i, x, y, lane, n):
-    """Centre x-distance to the nearest vehicle ahead on the ego's lane (or on its next lane unless the
-    ego is on the merge section), capped at 60 m; the obstacle is ignored."""
+def _route_next(lane_i, x_i, y_i):
+    """The lane after the ego's whose vehicles also count for its headway; none (-1) on the merge
+    section."""
+    return road.next_lane(lane_i, x_i, y_i) if lane_i != BC1 else -1
+
+
+@njit(cache=True)
+def _headway(i, x, lane, n, nxt):
     hd = HEADWAY_CAP
-    nxt = road.next_lane(lane[i], x[i], y[i]) if lane[i] != BC1 else -1  # unused on the merge section
     for j in range(n):
         if j == i or x[j] <= x[i]:
             continue
@@ -166,44 +172,62 @@ def headway_distance(i, x, y, lane, n):
 
 
 @njit(cache=True)
-def _front_rear(i, query_lane, x, lane, n):
-    """Nearest vehicle ahead (x >= ego x) and behind (x < ego x) among those whose lane is in the
-    query lane's group, by world x; first in vehicle order on ties."""
-    front, rear = -1, -1
-    for j in range(n):
-        if j == i or not LANE_GROUP[query_lane, lane[j]]:
-            continue
-        if x[j] >= x[i]:
-            if front < 0 or x[j] < x[front]:
-                front = j
-        elif rear < 0 or x[j] > x[rear]:
-            rear = j
-    return front, rear
+def headway_distance(i, x, y, lane, n):
+    """Centre x-distance to the nearest vehicle ahead on the ego's lane (or on its next lane unless the
+    ego is on the merge section), capped at 60 m; the obstacle is ignored."""
+    return _headway(i, x, lane, n, _route_next(lane[i], x[i], y[i]))
 
 
 @njit(cache=True)
+def _slot_queries(lane_i, x_i):
+    """Query lanes of the left and the right slot pair of an ego on ``lane_i`` (-1: the pair stays
+    empty); see ``neighbour_slots``."""
+    if IS_MAIN[lane_i]:
+        if lane_i == road.BC0:
+            return lane_i, road.BC1
+        if lane_i == road.AB0 and x_i > road.ENDS[0]:
+            return lane_i, road.KB0
+        return lane_i, -1
+    if lane_i == BC1:
+        return road.BC0, lane_i
+    if lane_i == road.KB0:
+        return road.AB0, lane_i
+    return -1, lane_i
+
+
+@njit(cache=True)
+def _front_rear_step(j, x_j, x_i, front, x_front, rear, x_rear):
+    """One candidate j of a front/rear search: nearest ahead (x >= ego x) and behind (x < ego x) by
+    world x, first in vehicle order on ties; (front, its x, rear, its x) updated."""
+    if x_j >= x_i:
+        if front < 0 or x_j < x_front:
+            return j, x_j, rear, x_rear
+    elif rear < 0 or x_j > x_rear:
+        return front, x_front, j, x_j
+    return front, x_front, rear, x_rear
+
+
+@njit(cache=True, inline="always")
 def neighbour_slots(i, x, lane, n):
     """The 4 neighbour slots (front_left, rear_left, front_right, rear_right) of vehicle i, -1 = empty.
 
     "Left" = the main-road side.  A main-road ego fills the left slots from its own lane group and the
     right slots from the merge section (on b-c-0) or the sine ramp (on a-b-0 past x = 220); a ramp ego
     fills the right slots from its own lane group and the left ones from b-c-0 (on b-c-1) or a-b-0 (on
-    k-b-0).
+    k-b-0).  A slot pair holds the nearest vehicle ahead / behind among those whose lane is in the query
+    lane's group (``LANE_GROUP``).
     """
-    li = lane[i]
+    q_left, q_right = _slot_queries(lane[i], x[i])
     fl = rl = fr = rr = -1
-    if IS_MAIN[li]:
-        fl, rl = _front_rear(i, li, x, lane, n)
-        if li == road.BC0:
-            fr, rr = _front_rear(i, road.BC1, x, lane, n)
-        elif li == road.AB0 and x[i] > road.ENDS[0]:
-            fr, rr = _front_rear(i, road.KB0, x, lane, n)
-    else:
-        fr, rr = _front_rear(i, li, x, lane, n)
-        if li == BC1:
-            fl, rl = _front_rear(i, road.BC0, x, lane, n)
-        elif li == road.KB0:
-            fl, rl = _front_rear(i, road.AB0, x, lane, n)
+    x_fl = x_rl = x_fr = x_rr = 0.0
+    x_i = x[i]
+    for j in range(n):
+        if j == i:
+            continue
+        if q_left >= 0 and LANE_GROUP[q_left, lane[j]]:
+            fl, x_fl, rl, x_rl = _front_rear_step(j, x[j], x_i, fl, x_fl, rl, x_rl)
+        if q_right >= 0 and LANE_GROUP[q_right, lane[j]]:
+            fr, x_fr, rr, x_rr = _front_rear_step(j, x[j], x_i, fr, x_fr, rr, x_rr)
     return fl, rl, fr, rr
 
 
@@ -215,24 +239,32 @@ def merging_cost(x):
 
 
 @njit(cache=True)
-def agent_reward(i, x, y, v, lane, crashed, n, w_c, w_s, w_h, w_m):
-    """Per-agent reward r = -w_c*crashed + w_s*r_s + w_m*r_m + w_h*min(r_h, 0)."""
+def _agent_reward(v_i, x_i, lane_i, crashed_i, headway, w_c, w_s, w_h, w_m):
+    """``agent_reward`` of a CAV from its scalars and its ``headway_distance``."""
     lo, hi = REWARD_SPEED_RANGE
-    r_s = min(max(0.0 + (v[i] - lo) * (1.0 - 0.0) / (hi - lo), 0.0), 1.0)
-    r_m = merging_cost(x[i]) if lane[i] == BC1 else 0.0
+    r_s = min(max(0.0 + (v_i - lo) * (1.0 - 0.0) / (hi - lo), 0.0), 1.0)
+    r_m = merging_cost(x_i) if lane_i == BC1 else 0.0
     r_h = 0.0
-    if v[i] > 0:
-        q = headway_distance(i, x, y, lane, n) / (HEADWAY_TIME * v[i])
+    if v_i > 0:
+        q = headway / (HEADWAY_TIME * v_i)
         if q < 1.0:  # log(q) >= 0 otherwise, and only min(r_h, 0) counts: the log is skipped
             r_h = math.log(q)
-    return w_c * (-1.0 * crashed[i]) + w_s * r_s + w_m * r_m + w_h * (r_h if r_h < 0 else 0.0)
+    return w_c * (-1.0 * crashed_i) + w_s * r_s + w_m * r_m + w_h * (r_h if r_h < 0 else 0.0)
+
+
+@njit(cache=True)
+def agent_reward(i, x, y, v, lane, crashed, n, w_c, w_s, w_h, w_m):
+    """Per-agent reward r = -w_c*crashed + w_s*r_s + w_m*r_m + w_h*min(r_h, 0)."""
+    return _agent_reward(v[i], x[i], lane[i], crashed[i], headway_distance(i, x, y, lane, n), w_c, w_s, w_h,
+                         w_m)
 
 
 @njit(cache=True)
 def rewards_into(x, y, v, lane, crashed, is_cav, n, n_cav, w_c, w_s, w_h, w_m, agent, local):
     """``rewards`` written into ``agent[:n_cav]`` and ``local[:n_cav]``; returns the global reward."""
-    for i in range(n_cav):
-        agent[i] = agent_reward(i, x, y, v, lane, crashed, n, w_c, w_s, w_h, w_m)
+    for i in range(n_cav):  # agent_reward(i, ...), its helpers called directly
+        hd = _headway(i, x, lane, n, _route_next(lane[i], x[i], y[i]))
+        agent[i] = _agent_reward(v[i], x[i], lane[i], crashed[i], hd, w_c, w_s, w_h, w_m)
     for i in range(n_cav):
         fl, rl, fr, rr = neighbour_slots(i, x, lane, n)
         total, count = agent[i], 1
@@ -258,7 +290,7 @@ def rewards(x, y, v, lane, crashed, is_cav, n, n_cav, w_c, w_s, w_h, w_m):
 
 
 # --- action mask (reference-code.md §5.2, per vehicle: the aliasing bug fixed) ---------------------
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def action_mask_row(x, y, lane, speed_index, out):
     out[:] = False
     out[IDLE] = True
@@ -310,7 +342,7 @@ def _velocities(h, v, n, vx, vy):
         vy[j] = v[j] * math.sin(h[j])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _observe_row(i, x, y, vx, vy, lane, n, out, cand, key):
     """``observe_row`` from the velocity components (``_velocities``) and with scratch arrays (``cand``,
     ``key``: n entries) from the caller; ``out`` may be float32 (each value is rounded once, when
