@@ -292,60 +292,9 @@ def _hdv_acceleration(v, target_speed, h, front, s_ego, s_front, front_speed, fr
     return _idm(v, target_speed, h, True, s_front - s_ego, fvx, fvy)
 
 
+# One vehicle's low-level command and bicycle step.  ``act`` / ``integrate`` loop over them; the safety
+# supervisor's incremental predictions call them for the vehicles a changed action can reach.
 @njit(cache=True, inline="always")
-def act(f, k, n, gain):
-    """Low-level commands of every vehicle, in vehicle order (later vehicles see earlier vehicles'
-    updated target lanes, as in highway-env's ``Road.act``)."""
-    for i in range(n):
-        if k[CAV, i]:
-            tl = _followed_lane(k[TLANE, i], f[X, i], f[Y, i])  # follow_road
-            k[TLANE, i] = tl
-            f[STEER, i] = _clip(_steering(tl, f[X, i], f[Y, i], f[V, i], f[H, i]), -MAX_STEERING_ANGLE,
-                                MAX_STEERING_ANGLE)
-            f[ACC, i] = KP_A * (f[TSPEED, i] - f[V, i])
-        else:
-            if k[CRASHED, i]:
-                continue
-            front, _, s_ego, s_front = _neighbours(f, n, i, k[LANE, i])
-            k[TLANE, i] = _followed_lane(k[TLANE, i], f[X, i], f[Y, i])  # follow_road
-            if _lane_policy_active(k[LANE, i], k[TLANE, i], f[TIMER, i]):
-                _change_lane_policy(f, k, n, i)
-            steer = _clip(_steering(k[TLANE, i], f[X, i], f[Y, i], f[V, i], f[H, i]), -MAX_STEERING_ANGLE,
-                          MAX_STEERING_ANGLE)
-            f[STEER, i] = _clip(steer * gain[1, i], -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
-            fv, fh = (f[V, front], f[H, front]) if front >= 0 else (0.0, 0.0)
-            acc = _hdv_acceleration(f[V, i], f[TSPEED, i], f[H, i], front, s_ego, s_front, fv, fh)
-            f[ACC, i] = _clip(acc * gain[0, i], -ACC_MAX, ACC_MAX)
-
-
-@njit(cache=True, inline="always")
-def integrate(f, k, n, dt):
-    """Kinematic bicycle step of every vehicle, then its lane index (``Vehicle.step``)."""
-    for i in range(n):
-        if not k[CAV, i]:
-            f[TIMER, i] += dt
-        steer, acc, v = f[STEER, i], f[ACC, i], f[V, i]
-        if k[CRASHED, i]:
-            steer, acc = 0.0, -1.0 * v
-        if v > MAX_SPEED:
-            acc = min(acc, 1.0 * (MAX_SPEED - v))
-        elif v < -MAX_SPEED:
-            acc = max(acc, 1.0 * (MAX_SPEED - v))  # sic, as in the fork
-        beta = np.arctan(1 / 2 * np.tan(steer))
-        h = f[H, i]
-        f[X, i] += v * np.cos(h + beta) * dt
-        f[Y, i] += v * np.sin(h + beta) * dt
-        f[H, i] = h + v * np.sin(beta) / (rules.LENGTH / 2) * dt
-        f[V, i] = v + acc * dt
-        k[LANE, i] = road.closest_lane(f[X, i], f[Y, i], f[H, i])
-
-
-# Per-vehicle versions of the two loops above, for the safety supervisor's incremental predictions
-# (repro/safety/supervisor.py re-simulates only the vehicles a changed action can reach).  They MUST
-# stay identical to the loop bodies of ``act`` and ``integrate`` (kept separate because folding the loops
-# onto them costs the real simulation ~20 % in numba); tests/safety/test_incremental.py pins them
-# bit for bit.
-@njit(cache=True)
 def act_one(f, k, n, i, gain):
     """``act`` for vehicle i alone: reads the others' state, writes only its own TLANE, TIMER, STEER, ACC."""
     if k[CAV, i]:
@@ -369,7 +318,7 @@ def act_one(f, k, n, i, gain):
         f[ACC, i] = _clip(acc * gain[0, i], -ACC_MAX, ACC_MAX)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def integrate_one(f, k, i, dt):
     """``integrate`` for vehicle i alone (own state only)."""
     if not k[CAV, i]:
@@ -388,6 +337,21 @@ def integrate_one(f, k, i, dt):
     f[H, i] = h + v * np.sin(beta) / (rules.LENGTH / 2) * dt
     f[V, i] = v + acc * dt
     k[LANE, i] = road.closest_lane(f[X, i], f[Y, i], f[H, i])
+
+
+@njit(cache=True, inline="always")
+def act(f, k, n, gain):
+    """Low-level commands of every vehicle, in vehicle order (later vehicles see earlier vehicles'
+    updated target lanes, as in highway-env's ``Road.act``)."""
+    for i in range(n):
+        act_one(f, k, n, i, gain)
+
+
+@njit(cache=True, inline="always")
+def integrate(f, k, n, dt):
+    """Kinematic bicycle step of every vehicle, then its lane index (``Vehicle.step``)."""
+    for i in range(n):
+        integrate_one(f, k, i, dt)
 
 
 @njit(cache=True)
