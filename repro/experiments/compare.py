@@ -27,7 +27,7 @@ def table_results(data_dir: Path, budget: str = "full") -> dict:
     for tid in ("table1", "table2", "table3"):
         art = registry.get(tid)
         found = find_runs(art, budget, data_dir, allow_partial=True, need="complete")
-        df = table_frame(art, found, n_boot=2000)
+        df = table_frame(art, found)  # same bootstrap as the tables, so the CIs agree
         for row in df.itertuples(index=False):
             out[(tid, row.mode, row.method, row.metric)] = row
     return out
