@@ -98,3 +98,13 @@ def sample_scene(rng: np.random.Generator, mode: str, n_cav: int | None = None) 
     placed += [("hdv", MAIN_LANE, s) for s in hdv_main] + [("hdv", RAMP_LANE, s) for s in hdv_ramp]
     return Scene(tuple(VehicleSpec(kind, lane, float(s + noise[k]), float(speeds[k]))
                        for k, (kind, lane, s) in enumerate(placed)))
+
+
+def cav(lane, s: float, speed: float = 25.0, target_speed: float | None = None) -> VehicleSpec:
+    """A CAV for a hand-built :class:`Scene` (tests, notebooks)."""
+    return VehicleSpec("cav", lane, float(s), float(speed), target_speed)
+
+
+def hdv(lane, s: float, speed: float = 25.0, target_speed: float | None = None) -> VehicleSpec:
+    """An HDV for a hand-built :class:`Scene`."""
+    return VehicleSpec("hdv", lane, float(s), float(speed), target_speed)

@@ -13,23 +13,16 @@ from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.controller import ControlledVehicle
 
-from repro.sim import Scene, VehicleSpec, make_env, road, rules
+from repro.sim import Scene, make_env, road, rules
 from repro.sim.gym_env import MergeGymEnv
 from repro.sim.highway import HighwayMergeEnv, MergeCAV, MergeHDV, render_state
 from repro.sim.rollout import COLUMNS, rollout
+from repro.sim.scene import cav, hdv
 
 AB0, BC0, BC1, CD0 = ("a", "b", 0), ("b", "c", 0), ("b", "c", 1), ("c", "d", 0)
 JK0, KB0 = ("j", "k", 0), ("k", "b", 0)
 DT = 1 / 15
 IDLE = rules.IDLE
-
-
-def cav(lane, s, v=25.0, target=None):
-    return VehicleSpec("cav", lane, float(s), float(v), target)
-
-
-def hdv(lane, s, v=25.0, target=None):
-    return VehicleSpec("hdv", lane, float(s), float(v), target)
 
 
 def start(*vehicles, mode="hard", **config):

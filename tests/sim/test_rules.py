@@ -9,18 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from repro.sim import Scene, VehicleSpec, make_env, road, rules
+from repro.sim import Scene, make_env, road, rules
+from repro.sim.scene import cav, hdv
 
 AB0, BC0, BC1, CD0 = ("a", "b", 0), ("b", "c", 0), ("b", "c", 1), ("c", "d", 0)
 JK0, KB0 = ("j", "k", 0), ("k", "b", 0)
-
-
-def cav(lane, s, v=25.0, target=None):
-    return VehicleSpec("cav", lane, float(s), float(v), target)
-
-
-def hdv(lane, s, v=25.0, target=None):
-    return VehicleSpec("hdv", lane, float(s), float(v), target)
 
 
 def start(*vehicles, mode="hard", **config):
