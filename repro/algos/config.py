@@ -14,6 +14,10 @@ ALGOS = ("ma2c",)
 MODES = ("easy", "medium", "hard")
 REWARDS = ("local", "global")
 BACKENDS = ("fast", "highway")
+STORED_ACTIONS = ("executed", "proposed")
+# Fields added after the first cached runs: hashed only when they differ from their default, so the ids
+# of runs made before they existed stay valid.
+LATER_FIELDS = {"stored_action": "executed"}
 MAX_CAV = {"easy": 3, "medium": 4, "hard": 6}  # = repro.sim.scene.MAX_CAV (a test checks)
 EVAL_CAV_OFFSET = {"easy": 1, "medium": 2, "hard": 4}  # evaluation episode i runs i + offset CAVs
 
@@ -58,6 +62,8 @@ class TrainConfig:
     """Entropy bonus coefficient (beta_2)."""
     value_coef: float = 1.0
     """Value-loss coefficient (beta_1)."""
+    stored_action: str = "executed"
+    """Action the update learns from: executed (the safe one, paper Alg. 2) or proposed (the authors' code)."""
 
     def __post_init__(self):
         for name in ("seed", "episodes", "eval_every", "eval_episodes"):
@@ -90,6 +96,8 @@ class TrainConfig:
         _check(self.reward_scale > 0, f"reward_scale must be > 0, got {self.reward_scale}")
         _check(self.entropy_coef >= 0, f"entropy_coef must be >= 0, got {self.entropy_coef}")
         _check(self.value_coef >= 0, f"value_coef must be >= 0, got {self.value_coef}")
+        _check(self.stored_action in STORED_ACTIONS,
+               f"unknown stored_action {self.stored_action!r}; choose 'executed' or 'proposed'")
 
 
 def _check(ok: bool, message: str) -> None:

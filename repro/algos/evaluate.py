@@ -58,11 +58,12 @@ class EpisodeBuffer:
 
 
 def run_episode(env, policy, generator: torch.Generator, seed, n_cav: int | None = None,
-                buffer: EpisodeBuffer | None = None) -> dict:
+                buffer: EpisodeBuffer | None = None, stored_action: str = "executed") -> dict:
     """Play one episode with actions sampled by ``policy.act(obs, mask, uniforms)``; return its metrics.
 
     With a ``buffer``, the transitions are recorded for the update; the action stored is the one the env
-    EXECUTED (``info["executed_actions"]``: the supervisor's safe action where it replaced the proposal).
+    EXECUTED (``info["executed_actions"]``: the supervisor's safe action where it replaced the proposal),
+    or with ``stored_action="proposed"`` the one the policy sampled (what the authors' code stores).
     """
     obs, info = env.reset(seed=seed, n_cav=n_cav)
     n = obs.shape[0]
@@ -78,7 +79,7 @@ def run_episode(env, policy, generator: torch.Generator, seed, n_cav: int | None
             buffer.mask[t, :n] = mask
         obs, reward, terminated, truncated, info = env.step(actions)
         if buffer is not None:
-            buffer.actions[t, :n] = info["executed_actions"]
+            buffer.actions[t, :n] = info["executed_actions"] if stored_action == "executed" else actions
             buffer.rewards[t, :n] = reward
         ret += info["global_reward"]
         speed += float(info["speeds"].sum()) / n

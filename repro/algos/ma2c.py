@@ -337,7 +337,8 @@ def _train(cfg, run_dir, manifest, progress, stop_after) -> Path:
         t0 = time.perf_counter()
         while done < cfg.episodes:
             # rollout of training episode `done`, then one update on all its transitions
-            row = run_episode(env, policy, generator, np.random.SeedSequence([cfg.seed, done]), buffer=buf)
+            row = run_episode(env, policy, generator, np.random.SeedSequence([cfg.seed, done]), buffer=buf,
+                              stored_action=cfg.stored_action)
             loss, entropy = update(net, optimizer, buf, cfg)
             policy.sync(net)
             row = {"episode": done, **row, "loss": loss, "entropy": entropy}

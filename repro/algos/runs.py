@@ -54,7 +54,12 @@ TEST_COLUMNS = ("seed", "n_cav", "return", "avg_speed", "crashed", "steps", "mer
 # --- identity ---------------------------------------------------------------------------------------
 def semantic_config(cfg) -> dict:
     """Every config field, with ``init_from`` reduced to the parent's run id (its directory name)."""
+    from repro.algos.config import LATER_FIELDS
+
     d = dataclasses.asdict(cfg)
+    for key, default in LATER_FIELDS.items():
+        if d.get(key) == default:
+            del d[key]
     if d.get("init_from") is not None:
         d["init_from"] = Path(str(d["init_from"])).name
     return d
@@ -71,6 +76,8 @@ def run_name(cfg) -> str:
     parts = [cfg.algo, cfg.mode, cfg.reward, f"wc{cfg.w_c:g}"]
     if cfg.tn is not None:
         parts.append(f"tn{cfg.tn}")
+    if getattr(cfg, "stored_action", "executed") != "executed":
+        parts.append(f"store-{cfg.stored_action}")
     parts.append(f"s{cfg.seed}")
     if cfg.init_from is not None:
         parts.append("cur")

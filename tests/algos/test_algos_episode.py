@@ -57,6 +57,23 @@ def test_buffer_stores_the_executed_action_not_the_proposal():
     assert buf.mask[:7, :2].all()
 
 
+def test_buffer_can_store_the_proposal_instead():
+    env, buf = FakeEnv(), EpisodeBuffer(max_cav=3)
+    run_episode(env, FirstValid(), torch.Generator().manual_seed(0), seed=11, buffer=buf, stored_action="proposed")
+    proposed = np.array([p for p, _ in env.log])
+    assert np.array_equal(buf.actions[:7, :2], proposed)
+
+
+def test_stored_action_option_keeps_existing_run_ids():
+    from repro.algos.config import TrainConfig
+    from repro.algos.runs import config_hash, run_id
+
+    base = TrainConfig(mode="medium", seed=0)
+    assert run_id(base) == "ma2c-medium-local-wc200-s0-2fc43ec6"  # a run cached before the option existed
+    other = TrainConfig(mode="medium", seed=0, tn=8, stored_action="proposed")
+    assert "store-proposed" in run_id(other) and config_hash(other) != config_hash(TrainConfig(mode="medium", tn=8))
+
+
 def test_episode_metrics():
     row = run_episode(FakeEnv(), FirstValid(), torch.Generator().manual_seed(0), seed=0)
     t = np.arange(1, 8)
