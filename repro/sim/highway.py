@@ -249,19 +249,17 @@ class MergeCAV(ForkKinematics, MDPVehicle):
                          target_speeds=rules.SPEED_LEVELS)
 
 
-class MergeHDV(ForkKinematics, IDMVehicle):
-    """An HDV: IDM + MOBIL with the fork's constants and ``act`` order; deterministic."""
+class ForkIDMDecisions:
+    """The fork's HDV decisions, shared by this backend and the stock-highway-env reference: ``act`` in the
+    old order (leader on the current lane first, then follow_road and MOBIL, then the controls; the
+    acceleration from the current lane's leader only) and MOBIL's ``change_lane_policy`` without 1.12.1's
+    "only when moving" guard, with the fork's MOBIL constants.  They call the vehicle's own geometry and IDM
+    methods, so each backend keeps its arithmetic."""
 
     POLITENESS = 0.0
     LANE_CHANGE_MIN_ACC_GAIN = 0.1
     LANE_CHANGE_MAX_BRAKING_IMPOSED = 9.0
     LANE_CHANGE_DELAY = 1.0
-
-    def __init__(self, road, position, heading: float, speed: float, target_speed: float | None = None):
-        # Timer starts at (x + y) * pi mod 1 s (highway-env), so HDVs do not all decide in the same sub-step.
-        super().__init__(road, position, heading, float(speed), target_speed=target_speed)
-        self.timer = float(self.timer)
-        self.target_speed = float(self.target_speed)
 
     def act(self, action=None) -> None:
         if self.crashed:
@@ -275,6 +273,39 @@ class MergeHDV(ForkKinematics, IDMVehicle):
         acceleration = self.acceleration(ego_vehicle=self, front_vehicle=front, rear_vehicle=rear)
         acceleration = min(max(acceleration, -self.ACC_MAX), self.ACC_MAX)
         Vehicle.act(self, {"steering": steering, "acceleration": acceleration})
+
+    def change_lane_policy(self) -> None:
+        """MOBIL every LANE_CHANGE_DELAY; abort a change when another vehicle cuts into the same lane."""
+        if self.lane_index != self.target_lane_index:
+            if self.lane_index[:2] == self.target_lane_index[:2]:
+                for v in self.road.vehicles:
+                    if (v is not self and v.lane_index != self.target_lane_index
+                            and isinstance(v, ControlledVehicle)
+                            and v.target_lane_index == self.target_lane_index):
+                        d = self.lane_distance_to(v)
+                        if 0 < d < self.desired_gap(self, v):
+                            self.target_lane_index = self.lane_index
+                            break
+            return
+        if not utils.do_every(self.LANE_CHANGE_DELAY, self.timer):
+            return
+        self.timer = 0
+        for lane_index in self.road.network.side_lanes(self.lane_index):
+            if not self.road.network.get_lane(lane_index).is_reachable_from(self.position):
+                continue
+            # (no "only when moving" guard in the fork)
+            if self.mobil(lane_index):
+                self.target_lane_index = lane_index
+
+
+class MergeHDV(ForkKinematics, ForkIDMDecisions, IDMVehicle):
+    """An HDV: IDM + MOBIL with the fork's constants and ``act`` order; deterministic."""
+
+    def __init__(self, road, position, heading: float, speed: float, target_speed: float | None = None):
+        # Timer starts at (x + y) * pi mod 1 s (highway-env), so HDVs do not all decide in the same sub-step.
+        super().__init__(road, position, heading, float(speed), target_speed=target_speed)
+        self.timer = float(self.timer)
+        self.target_speed = float(self.target_speed)
 
     def step(self, dt: float) -> None:
         self.timer += dt
@@ -304,30 +335,6 @@ class MergeHDV(ForkKinematics, IDMVehicle):
         else:
             dv = v - front_vehicle.speed
         return self.DISTANCE_WANTED + v * self.TIME_WANTED + v * dv / (2 * math.sqrt(ab))
-
-    def change_lane_policy(self) -> None:
-        """MOBIL every LANE_CHANGE_DELAY; abort a change when another vehicle cuts into the same lane."""
-        if self.lane_index != self.target_lane_index:
-            if self.lane_index[:2] == self.target_lane_index[:2]:
-                for v in self.road.vehicles:
-                    if (v is not self and v.lane_index != self.target_lane_index
-                            and isinstance(v, ControlledVehicle)
-                            and v.target_lane_index == self.target_lane_index):
-                        d = self.lane_distance_to(v)
-                        if 0 < d < self.desired_gap(self, v):
-                            self.target_lane_index = self.lane_index
-                            break
-            return
-        if not utils.do_every(self.LANE_CHANGE_DELAY, self.timer):
-            return
-        self.timer = 0
-        for lane_index in self.road.network.side_lanes(self.lane_index):
-            if not self.road.network.get_lane(lane_index).is_reachable_from(self.position):
-                continue
-            # (no "only when moving" guard in the fork)
-            if self.mobil(lane_index):
-                self.target_lane_index = lane_index
-
 
 # --- rendering ---------------------------------------------------------------------------------------
 class _ViewerHost:

@@ -32,13 +32,12 @@ from highway_env.envs.common.observation import KinematicObservation
 from highway_env.road.lane import SineLane, StraightLane
 from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.behavior import IDMVehicle
-from highway_env.vehicle.controller import ControlledVehicle, MDPVehicle
-from highway_env.vehicle.kinematics import Vehicle
+from highway_env.vehicle.controller import MDPVehicle
 from highway_env.vehicle.objects import Obstacle
 
 from repro.sim import road as geo
 from repro.sim import rules
-from repro.sim.highway import _LINE_TYPES, HighwayMergeEnv, MergeRoad
+from repro.sim.highway import _LINE_TYPES, ForkIDMDecisions, HighwayMergeEnv, MergeRoad
 from repro.sim.scene import Scene
 
 # The fork's Kinematics observation (spec/highway-env-1.12-vs-fork.md, "Configuration only").
@@ -126,57 +125,9 @@ class StockCAV(StockForkControl, MDPVehicle):
                          target_speeds=rules.SPEED_LEVELS)
 
 
-class StockHDV(StockForkControl, IDMVehicle):
-    """An HDV: stock ``IDMVehicle`` (IDM, MOBIL, ``desired_gap``, ``step``) with the fork's constants,
-    ``act`` order and no 1 m/s lane-change guard."""
-
-    POLITENESS = 0.0
-    LANE_CHANGE_MIN_ACC_GAIN = 0.1
-    LANE_CHANGE_MAX_BRAKING_IMPOSED = 9.0
-    LANE_CHANGE_DELAY = 1.0
-
-    def act(self, action=None):
-        """The fork's order: leader on the current lane first, then MOBIL, then the controls; the
-        acceleration follows the current lane's leader only."""
-        if self.crashed:
-            return
-        action = {}
-        front_vehicle, rear_vehicle = self.road.neighbour_vehicles(self)
-        self.follow_road()
-        if self.enable_lane_change:
-            self.change_lane_policy()
-        action["steering"] = self.steering_control(self.target_lane_index)
-        action["steering"] = np.clip(action["steering"], -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
-        action["acceleration"] = self.acceleration(ego_vehicle=self, front_vehicle=front_vehicle,
-                                                   rear_vehicle=rear_vehicle)
-        action["acceleration"] = np.clip(action["acceleration"], -self.ACC_MAX, self.ACC_MAX)
-        Vehicle.act(self, action)
-
-    def change_lane_policy(self) -> None:
-        """1.12.1's ``change_lane_policy`` without the "only when moving" guard."""
-        if self.lane_index != self.target_lane_index:
-            if self.lane_index[:2] == self.target_lane_index[:2]:
-                for v in self.road.vehicles:
-                    if (
-                        v is not self
-                        and v.lane_index != self.target_lane_index
-                        and isinstance(v, ControlledVehicle)
-                        and v.target_lane_index == self.target_lane_index
-                    ):
-                        d = self.lane_distance_to(v)
-                        d_star = self.desired_gap(self, v)
-                        if 0 < d < d_star:
-                            self.target_lane_index = self.lane_index
-                            break
-            return
-        if not utils.do_every(self.LANE_CHANGE_DELAY, self.timer):
-            return
-        self.timer = 0
-        for lane_index in self.road.network.side_lanes(self.lane_index):
-            if not self.road.network.get_lane(lane_index).is_reachable_from(self.position):
-                continue
-            if self.mobil(lane_index):
-                self.target_lane_index = lane_index
+class StockHDV(StockForkControl, ForkIDMDecisions, IDMVehicle):
+    """An HDV: stock ``IDMVehicle`` (IDM, MOBIL, ``desired_gap``, ``step``) with the fork's constants and
+    decisions (:class:`~repro.sim.highway.ForkIDMDecisions`)."""
 
 
 class _ObservationHost:
