@@ -81,7 +81,7 @@ def sweep(artifact: str = typer.Argument(..., help="Artifact id (fig8, table1, .
 
 
 @app.command()
-def figure(n: str = typer.Argument(..., help="Figure number of the paper, or 'list'."),
+def figure(n: str = typer.Argument(..., help="Figure number of the paper (or an id such as figS1), or 'list'."),
            budget: str = typer.Option("full", help="full or smoke."),
            out: Path = typer.Option(None, help="Output directory (default: paper_figures/, smoke: runs/smoke/)."),
            allow_partial: bool = typer.Option(False, "--allow-partial", help="Draw what is cached."),
@@ -98,7 +98,7 @@ def figure(n: str = typer.Argument(..., help="Figure number of the paper, or 'li
 
 
 @app.command()
-def table(n: str = typer.Argument(..., help="Table number of the paper (1, 2, 3)."),
+def table(n: str = typer.Argument(..., help="Table number of the paper (1, 2, 3) or an id such as tableS1."),
           budget: str = typer.Option("full", help="full or smoke."),
           out: Path = typer.Option(None, help="Output directory (default: paper_figures/, smoke: runs/smoke/)."),
           allow_partial: bool = typer.Option(False, "--allow-partial", help="Fill what is cached."),
@@ -175,11 +175,9 @@ def bench_train(modes: str = typer.Option("easy,medium,hard", help="Comma-separa
     _print_json(result) if as_json else print_train(result, console)
 
 
-def _number(n: str) -> int:
-    try:
-        return int(n)
-    except ValueError:
-        raise InputError(f"expected a number, got {n!r}") from None
+def _number(n: str) -> int | str:
+    """A paper number (``9``) or an artifact id (``figS1``, ``tableS1``)."""
+    return int(n) if n.strip().isdigit() else n.strip()
 
 
 def _csv(text: str, kind):

@@ -66,10 +66,14 @@ class Artifact:
 
 # --- spec builders ------------------------------------------------------------------------------
 def bs(mode: str, seed: int, *, reward: str = "local", w_c: float = 200.0, tn: int | None = None,
-       curriculum: bool = False) -> RunSpec:
-    """The paper's baseline MA2C (+ supervisor T_n); Hard with curriculum starts from the same Medium run."""
-    parent = bs("medium", seed, reward=reward, w_c=w_c, tn=tn) if curriculum and mode == "hard" else None
-    return RunSpec(algo="ma2c", mode=mode, seed=seed, reward=reward, w_c=float(w_c), tn=tn, parent=parent)
+       curriculum: bool = False, stored_action: str = "executed") -> RunSpec:
+    """The paper's baseline MA2C (+ supervisor T_n); Hard with curriculum starts from the same Medium run.
+    ``stored_action`` other than the default (DECISIONS.md §3) is pinned as a TrainConfig override."""
+    parent = bs("medium", seed, reward=reward, w_c=w_c, tn=tn, stored_action=stored_action) \
+        if curriculum and mode == "hard" else None
+    extra = (("stored_action", stored_action),) if stored_action != "executed" else ()
+    return RunSpec(algo="ma2c", mode=mode, seed=seed, reward=reward, w_c=float(w_c), tn=tn, parent=parent,
+                   extra=extra)
 
 
 def benchmark(algo: str, mode: str, seed: int) -> RunSpec:
@@ -102,6 +106,15 @@ def _supervisor_groups():
             yield Group(m, f"bs + T_n={tn}", seeds(bs, mode=m, tn=tn, curriculum=True), color=c)
 
 
+def _stored_action_groups():
+    # Supplementary: which action the supervised learner stores (docs/deviations.md, "Known problem")
+    for m in MODES:
+        yield Group(m, "bs + T_n=8, executed a' stored", seeds(bs, mode=m, tn=8, curriculum=True), color=0,
+                    dashed=True)
+        yield Group(m, "bs + T_n=8, proposed a stored",
+                    seeds(bs, mode=m, tn=8, curriculum=True, stored_action="proposed"), color=PALETTE["ours"])
+
+
 def _benchmark_groups(algos):
     for m in MODES:
         for a in algos:
@@ -115,6 +128,7 @@ def _declare() -> dict[str, Artifact]:
     cur = tuple(_curriculum_groups())
     sup = tuple(_supervisor_groups())
     bench = tuple(_benchmark_groups(BENCHMARKS))
+    store = tuple(_stored_action_groups())
     arts = [
         Artifact("fig3", "figure", "Merging cost r_m over the merge section", "Fig. 3, §III-A", "analytic",
                  metric="merging_cost", panels=()),
@@ -142,6 +156,10 @@ def _declare() -> dict[str, Artifact]:
         Artifact("fig15", "figure", "Learned policy: snapshots at steps 25, 37, 50 and CAV speeds (Hard)",
                  "Fig. 15, §V-E", "runs", metric="policy", panels=("hard",),
                  groups=(Group("hard", "bs + T_n=8", (bs("hard", SEEDS[0], tn=8, curriculum=True),)),)),
+        Artifact("figS1", "figure", "Evaluation reward: supervised bs learning from a' vs a (ours)",
+                 "supplementary (Alg. 2 vs the authors' code)", "runs", metric="eval_return", groups=store),
+        Artifact("tableS1", "table", "Supervised bs (T_n=8) learning from a' vs a (ours)",
+                 "supplementary (Alg. 2 vs the authors' code)", "runs", metric="test", groups=store),
         Artifact("fig16", "figure", "Evaluation reward, multiple through lanes", "Fig. 16, §V-G",
                  "not_buildable", metric="eval_return",
                  reason="the multi-lane scenario (paper §V-G) is not built yet "
@@ -151,6 +169,7 @@ def _declare() -> dict[str, Artifact]:
 
 
 ARTIFACTS: dict[str, Artifact] = _declare()
+_BY_LOWER = {k.lower(): k for k in ARTIFACTS}  # ids are looked up case-insensitively
 
 
 def get(artifact_id: str | int, kind: str = "figure") -> Artifact:
@@ -158,10 +177,11 @@ def get(artifact_id: str | int, kind: str = "figure") -> Artifact:
     if isinstance(artifact_id, str) and artifact_id.strip().isdigit():
         artifact_id = int(artifact_id)
     key = f"{'fig' if kind == 'figure' else 'table'}{artifact_id}" if isinstance(artifact_id, int) \
-        else str(artifact_id).lower()
-    if key not in ARTIFACTS:
+        else str(artifact_id).strip()
+    found = _BY_LOWER.get(key.lower())
+    if found is None:
         raise UnknownArtifactError(f"unknown artifact {key!r}; known: {', '.join(ARTIFACTS)}")
-    return ARTIFACTS[key]
+    return ARTIFACTS[found]
 
 
 def algorithm_available(algo: str) -> bool:

@@ -37,7 +37,9 @@ def default_out(budget: str) -> Path:
 
 
 def stem(art: registry.Artifact) -> str:
-    return f"fig{int(art.id[3:]):02d}" if art.kind == "figure" else art.id
+    if art.kind == "figure" and art.id[3:].isdigit():
+        return f"fig{int(art.id[3:]):02d}"
+    return art.id
 
 
 def _paths(budget, out, data_dir):

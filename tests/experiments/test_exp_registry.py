@@ -19,9 +19,16 @@ def runs_of(*artifact_ids):
 
 def test_every_paper_artifact_is_declared():
     assert set(registry.ARTIFACTS) == {"fig3", "fig8", "table1", "fig9", "fig10", "fig11", "fig12", "table2",
-                                       "fig13", "fig14", "table3", "fig15", "fig16"}
+                                       "fig13", "fig14", "table3", "fig15", "fig16", "figS1", "tableS1"}
     assert registry.get("fig3").source == "analytic"
+    assert registry.get("tables1") is registry.get("tableS1")  # ids are case-insensitive
     assert registry.get("fig16").source == "not_buildable"
+
+
+def test_stored_action_supplement_shares_the_executed_runs_with_table2():
+    supp, table2 = runs_of("tableS1"), runs_of("table2")
+    assert len(supp) == 18 and len(supp - table2) == 9  # the 9 proposed-action runs (Medium parents incl.)
+    assert all(dict(s.extra).get("stored_action") == "proposed" for s in supp - table2)
 
 
 def test_run_counts_and_sharing():
@@ -38,7 +45,7 @@ def test_run_counts_and_sharing():
     assert len(runs_of("fig13") - before) == 27  # 3 MARL benchmarks x 3 modes x 3 seeds
     assert len(runs_of("table3") - before) == 36  # + MPC
     assert runs_of("fig15") <= before
-    assert len(runs_of(*registry.ARTIFACTS)) == 18 + 12 + 3 + 72 + 36
+    assert len(runs_of(*registry.ARTIFACTS)) == 18 + 12 + 3 + 72 + 36 + 9  # + the stored-action supplement
 
 
 def test_table1_w_c_200_is_the_fig8_medium_local_run():
@@ -125,7 +132,8 @@ def test_unbuildable_artifacts_fail_with_one_line_naming_the_algorithm():
         registry.runs_for(["fig16"])
     ok, skipped = registry.resolve("all")
     assert {a.id for a, _ in skipped} == {"fig13", "fig14", "table3", "fig16"}
-    assert {a.id for a in ok} == {"fig8", "table1", "fig9", "fig10", "fig11", "fig12", "table2", "fig15"}
+    assert {a.id for a in ok} == {"fig8", "table1", "fig9", "fig10", "fig11", "fig12", "table2", "fig15", "figS1",
+                                  "tableS1"}
 
 
 def test_policy_episode_only_for_fig15_run():
