@@ -121,6 +121,20 @@ def compare(data_dir: Path = typer.Option(Path("data"), help="Run cache."),
 
 
 @app.command()
+def check(data_dir: Path = typer.Option(Path("data"), help="Run cache."),
+          bounds: Path = typer.Option(Path("data/tolerances.toml"), help="Tolerance bands.")):
+    """Check every headline number of the cache against its band in data/tolerances.toml (exit 1 if any leaves)."""
+    from repro.experiments import tolerances
+
+    violations = tolerances.check(data_dir, path=bounds)
+    for v in violations:
+        err.print(f"outside: {v}", highlight=False, markup=False, soft_wrap=True)
+    console.print(f"{len(tolerances.load(bounds)) - len(violations)} bounds hold, {len(violations)} violated")
+    if violations:
+        raise typer.Exit(1)
+
+
+@app.command()
 def rollout(backend: str = typer.Option("highway", help="fast or highway."),
             mode: str = typer.Option("hard", help="easy, medium or hard."),
             seed: int = typer.Option(0, help="Episode seed."),
@@ -170,7 +184,7 @@ def bench_train(modes: str = typer.Option("easy,medium,hard", help="Comma-separa
     from repro.algos.bench import bench_train as run
     from repro.algos.bench import print_train
 
-    tn_list = [None if t.strip().lower() == "none" else int(t) for t in tns.split(",")]
+    tn_list = [None if t.lower() == "none" else _csv(t, int)[0] for t in _csv(tns, str)]
     result = run(_csv(modes, str), tn_list, episodes)
     _print_json(result) if as_json else print_train(result, console)
 
