@@ -415,6 +415,10 @@ class HighwayMergeEnv(MergeEnv):
     """The merge scenario on highway-env 1.12.1 vehicles (reference dynamics of the project)."""
 
     backend = "highway"
+    # what a scene is built from (the stock-highway-env reference swaps these)
+    road_class = MergeRoad
+    cav_class = MergeCAV
+    hdv_class = MergeHDV
 
     def __init__(self, mode: str = "easy", **config):
         super().__init__(mode, **config)
@@ -428,7 +432,7 @@ class HighwayMergeEnv(MergeEnv):
 
     # --- backend interface ---------------------------------------------------------------------------
     def _place(self, scene: Scene) -> None:
-        road = MergeRoad(self.network)
+        road = self.road_class(self.network)
         self.obstacle = Obstacle(road, [geo.OBSTACLE_X, geo.OBSTACLE_Y])
         road.objects.append(self.obstacle)
         cavs, hdvs = [], []
@@ -436,9 +440,9 @@ class HighwayMergeEnv(MergeEnv):
             lane = self.network.get_lane(spec.lane)
             position, heading = lane.position(spec.s, 0.0), lane.heading_at(spec.s)
             if spec.kind == "cav":
-                cavs.append(MergeCAV(road, position, heading, spec.speed, spec.target_speed))
+                cavs.append(self.cav_class(road, position, heading, spec.speed, spec.target_speed))
             else:
-                hdvs.append(MergeHDV(road, position, heading, spec.speed, spec.target_speed))
+                hdvs.append(self.hdv_class(road, position, heading, spec.speed, spec.target_speed))
         road.vehicles = cavs + hdvs
         self.road, self.cavs, self.hdvs = road, cavs, hdvs
         self._is_cav = np.array([True] * len(cavs) + [False] * len(hdvs), np.bool_)

@@ -33,7 +33,6 @@ from highway_env.road.lane import SineLane, StraightLane
 from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.controller import MDPVehicle
-from highway_env.vehicle.objects import Obstacle
 
 from repro.sim import road as geo
 from repro.sim import rules
@@ -146,6 +145,9 @@ class StockHighwayMergeEnv(HighwayMergeEnv):
     observation from highway-env's ``KinematicObservation``."""
 
     backend = "highway-stock"
+    road_class = StockMergeRoad
+    cav_class = StockCAV
+    hdv_class = StockHDV
 
     def __init__(self, mode: str = "easy", **config):
         super().__init__(mode, **config)
@@ -154,21 +156,8 @@ class StockHighwayMergeEnv(HighwayMergeEnv):
         self.observation_type = KinematicObservation(self._host, **OBSERVATION_CONFIG)
 
     def _place(self, scene: Scene) -> None:
-        road = StockMergeRoad(self.network)
-        self.obstacle = Obstacle(road, [geo.OBSTACLE_X, geo.OBSTACLE_Y])
-        road.objects.append(self.obstacle)
-        cavs, hdvs = [], []
-        for spec in scene.vehicles:
-            lane = self.network.get_lane(spec.lane)
-            position, heading = lane.position(spec.s, 0), lane.heading_at(spec.s)
-            if spec.kind == "cav":
-                cavs.append(StockCAV(road, position, heading, spec.speed, spec.target_speed))
-            else:
-                hdvs.append(StockHDV(road, position, heading, spec.speed, target_speed=spec.target_speed))
-        road.vehicles = cavs + hdvs
-        self.road, self.cavs, self.hdvs = road, cavs, hdvs
-        self._is_cav = np.array([True] * len(cavs) + [False] * len(hdvs), np.bool_)
-        self._host.road = road
+        super()._place(scene)
+        self._host.road = self.road
 
     def observe_kinematics(self) -> np.ndarray:
         """(n_cav, 5, 5) float32: ``KinematicObservation.observe()`` with each CAV as the observer."""
