@@ -29,6 +29,10 @@ from repro.experiments import registry
 from repro.experiments.specs import default_data_dir
 
 DEFAULT_PATH = Path("data/tolerances.toml")
+# Band half-widths that `suggest` puts around a cached table cell: the test's sampling noise at 3 x 30
+# episodes is about this size.  Decision times get only an upper bound (they depend on the machine).
+HALF_WIDTH = {"collision_rate": 0.05, "avg_speed": 0.75}
+DECISION_TIME_MAX_MS = 0.5  # 10-100x below the paper's 5-50 ms; catches a supervisor that got 5x slower
 
 
 @dataclass(frozen=True)
@@ -110,3 +114,39 @@ def check(data_dir: Path | str | None = None, path: Path | str = DEFAULT_PATH, b
         elif b.max is not None and value > b.max:
             out.append(Violation(b, value, f"{value:.4g} > max {b.max:g}"))
     return out
+
+
+def suggest(artifact_id: str, data_dir: Path | str | None = None, budget: str = "full") -> list[Bound]:
+    """Bands around every complete cell (all seeds cached) of a table in the cache, per :data:`HALF_WIDTH`."""
+    from repro.experiments.compare import table_results
+    from repro.experiments.specs import SEEDS
+
+    art = registry.get(artifact_id, "table")
+    if art.kind != "table":
+        raise ValueError(f"{art.id} is a figure; bands are suggested for tables")
+    data_dir = Path(data_dir) if data_dir is not None else default_data_dir(budget)
+    out = []
+    for (tid, mode, method, metric), row in table_results(data_dir, budget).items():
+        if tid != art.id or row.n_seeds < len(SEEDS) or math.isnan(row.mean):
+            continue
+        if metric == "decision_time_ms":
+            out.append(Bound(tid, mode, method, metric, max=DECISION_TIME_MAX_MS))
+        else:
+            hi = 1.0 if metric == "collision_rate" else math.inf
+            w = HALF_WIDTH[metric]
+            out.append(Bound(tid, mode, method, metric, min=round(max(0.0, row.mean - w), 4),
+                             max=round(min(hi, row.mean + w), 4)))
+    return out
+
+
+def to_toml(bounds: list[Bound]) -> str:
+    """``[[bound]]`` entries in the format :func:`load` reads."""
+    blocks = []
+    for b in bounds:
+        lines = ["[[bound]]"]
+        for k in Bound.__dataclass_fields__:
+            v = getattr(b, k)
+            if v is not None:
+                lines.append(f"{k} = {v:.4f}" if isinstance(v, float) else f'{k} = "{v}"')
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks) + "\n"

@@ -39,9 +39,16 @@ def curves(art: registry.Artifact, df, plt):
             dlo, dhi = float((sub["mean"] - sub["std"]).min()), float((sub["mean"] + sub["std"]).max())
             ax.set_ylim(min(lo, dlo - 0.05 * span), max(hi, dhi + 0.05 * span))
     n_series = len({g.label for g in art.groups})
-    handles, labels = axes[0][-1].get_legend_handles_labels()
+    # one legend entry per series, from whichever panels draw it (a partial cache may miss some)
+    by_label = {}
+    for ax in axes[0]:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            by_label.setdefault(lab, h)
+    order = [tex_label(g.label) for g in art.groups]
+    labels = sorted(by_label, key=order.index)
+    handles = [by_label[lab] for lab in labels]
     if handles and n_series <= 4:  # the authors' legend: lower right, 2 columns
-        axes[0][-1].legend(loc="lower right", ncol=2, fontsize=15)
+        axes[0][-1].legend(handles, labels, loc="lower right", ncol=2, fontsize=15)
         fig.tight_layout()
     elif handles:  # the T_n sweep has 9 curves: one row under the panels, clear of the data
         fig.tight_layout(rect=(0, 0.1, 1, 1))

@@ -1,5 +1,7 @@
 """Scorecard and tolerance checks on fake caches."""
 
+from pathlib import Path
+
 import pytest
 
 from repro.experiments import compare, tolerances
@@ -37,6 +39,24 @@ def test_scorecard_with_runs(cache, tmp_path):
     lines = [ln for ln in text.splitlines() if "local reward beats global" in ln]
     assert len(lines) == 3 and all("holds" in ln for ln in lines)  # the fake data follow the paper here
     assert compare.scorecard(cache, "smoke") == compare.scorecard(cache, "smoke")  # deterministic
+
+
+def test_regenerating_keeps_the_hand_written_discussion(tmp_path):
+    out = tmp_path / "reproduction.md"
+    compare.compare(tmp_path, out=out)
+    generated = out.read_text()
+    out.write_text("stale scorecard\n" + compare.DISCUSSION_MARKER + "\n## Discussion\n\nOurs differ because.\n")
+    text = compare.compare(tmp_path, out=out).read_text()
+    assert text.startswith(generated) and "stale" not in text
+    assert text.endswith(compare.DISCUSSION_MARKER + "\n## Discussion\n\nOurs differ because.\n")
+    assert compare.compare(tmp_path, out=out).read_text() == text  # idempotent
+
+
+def test_committed_scorecard_matches_the_cache():
+    root = Path(__file__).resolve().parents[2]
+    committed = (root / "docs" / "reproduction.md").read_text().split(compare.DISCUSSION_MARKER)[0]
+    assert committed.rstrip("\n") == compare.scorecard(root / "data").rstrip("\n"), \
+        "docs/reproduction.md is stale: run `repro compare`"
 
 
 def test_cell_verdicts():
@@ -102,3 +122,14 @@ max = 0.05
 def test_tolerances_reject_bad_entries(tmp_path, body, msg):
     with pytest.raises(ValueError, match=msg):
         tolerances.load(write(tmp_path, "[[bound]]\n" + body + "\n"))
+
+
+def test_suggested_bands_hold_on_their_cache_and_round_trip(cache, tmp_path):
+    bounds = tolerances.suggest("table1", cache, budget="smoke")
+    # 4 complete w_c columns x (collision, speed); w_c=1000 has a seed missing and gets no band
+    assert len(bounds) == 8 and all(b.method != "w_c=1000" for b in bounds)
+    assert all(0.0 <= b.min <= b.max <= 1.0 for b in bounds if b.metric == "collision_rate")
+    assert all(b.max - b.min <= 1.5 + 1e-9 for b in bounds if b.metric == "avg_speed")
+    p = write(tmp_path, tolerances.to_toml(bounds))
+    assert tolerances.load(p) == bounds
+    assert tolerances.check(cache, path=p, budget="smoke") == []
