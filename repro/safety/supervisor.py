@@ -219,6 +219,33 @@ def _tape_col(tf, tk, b, p, fs, ks, j):
         tk[b, p, r, j] = ks[r, j]
 
 
+# The state fields each phase of a sub-step writes: a vehicle that is not re-simulated takes them from the
+# base tape, and one that might differ is re-simulated only if they come out different.
+_ACT_F, _ACT_K = (dyn.TIMER, dyn.STEER, dyn.ACC), (dyn.TLANE,)
+_MOVE_F, _MOVE_K = (dyn.X, dyn.Y, dyn.H, dyn.V, dyn.TIMER), (dyn.LANE,)
+_COLLIDE_F, _COLLIDE_K = (dyn.V,), (dyn.CRASHED,)
+
+
+@njit(cache=True)
+def _untape(fs, ks, tf, tk, b, p, j, fields_f, fields_k):
+    """Vehicle j's ``fields`` := phase p of tape b."""
+    for r in fields_f:
+        fs[r, j] = tf[b, p, r, j]
+    for r in fields_k:
+        ks[r, j] = tk[b, p, r, j]
+
+
+@njit(cache=True)
+def _differs_from_tape(fs, ks, tf, tk, b, p, j, fields_f, fields_k) -> bool:
+    for r in fields_f:
+        if fs[r, j] != tf[b, p, r, j]:
+            return True
+    for r in fields_k:
+        if ks[r, j] != tk[b, p, r, j]:
+            return True
+    return False
+
+
 @njit(cache=True)
 def _tape_all(tf, tk, b, p, fs, ks, n):
     for r in range(dyn.NF):
@@ -301,19 +328,13 @@ def rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, tf, tk, src, dst, i
                 elif ks[dyn.CAV, i] == 0 and ks[dyn.CRASHED, i] == 0 and \
                         _may_differ(fs, ks, tf, tk, src, p, i, dlist, nd):
                     dyn.act_one(fs, ks, n, i, gain)
-                    if (ks[dyn.TLANE, i] != tk[src, p + 1, dyn.TLANE, i]
-                            or fs[dyn.TIMER, i] != tf[src, p + 1, dyn.TIMER, i]
-                            or fs[dyn.STEER, i] != tf[src, p + 1, dyn.STEER, i]
-                            or fs[dyn.ACC, i] != tf[src, p + 1, dyn.ACC, i]):
+                    if _differs_from_tape(fs, ks, tf, tk, src, p + 1, i, _ACT_F, _ACT_K):
                         in_d[i] = True
                         join[i] = p + 1
                         dlist[nd] = i
                         nd += 1
                 else:
-                    ks[dyn.TLANE, i] = tk[src, p + 1, dyn.TLANE, i]
-                    fs[dyn.TIMER, i] = tf[src, p + 1, dyn.TIMER, i]
-                    fs[dyn.STEER, i] = tf[src, p + 1, dyn.STEER, i]
-                    fs[dyn.ACC, i] = tf[src, p + 1, dyn.ACC, i]
+                    _untape(fs, ks, tf, tk, src, p + 1, i, _ACT_F, _ACT_K)
         # integrate
         if not inc:
             _tape_all(tf, tk, dst, p + 1, fs, ks, n)
@@ -327,12 +348,7 @@ def rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, tf, tk, src, dst, i
                 _tape_col(tf, tk, dst, p + 2, fs, ks, d)
             for j in range(n):
                 if not in_d[j]:
-                    fs[dyn.X, j] = tf[src, p + 2, dyn.X, j]
-                    fs[dyn.Y, j] = tf[src, p + 2, dyn.Y, j]
-                    fs[dyn.H, j] = tf[src, p + 2, dyn.H, j]
-                    fs[dyn.V, j] = tf[src, p + 2, dyn.V, j]
-                    fs[dyn.TIMER, j] = tf[src, p + 2, dyn.TIMER, j]
-                    ks[dyn.LANE, j] = tk[src, p + 2, dyn.LANE, j]
+                    _untape(fs, ks, tf, tk, src, p + 2, j, _MOVE_F, _MOVE_K)
         # collisions: the shared rule; in an incremental prediction it can only differ from the base one
         # if a re-simulated vehicle is within the rule's pre-check distance of something (here or there)
         if not inc:
@@ -348,8 +364,7 @@ def rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, tf, tk, src, dst, i
             if near:
                 rules.resolve_collisions(fs[dyn.X], fs[dyn.Y], fs[dyn.H], fs[dyn.V], ks[dyn.CRASHED], n)
                 for j in range(n):
-                    if not in_d[j] and (fs[dyn.V, j] != tf[src, p + 3, dyn.V, j]
-                                        or ks[dyn.CRASHED, j] != tk[src, p + 3, dyn.CRASHED, j]):
+                    if not in_d[j] and _differs_from_tape(fs, ks, tf, tk, src, p + 3, j, _COLLIDE_F, _COLLIDE_K):
                         in_d[j] = True
                         join[j] = p + 3
                         dlist[nd] = j
@@ -357,8 +372,7 @@ def rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, tf, tk, src, dst, i
             else:
                 for j in range(n):
                     if not in_d[j]:
-                        fs[dyn.V, j] = tf[src, p + 3, dyn.V, j]
-                        ks[dyn.CRASHED, j] = tk[src, p + 3, dyn.CRASHED, j]
+                        _untape(fs, ks, tf, tk, src, p + 3, j, _COLLIDE_F, _COLLIDE_K)
             for q in range(nd):
                 _tape_col(tf, tk, dst, p + 3, fs, ks, dlist[q])
         for i in range(n_cav):

@@ -23,13 +23,16 @@ def _cached_runs() -> list[Path]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("pick", ["scratch", "curriculum"])
+@pytest.mark.parametrize("pick", ["scratch", "curriculum", "supervised"])
 def test_cached_run_rederives(pick, tmp_path):
     from repro.algos.config import TrainConfig
     from repro.algos.ma2c import train
 
-    runs = [r for r in _cached_runs()
-            if (json.loads((r / "manifest.json").read_text())["config"]["init_from"] is None) == (pick == "scratch")]
+    configs = {r: json.loads((r / "manifest.json").read_text())["config"] for r in _cached_runs()}
+    wanted = {"scratch": lambda c: c["init_from"] is None and c["tn"] is None,
+              "curriculum": lambda c: c["init_from"] is not None and c["tn"] is None,
+              "supervised": lambda c: c["init_from"] is None and c["tn"] is not None}[pick]
+    runs = [r for r, c in configs.items() if wanted(c)]
     if not runs:
         pytest.skip(f"no complete cached {pick} run in data/runs yet")
     run = runs[0]
