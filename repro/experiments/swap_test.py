@@ -1,0 +1,31 @@
+"""Test a trained policy under another supervisor setting than it was trained with.
+
+Table II couples two things: the policy a horizon T_n trains, and the protection that horizon gives at
+test time. Swapping them apart (e.g. the T_n = 3 policy tested with T_n = 8, or the T_n = 8 policy with no
+supervisor) tells which of the two a cell's collisions come from. The protocol is the final test's
+(repro.algos.evaluate.test_run): seeds 0, 20, ..., 580, random CAV counts, actions sampled from the
+run's test stream; only the supervisor horizon differs. Nothing is written to the run directory.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from repro.algos import runs
+
+
+def swap_test(run_dir: Path | str, tn: int | None) -> dict:
+    """Summary (as in test.json) of the run's policy tested with supervisor horizon ``tn`` (None = off)."""
+    from repro.algos import ma2c
+    from repro.algos.evaluate import STREAM_TEST, TEST_SEEDS, evaluate_policy, policy_generator, summarize_test
+    from repro.sim import make_env
+
+    run_dir = Path(run_dir)
+    if not runs.is_trained(run_dir):
+        raise ValueError(f"{run_dir}: not a trained run (needs a finished manifest.json and model.pt)")
+    cfg = ma2c.TrainConfig(**runs.read_manifest(run_dir)["config"])
+    policy = ma2c.load_policy(run_dir / runs.MODEL)
+    env = make_env(cfg.mode, backend=cfg.backend, reward=cfg.reward, w_c=cfg.w_c, supervisor=tn)
+    rows = evaluate_policy(env, policy, policy_generator(cfg.seed, STREAM_TEST), [(s, None) for s in TEST_SEEDS])
+    env.close()
+    return {"run_id": run_dir.name, "trained_tn": cfg.tn, "tested_tn": tn, **summarize_test(rows)}
