@@ -48,7 +48,7 @@ def curve_finals_for(artifact_ids, data_dir: Path, budget: str = "full") -> dict
     out = {}
     for aid in sorted(artifact_ids):
         art = registry.get(aid)
-        df = curve_frame(art, find_runs(art, budget, data_dir, allow_partial=True, need="trained"))
+        df = curve_frame(art, find_runs(art, budget, data_dir, allow_partial=True, need="trained", running=False))
         for (mode, series), g in df.groupby(["panel", "series"], sort=False):
             out[(aid, mode, series)] = (float(g["mean"].iloc[-1]), int(g["n_seeds"].iloc[-1]))
     return out

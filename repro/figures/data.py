@@ -40,11 +40,15 @@ def sweep_command(artifact_id: str, budget: str) -> str:
 
 
 def find_runs(art: registry.Artifact, budget="full", data_dir=None, allow_partial=False,
-              need="complete") -> Found:
+              need="complete", running: bool | None = None) -> Found:
     """Look up every group's runs; raise ``MissingRunsError`` unless all are there or ``allow_partial``.
 
-    ``need``: "trained" for training curves, "complete" (trained and tested) for tables.
+    ``need``: "trained" for training curves, "complete" (trained and tested) for tables.  ``running``:
+    also return unfinished runs for curves (default: with ``allow_partial``, to watch a sweep); numbers
+    that are committed (scorecard, tolerance checks) pass False so they depend on finished runs only.
     """
+    if running is None:
+        running = allow_partial
     data_dir = Path(data_dir) if data_dir is not None else default_data_dir(budget)
     cache = Cache(data_dir)
     out = Found()
@@ -55,7 +59,7 @@ def find_runs(art: registry.Artifact, budget="full", data_dir=None, allow_partia
             spec = spec.with_budget(budget)
             out.total += 1
             r = cache.find(spec)
-            if r is not None and (r.status in ok or (allow_partial and need != "complete")):
+            if r is not None and (r.status in ok or (running and need != "complete")):
                 recs.append(r)
             if r is None or r.status not in ok:
                 out.missing.append(spec.name)
