@@ -15,6 +15,10 @@ A scene's state is two small arrays, struct-of-arrays over vehicle slots (CAVs f
 
 ``gain`` (2, n_max) multiplies each vehicle's [acceleration, steering] command: ones in the real
 simulation, the supervisor's 5 % noise factors in its predictions (one code path for both).
+
+``policy_step_commands`` drives the CAVs by continuous [acceleration, steering] commands instead of
+meta-actions (the MPC benchmark): the command replaces the P controllers' output, everything else
+(HDVs, integration, collisions) is the same code.
 """
 
 from __future__ import annotations
@@ -378,6 +382,49 @@ def policy_step(f, k, n, n_cav, actions, stop_on_time, gain):
                                                              k[SIDX, i], f[TSPEED, i])
     for s in range(SUBSTEPS):
         substep(f, k, n, gain)
+        if cav_crashed(k, n_cav) or stop_on_time:
+            return s + 1
+    return SUBSTEPS
+
+
+# --- continuous commands (the MPC benchmark) --------------------------------------------------------
+# A CAV may instead be driven by a continuous (acceleration, steering) command, held over the 3 sub-steps
+# of a policy step.  The limits are the vehicle's: the steering clip of the CAV controller and the only
+# acceleration bound the scenario's vehicles have (the IDM command clip, ACC_MAX).
+COMMAND_ACC_MAX = ACC_MAX
+COMMAND_STEER_MAX = MAX_STEERING_ANGLE
+
+
+@njit(cache=True, inline="always")
+def command_one(f, k, i, acc, steer):
+    """CAV i takes a continuous command in place of its P controllers (clipped to the vehicle's limits).
+    Its target lane is set to its current lane: a commanded CAV announces no lane change (HDVs' MOBIL
+    abort rule reads the target lanes of the others)."""
+    k[TLANE, i] = k[LANE, i]
+    f[STEER, i] = _clip(steer, -COMMAND_STEER_MAX, COMMAND_STEER_MAX)
+    f[ACC, i] = _clip(acc, -COMMAND_ACC_MAX, COMMAND_ACC_MAX)
+
+
+@njit(cache=True)
+def substep_commands(f, k, n, n_cav, acc, steer, gain, collide):
+    """``substep`` with the CAVs on commands (acc[i], steer[i]); the HDVs act as always, in vehicle order.
+    ``collide`` False skips the collision rule (predictions of intent, not of crashes)."""
+    for i in range(n):
+        if i < n_cav:
+            command_one(f, k, i, acc[i], steer[i])
+        else:
+            act_one(f, k, n, i, gain)
+    integrate(f, k, n, DT)
+    if collide:
+        rules.resolve_collisions(f[X], f[Y], f[H], f[V], k[CRASHED], n)
+
+
+@njit(cache=True)
+def policy_step_commands(f, k, n, n_cav, acc, steer, stop_on_time, gain):
+    """``policy_step`` with every CAV on a continuous command held over the sub-steps (same early stops).
+    Returns sub-steps run."""
+    for s in range(SUBSTEPS):
+        substep_commands(f, k, n, n_cav, acc, steer, gain, True)
         if cav_crashed(k, n_cav) or stop_on_time:
             return s + 1
     return SUBSTEPS

@@ -74,6 +74,11 @@ class MergeEnv(ABC):
         """Advance one policy step: meta-actions once, then up to 3 sub-steps, stopping after a sub-step
         where a CAV crashed (or after the first one when ``stop_on_time``)."""
 
+    def _simulate_commands(self, commands: np.ndarray, stop_on_time: bool) -> None:
+        """Advance one policy step with the CAVs on continuous [acceleration, steering] commands held over
+        the sub-steps (same early stops as ``_simulate``).  Only the fast backend provides it."""
+        raise NotImplementedError(f"the {self.backend} backend has no continuous-command path; use backend='fast'")
+
     @abstractmethod
     def arrays(self) -> tuple:
         """(x, y, heading, speed, lane, crashed, is_cav, speed_index) of all vehicles, CAVs first."""
@@ -114,6 +119,29 @@ class MergeEnv(ABC):
         info["proposed_actions"] = proposed
         info["executed_actions"] = a.copy()
         info.update(sup_info)
+        return self._outcome(obs, info)
+
+    def step_commands(self, commands):
+        """One policy step with every CAV on a continuous command instead of a meta-action: ``commands``
+        (n_cav, 2) rows of [acceleration m/s^2, steering rad], held over the 3 sub-steps and clipped to the
+        vehicle's limits (``dynamics.COMMAND_ACC_MAX``, ``COMMAND_STEER_MAX``).  HDVs, collisions,
+        observation, rewards and termination are those of :meth:`step`; no supervisor (it checks
+        meta-actions).  ``info["executed_actions"]`` keeps the last meta-actions (IDLE at the start)."""
+        if self.supervisor_tn is not None:
+            raise ValueError("step_commands: the safety supervisor checks meta-actions; build the env without it")
+        c = np.asarray(commands, np.float64).reshape(-1, 2) if np.size(commands) else np.zeros((0, 2))
+        if c.shape[0] != self.n_cav:
+            raise ValueError(f"expected {self.n_cav} commands (one [acceleration, steering] row per CAV), "
+                             f"got {c.shape[0]}")
+        if not np.all(np.isfinite(c)):
+            raise ValueError(f"commands must be finite, got {c.tolist()}")
+        self.steps += 1
+        self._simulate_commands(np.ascontiguousarray(c), self.steps >= POLICY_STEPS)
+        obs, info = self._observe()
+        info["commands"] = c.copy()
+        return self._outcome(obs, info)
+
+    def _outcome(self, obs, info):
         terminated = bool(info["crashed"].any() or self.steps >= POLICY_STEPS)
         reward = info["local_rewards"] if self.reward_type == "local" else np.full(self.n_cav,
                                                                                      info["global_reward"])

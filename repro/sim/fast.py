@@ -51,6 +51,15 @@ class TrafficState:
         return dyn.policy_step(self.f, self.k, self.n, self.n_cav, np.asarray(actions, np.int64),
                                stop_on_time, gain)
 
+    def step_commands(self, commands: np.ndarray, stop_on_time: bool = False, gain: np.ndarray | None = None) -> int:
+        """Advance one policy step in place with the CAVs on continuous commands, (n_cav, 2) rows of
+        [acceleration m/s^2, steering rad] held over the sub-steps; returns the sub-steps simulated."""
+        if gain is None:
+            gain = np.ones((2, self.f.shape[1]))
+        c = np.ascontiguousarray(commands, np.float64).reshape(self.n_cav, 2)
+        return dyn.policy_step_commands(self.f, self.k, self.n, self.n_cav, c[:, 0].copy(), c[:, 1].copy(),
+                                        stop_on_time, gain)
+
 
 class FastMergeEnv(MergeEnv):
     backend = "fast"
@@ -70,6 +79,11 @@ class FastMergeEnv(MergeEnv):
     def _simulate(self, actions: np.ndarray, stop_on_time: bool) -> None:
         dyn.policy_step(self.state.f, self.state.k, self.state.n, self.state.n_cav, actions, stop_on_time,
                         self._gain)
+
+    def _simulate_commands(self, commands: np.ndarray, stop_on_time: bool) -> None:
+        dyn.policy_step_commands(self.state.f, self.state.k, self.state.n, self.state.n_cav,
+                                 np.ascontiguousarray(commands[:, 0]), np.ascontiguousarray(commands[:, 1]),
+                                 stop_on_time, self._gain)
 
     def arrays(self):
         f, k = self.state.f, self.state.k
