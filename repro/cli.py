@@ -14,8 +14,8 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
-from repro.algos.config import TrainConfig
-from repro.config import dataclass_options
+from repro.algos.config import CONFIGS
+from repro.config import union_options
 
 try:  # typer >= 0.24 vendors click
     from typer._click.exceptions import UsageError
@@ -39,28 +39,44 @@ def _print_json(obj) -> None:
     sys.stdout.write(json.dumps(obj, indent=None) + "\n")
 
 
+# help of a train option whose meaning differs between the algorithms' configs
+TRAIN_HELP = {"lr": "Learning rate: RMSprop's (ma2c, maa2c; mappo's actor) or K-FAC's (maacktr)."}
+
+
 @app.command()
-@dataclass_options(TrainConfig, aliases={"w_c": ["--wc", "--w-c"], "tn": ["--tn"]})
-def train(cfg: TrainConfig, run_dir: Path = typer.Option(None, "--run-dir",
-                                                         help="Run directory (default: runs/<run id>).")):
-    """Train MA2C (the paper's baseline, optionally with the safety supervisor); resumes an interrupted run."""
-    from repro.algos.ma2c import train as train_run
+@union_options(CONFIGS, aliases={"w_c": ["--wc", "--w-c"], "tn": ["--tn"]}, helps=TRAIN_HELP,
+               key_help="Learning algorithm: ma2c (the paper's baseline) or one of the paper's MARL benchmarks "
+                        "maa2c, mappo, maacktr (global reward, no masking, no supervisor).")
+def train(cfg, run_dir: Path = typer.Option(None, "--run-dir", help="Run directory (default: runs/<run id>).")):
+    """Train MA2C (the paper's baseline, optionally with the safety supervisor) or a MARL benchmark (MAA2C,
+    MAPPO, MAACKTR); resumes an interrupted run."""
+    from repro.algos.evaluate import algo_module
     from repro.algos.runs import run_id
 
     run_dir = run_dir or Path("runs") / run_id(cfg)
-    out = train_run(cfg, run_dir, progress=True)
+    out = algo_module(cfg.algo).train(cfg, run_dir, progress=True)
     console.print(f"trained: {out}")
 
 
 @app.command("eval")
 def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."),
-          progress: bool = typer.Option(True, help="Show a progress bar.")):
+          progress: bool = typer.Option(True, help="Show a progress bar."),
+          tn: str = typer.Option(None, "--tn", help="Test under this supervisor horizon instead of the run's own "
+                                                    "('none' = off); prints the summary, writes nothing.")):
     """Final test of a trained run: 30 episodes (seeds 0..580 step 20); writes test.csv and test.json."""
-    from repro.algos.evaluate import test_run
+    from repro.algos import evaluate, runs
 
-    if not (run / "manifest.json").exists():
+    if runs.read_manifest(run) is None:
         raise InputError(f"{run} is not a run directory (no manifest.json)")
-    summary = test_run(run, progress=progress)
+    if tn is not None:
+        from repro.experiments.swap_test import swap_test
+
+        horizon = None if tn.strip().lower() == "none" else int(tn) if tn.strip().isdigit() else 0
+        if horizon is not None and horizon < 1:
+            raise InputError(f"--tn takes a horizon >= 1 or 'none', got {tn!r}")
+        summary = swap_test(run, horizon)
+    else:
+        summary = evaluate.test_run(run, progress=progress)
     _print_json(summary)
 
 
@@ -185,13 +201,15 @@ def bench_supervisor(modes: str = typer.Option("easy,medium,hard", help="Comma-s
 def bench_train(modes: str = typer.Option("easy,medium,hard", help="Comma-separated modes."),
                 tns: str = typer.Option("none,8", help="Comma-separated T_n ('none' = no supervisor)."),
                 episodes: int = typer.Option(500, help="Training episodes per cell."),
+                algo: str = typer.Option("ma2c", help="ma2c, or a benchmark: maa2c, mappo, maacktr (use --tns none)."),
                 as_json: bool = typer.Option(False, "--json", help="Print a JSON list.")):
-    """Training episodes/s for bs and bs + T_n, with the projected wall time of a 20,000-episode run."""
+    """Training episodes/s for bs and bs + T_n (or a benchmark), with the projected wall time of a
+    20,000-episode run."""
     from repro.algos.bench import bench_train as run
     from repro.algos.bench import print_train
 
     tn_list = [None if t.lower() == "none" else _csv(t, int)[0] for t in _csv(tns, str)]
-    result = run(_csv(modes, str), tn_list, episodes)
+    result = run(_csv(modes, str), tn_list, episodes, algo=algo)
     _print_json(result) if as_json else print_train(result, console)
 
 

@@ -18,38 +18,76 @@ import typer
 
 @cache
 def field_docs(cls) -> dict[str, str]:
-    """{field name: docstring} from the class source (string expressions right after a field)."""
-    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
-    body = tree.body[0].body
+    """{field name: docstring} from the class sources (string expressions right after a field); a field
+    redeclared in a subclass takes the subclass's docstring."""
     docs = {}
-    for node, nxt in zip(body, body[1:] + [None], strict=True):
-        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(nxt, ast.Expr) \
-                and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str):
-            docs[node.target.id] = " ".join(nxt.value.value.split())
+    for klass in reversed(cls.__mro__):
+        if not dataclasses.is_dataclass(klass):
+            continue
+        body = ast.parse(textwrap.dedent(inspect.getsource(klass))).body[0].body
+        for node, nxt in zip(body, body[1:] + [None], strict=True):
+            if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(nxt, ast.Expr) \
+                    and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str):
+                docs[node.target.id] = " ".join(nxt.value.value.split())
     return docs
 
 
-def dataclass_options(cls, aliases: dict[str, list[str]] | None = None, skip: tuple[str, ...] = ()):
-    """Decorator: give a function ``f(cfg: cls, **extra)`` the dataclass fields as Typer options."""
-    aliases = aliases or {}
-    docs = field_docs(cls)
-    hints = typing.get_type_hints(cls)
+def union_options(configs: dict, aliases: dict[str, list[str]] | None = None, helps: dict[str, str] | None = None,
+                  key_help: str = ""):
+    """Decorator: give ``f(cfg, **extra)`` the union of the fields of several config dataclasses as Typer
+    options, plus ``--algo`` choosing the class (``configs``: algo -> class); ``f`` gets that class's config.
+
+    A field all classes share with one default keeps it; one whose default differs between them, or that
+    only some have, defaults to None (= the chosen class's own default), and setting one the chosen class
+    lacks is a ValueError.  ``helps`` overrides a field's docstring where it reads differently per class.
+    """
+    aliases, helps = aliases or {}, helps or {}
+    fields: dict[str, dict] = {}
+    for algo, cls in configs.items():
+        docs, hints = field_docs(cls), typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            entry = fields.setdefault(f.name, {"doc": docs.get(f.name, ""), "hint": hints[f.name], "defaults": {}})
+            entry["defaults"][algo] = f.default
+    first = next(iter(configs))
+    shared = {name for name, e in fields.items()
+              if len(e["defaults"]) == len(configs) and len({repr(v) for v in e["defaults"].values()}) == 1}
+    params = []
+    for name, e in fields.items():
+        names = aliases.get(name, ["--" + name.replace("_", "-")])
+        if name == "algo":
+            option, hint = typer.Option(first, *names, help=key_help, show_default=True), str
+        elif name in shared:
+            option = typer.Option(e["defaults"][first], *names, help=helps.get(name, e["doc"]), show_default=True)
+            hint = e["hint"]
+        else:
+            by_value: dict[str, list[str]] = {}
+            for algo, v in e["defaults"].items():
+                by_value.setdefault(repr(v), []).append(algo)
+            per_algo = "; ".join(f"{'/'.join(algos)} {v}" for v, algos in by_value.items())
+            option = typer.Option(None, *names, help=f"{helps.get(name, e['doc'])} [default: {per_algo}]",
+                                  show_default=False)
+            hint = e["hint"] if type(None) in typing.get_args(e["hint"]) else typing.Optional[e["hint"]]  # noqa: UP045
+        params.append(inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, annotation=hint, default=option))
 
     def wrap(func):
         extra = [p for name, p in inspect.signature(func).parameters.items() if name != "cfg"]
-        params = []
-        for f in dataclasses.fields(cls):
-            if f.name in skip:
-                continue
-            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-            names = aliases.get(f.name, ["--" + f.name.replace("_", "-")])
-            params.append(inspect.Parameter(
-                f.name, inspect.Parameter.KEYWORD_ONLY, annotation=hints[f.name],
-                default=typer.Option(default, *names, help=docs.get(f.name, ""), show_default=True)))
 
         def command(**kwargs):
-            values = {f.name: kwargs.pop(f.name) for f in dataclasses.fields(cls) if f.name in kwargs}
-            return func(cls(**values), **kwargs)
+            algo = kwargs.pop("algo")
+            if algo not in configs:
+                raise ValueError(f"unknown algo {algo!r}; choose one of {', '.join(configs)}")
+            cls = configs[algo]
+            own = {f.name for f in dataclasses.fields(cls)}
+            values = {}
+            for name in fields:
+                if name == "algo":
+                    continue
+                value = kwargs.pop(name)
+                if name in shared or value is not None:
+                    if name not in own:
+                        raise ValueError(f"--{name.replace('_', '-')} does not apply to --algo {algo}")
+                    values[name] = value
+            return func(cls(algo=algo, **values), **kwargs)
 
         command.__signature__ = inspect.Signature(extra + params)
         command.__doc__ = func.__doc__

@@ -28,6 +28,7 @@ def run(capsys, *argv):
     (["check", "--suggest", "table9"], "unknown artifact"),
     (["rollout", "--policy", "clever"], "unknown policy"),
     (["eval", "no/such/run"], "not a run directory"),
+    (["eval", str(ROOT / "data" / "runs" / "none"), "--tn", "x"], "not a run directory"),
     (["bench", "train", "--tns", "x"], "cannot parse"),
 ])
 def test_bad_input_is_one_line_and_exit_2(capsys, argv, needle):

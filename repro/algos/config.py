@@ -1,7 +1,12 @@
-"""MA2C's training configuration, torch-free so the CLI can build its options from it cheaply.
+"""Training configurations, torch-free so the CLI and the figures can use them cheaply.
 
-Every field's docstring (the string literal under it) is its CLI help (``repro.config.field_docs``).
-Bad values raise ``ValueError`` with a one-line message naming the field.
+- :class:`TrainConfig`: MA2C, the paper's baseline (DECISIONS.md §3);
+- :class:`MAA2CConfig`, :class:`MAPPOConfig`, :class:`MAACKTRConfig`: the paper's MARL benchmarks (§5):
+  global reward by default, no action masking, no safety supervisor (``tn`` must stay None).
+
+:data:`CONFIGS` maps an ``algo`` to its class.  Every field's docstring (the string literal under it) is
+its CLI help (``repro.config.field_docs``).  Bad values raise ``ValueError`` with a one-line message
+naming the field.
 """
 
 from __future__ import annotations
@@ -9,8 +14,10 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass
+from typing import ClassVar
 
 ALGOS = ("ma2c",)
+BENCHMARK_ALGOS = ("maa2c", "mappo", "maacktr")  # DECISIONS.md §5
 MODES = ("easy", "medium", "hard")
 REWARDS = ("local", "global")
 BACKENDS = ("fast", "highway")
@@ -23,9 +30,15 @@ EVAL_CAV_OFFSET = {"easy": 1, "medium": 2, "hard": 4}  # evaluation episode i ru
 
 
 @dataclass
-class TrainConfig:
-    algo: str = "ma2c"
-    """Learning algorithm: ma2c (the paper's baseline, shared actor-critic with action masking)."""
+class RunConfig:
+    """The fields every algorithm's config has: the RunSpec key fields and the curriculum parent."""
+
+    ALGO: ClassVar[str] = ""  # the ``algo`` this class configures
+    SUPERVISED: ClassVar[bool] = True  # may the run use the safety supervisor (tn)?
+    EVAL_ONLY: ClassVar[bool] = False  # nothing is trained (episodes 0, no parent, fast backend)
+
+    algo: str = ""
+    """Learning algorithm."""
     mode: str = "hard"
     """Traffic density: easy, medium or hard."""
     seed: int = 0
@@ -39,13 +52,22 @@ class TrainConfig:
     episodes: int = 20000
     """Number of training episodes (one update each)."""
     init_from: str | None = None
-    """Curriculum: run directory of a finished parent run whose final weights initialise this one."""
+    """Curriculum: run directory of a finished parent run (same algorithm) whose final weights initialise this one."""
     backend: str = "fast"
     """Simulator backend: fast (numba) or highway (highway-env reference)."""
     eval_every: int = 200
     """Evaluate (and checkpoint) every this many training episodes."""
     eval_episodes: int = 3
     """Evaluation episodes per evaluation (seeds 0, 20, 40 with i+1/i+2/i+4 CAVs; at most 3)."""
+
+    def __post_init__(self):
+        _check_run_fields(self, (self.ALGO,), supervisor=self.SUPERVISED, eval_only=self.EVAL_ONLY)
+
+
+@dataclass
+class A2CConfig(RunConfig):
+    """RunConfig + the hyperparameters of the A2C update MA2C and MAA2C share."""
+
     lr: float = 5e-4
     """RMSprop learning rate."""
     rms_alpha: float = 0.99
@@ -62,42 +84,312 @@ class TrainConfig:
     """Entropy bonus coefficient (beta_2)."""
     value_coef: float = 1.0
     """Value-loss coefficient (beta_1)."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        _coerce_floats(self, "lr", "rms_alpha", "rms_eps", "grad_clip", "gamma", "reward_scale", "entropy_coef",
+                       "value_coef")
+        _check_positive(self, "lr")
+        _check_open_unit(self, "rms_alpha")
+        _check_positive(self, "rms_eps", "grad_clip")
+        _check_returns(self)
+        _check_nonnegative(self, "entropy_coef", "value_coef")
+
+
+@dataclass
+class TrainConfig(A2CConfig):
+    """MA2C, the paper's baseline."""
+
+    ALGO: ClassVar[str] = "ma2c"
+
+    algo: str = "ma2c"
+    """Learning algorithm: ma2c (the paper's baseline, shared actor-critic with action masking)."""
     stored_action: str = "executed"
     """Action the update learns from: executed (the safe one, paper Alg. 2) or proposed (the authors' code)."""
 
     def __post_init__(self):
-        for name in ("seed", "episodes", "eval_every", "eval_episodes"):
-            setattr(self, name, _as_int(name, getattr(self, name)))
-        for name in ("w_c", "lr", "rms_alpha", "rms_eps", "grad_clip", "gamma", "reward_scale",
-                     "entropy_coef", "value_coef"):
-            setattr(self, name, _as_float(name, getattr(self, name)))
-        if self.tn is not None:
-            self.tn = _as_int("tn", self.tn)
-        if self.init_from is not None:
-            self.init_from = str(self.init_from)
-        _check(self.algo in ALGOS, f"unknown algo {self.algo!r}; choose one of {', '.join(ALGOS)}")
-        _check(self.mode in MODES, f"unknown mode {self.mode!r}; choose one of {', '.join(MODES)}")
-        _check(self.reward in REWARDS, f"unknown reward {self.reward!r}; choose 'local' or 'global'")
-        _check(self.backend in BACKENDS, f"unknown backend {self.backend!r}; choose 'fast' or 'highway'")
-        _check(self.tn is None or self.tn >= 1,
-               f"tn (supervisor horizon) must be >= 1 policy step, got {self.tn}")
-        _check(self.seed >= 0, f"seed must be >= 0, got {self.seed}")
-        _check(self.episodes >= 1, f"episodes must be >= 1, got {self.episodes}")
-        _check(self.eval_every >= 1, f"eval_every must be >= 1, got {self.eval_every}")
-        n_eval = MAX_CAV[self.mode] - EVAL_CAV_OFFSET[self.mode] + 1
-        _check(1 <= self.eval_episodes <= n_eval,
-               f"eval_episodes must be in 1..{n_eval} for {self.mode}, got {self.eval_episodes}")
-        _check(self.init_from is None or self.init_from.strip() != "", "init_from must be a run directory")
-        _check(self.lr > 0, f"lr must be > 0, got {self.lr}")
-        _check(0 < self.rms_alpha < 1, f"rms_alpha must be in (0, 1), got {self.rms_alpha}")
-        _check(self.rms_eps > 0, f"rms_eps must be > 0, got {self.rms_eps}")
-        _check(self.grad_clip > 0, f"grad_clip must be > 0, got {self.grad_clip}")
-        _check(0 < self.gamma <= 1, f"gamma must be in (0, 1], got {self.gamma}")
-        _check(self.reward_scale > 0, f"reward_scale must be > 0, got {self.reward_scale}")
-        _check(self.entropy_coef >= 0, f"entropy_coef must be >= 0, got {self.entropy_coef}")
-        _check(self.value_coef >= 0, f"value_coef must be >= 0, got {self.value_coef}")
+        super().__post_init__()
         _check(self.stored_action in STORED_ACTIONS,
                f"unknown stored_action {self.stored_action!r}; choose 'executed' or 'proposed'")
+
+
+# --- the paper's MARL benchmarks (DECISIONS.md §5; reference-code.md §7.3-7.4): global reward by default,
+# no supervisor (tn must stay None), no masking ------------------------------------------------------------
+@dataclass
+class MAA2CConfig(A2CConfig):
+    ALGO: ClassVar[str] = "maa2c"
+    SUPERVISED: ClassVar[bool] = False
+
+    algo: str = "maa2c"
+    """Learning algorithm: maa2c (benchmark: MA2C's A2C on a plain 25-128-128 shared trunk, no masking)."""
+    reward: str = "global"
+    """Training reward: global (mean over CAVs, the paper's benchmark setting) or local (regional)."""
+    tn: int | None = None
+    """Safety-supervisor horizon: must stay None (the benchmarks run without the supervisor)."""
+
+
+@dataclass
+class MAPPOConfig(RunConfig):
+    ALGO: ClassVar[str] = "mappo"
+    SUPERVISED: ClassVar[bool] = False
+
+    algo: str = "mappo"
+    """Learning algorithm: mappo (benchmark: PPO-clip actor, Q(s,a) critic, old policy refreshed every 3 episodes)."""
+    reward: str = "global"
+    """Training reward: global (mean over CAVs, the paper's benchmark setting) or local (regional)."""
+    tn: int | None = None
+    """Safety-supervisor horizon: must stay None (the benchmarks run without the supervisor)."""
+    episodes: int = 20000
+    """Number of training episodes (one update per agent each)."""
+    lr: float = 5e-4
+    """RMSprop learning rate of the actor."""
+    critic_lr: float = 5e-4
+    """RMSprop learning rate of the Q(s,a) critic."""
+    rms_alpha: float = 0.99
+    """RMSprop smoothing constant alpha (actor and critic)."""
+    rms_eps: float = 1e-8
+    """RMSprop epsilon (torch's default: the authors' MAPPO does not pass the ini's 1e-5)."""
+    grad_clip: float = 5.0
+    """Gradient-norm clip (actor and critic)."""
+    gamma: float = 0.99
+    """Discount factor of the Monte-Carlo returns."""
+    reward_scale: float = 20.0
+    """Rewards are divided by this before computing returns."""
+    clip_eps: float = 0.2
+    """PPO clip range epsilon: the ratio is clipped to [1 - eps, 1 + eps]."""
+    target_update_every: int = 3
+    """The old policy and the target critic are hard-copied from the live ones every this many episodes."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        self.target_update_every = _as_int("target_update_every", self.target_update_every)
+        _coerce_floats(self, "lr", "critic_lr", "rms_alpha", "rms_eps", "grad_clip", "gamma", "reward_scale",
+                       "clip_eps")
+        _check_positive(self, "lr", "critic_lr")
+        _check_open_unit(self, "rms_alpha")
+        _check_positive(self, "rms_eps", "grad_clip")
+        _check_returns(self)
+        _check_open_unit(self, "clip_eps")
+        _check(self.target_update_every >= 1, f"target_update_every must be >= 1, got {self.target_update_every}")
+
+
+@dataclass
+class MAACKTRConfig(RunConfig):
+    ALGO: ClassVar[str] = "maacktr"
+    SUPERVISED: ClassVar[bool] = False
+
+    algo: str = "maacktr"
+    """Learning algorithm: maacktr (benchmark: A2C on a plain 25-128-128 shared trunk, K-FAC natural gradient)."""
+    reward: str = "global"
+    """Training reward: global (mean over CAVs, the paper's benchmark setting) or local (regional)."""
+    tn: int | None = None
+    """Safety-supervisor horizon: must stay None (the benchmarks run without the supervisor)."""
+    episodes: int = 20000
+    """Number of training episodes (one K-FAC step per agent each)."""
+    lr: float = 5e-4
+    """K-FAC learning rate (the inner SGD steps with lr * (1 - momentum))."""
+    momentum: float = 0.9
+    """Momentum of K-FAC's inner SGD."""
+    stat_decay: float = 0.99
+    """Decay of K-FAC's running Kronecker factors."""
+    kl_clip: float = 0.001
+    """K-FAC trust region: the step is scaled so that lr^2 * g'F^-1 g <= kl_clip."""
+    damping: float = 0.01
+    """Tikhonov damping added to the Kronecker-factored Fisher's eigenvalues."""
+    weight_decay: float = 0.0
+    """L2 weight decay added to the gradient before preconditioning."""
+    stats_every: int = 1
+    """K-FAC statistics (and the Fisher pass) every this many K-FAC steps (T_s)."""
+    eigen_every: int = 10
+    """Eigendecomposition of the Kronecker factors every this many K-FAC steps (T_f)."""
+    grad_clip: float = 5.0
+    """Gradient-norm clip before the K-FAC step."""
+    gamma: float = 0.99
+    """Discount factor of the Monte-Carlo returns."""
+    reward_scale: float = 20.0
+    """Rewards are divided by this before computing returns."""
+    entropy_coef: float = 0.01
+    """Entropy bonus coefficient."""
+    value_coef: float = 1.0
+    """Value-loss coefficient (the authors' code uses 1: its vf_coef 0.5 is unused)."""
+    vf_fisher_coef: float = 1.0
+    """Weight of the value term in the Fisher pass (sampled-value loss with N(0,1) noise)."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        for name in ("stats_every", "eigen_every"):
+            setattr(self, name, _as_int(name, getattr(self, name)))
+        _coerce_floats(self, "lr", "momentum", "stat_decay", "kl_clip", "damping", "weight_decay", "grad_clip",
+                       "gamma", "reward_scale", "entropy_coef", "value_coef", "vf_fisher_coef")
+        _check_positive(self, "lr")
+        _check(0 <= self.momentum < 1, f"momentum must be in [0, 1), got {self.momentum}")
+        _check_open_unit(self, "stat_decay")
+        _check_positive(self, "kl_clip", "damping")
+        _check_nonnegative(self, "weight_decay")
+        _check(self.stats_every >= 1, f"stats_every must be >= 1, got {self.stats_every}")
+        _check(self.eigen_every >= 1, f"eigen_every must be >= 1, got {self.eigen_every}")
+        _check_positive(self, "grad_clip")
+        _check_returns(self)
+        _check_nonnegative(self, "entropy_coef", "value_coef", "vf_fisher_coef")
+
+
+# --- the MPC benchmark (DECISIONS.md §5): evaluation only, see repro.algos.mpc and docs/mpc.md -----------
+HESSIANS = ("gauss-newton", "limited-memory", "exact")
+
+
+@dataclass
+class MPCConfig(RunConfig):
+    ALGO: ClassVar[str] = "mpc"
+    SUPERVISED: ClassVar[bool] = False
+    EVAL_ONLY: ClassVar[bool] = True
+
+    algo: str = "mpc"
+    """Algorithm: mpc (the paper's nonlinear MPC benchmark; evaluation only, nothing is trained)."""
+    seed: int = 0
+    """Run seed: seeds the MPC's prediction noise of the HDVs (see prediction_noise)."""
+    reward: str = "global"
+    """Reward reported as the env's training reward (the metrics use the global reward either way)."""
+    tn: int | None = None
+    """Safety supervisor: must be None (the MPC benchmark runs without it)."""
+    episodes: int = 0
+    """Training episodes: must be 0 (evaluation only)."""
+    init_from: str | None = None
+    """Curriculum parent: must be None (nothing is trained)."""
+    backend: str = "fast"
+    """Simulator backend: fast (the continuous-command path exists on the fast backend only)."""
+    horizon: int = 15
+    """Prediction horizon N in control intervals of 0.2 s (15 = 3 s)."""
+    v_des: float = 25.0
+    """Desired speed (m/s) of the desired-speed cost: the CAVs' initial speed level."""
+    w_speed: float = 0.05
+    """Weight of the desired-speed cost (v - v_des)^2 per node."""
+    w_path: float = 0.5
+    """Weight of the nominal-path cost (y - y_ref(x))^2 per node."""
+    w_heading: float = 5.0
+    """Weight of the heading cost (heading - path heading)^2 per node."""
+    w_boundary: float = 500.0
+    """Weight of the road-boundary cost (squared distance outside the drivable band) per node."""
+    w_collision: float = 300.0
+    """Weight of the collision-avoidance potential exp(-e^2) per other vehicle and node."""
+    w_acc: float = 0.05
+    """Weight of the acceleration effort acc^2."""
+    w_steer: float = 5.0
+    """Weight of the steering effort steer^2."""
+    w_acc_rate: float = 0.1
+    """Weight of the acceleration change between intervals (acc_t - acc_{t-1})^2."""
+    w_steer_rate: float = 20.0
+    """Weight of the steering change between intervals (steer_t - steer_{t-1})^2."""
+    tau_front: float = 1.2
+    """Time gap (s) of the collision ellipse toward a vehicle ahead: a_x = 5 m + tau_front x ego speed."""
+    tau_rear: float = 0.6
+    """Time gap (s) of the collision ellipse toward a vehicle behind: a_x = 5 m + tau_rear x its speed."""
+    lateral_axis: float = 2.0
+    """Lateral semi-axis a_y (m) of the collision ellipse."""
+    merge_length: float = 40.0
+    """Length (m) of the nominal path's half-cosine from the merge lane into the main lane, from x = 320."""
+    end_softness: float = 1.0
+    """Width (m) of the logistic step closing the merge lane at its end in the road-boundary cost."""
+    acc_min: float = -6.0
+    """Hard lower bound of the acceleration command (m/s^2; the vehicle's limit is -6)."""
+    acc_max: float = 3.0
+    """Hard upper bound of the acceleration command (m/s^2; IDM's comfortable acceleration)."""
+    steer_max: float = 0.3
+    """Hard bound of |steering| (rad; the vehicle's limit is pi/3)."""
+    max_iter: int = 60
+    """IPOPT iteration limit per NLP (the last iterate is used when it is reached)."""
+    hessian: str = "gauss-newton"
+    """IPOPT Hessian: gauss-newton (2 J^T J of the cost residuals, always positive semi-definite),
+    limited-memory (L-BFGS) or exact (regularised heavily: the collision potential is strongly non-convex)."""
+    tol: float = 1e-4
+    """IPOPT convergence tolerance."""
+    acceptable_tol: float = 1e-2
+    """IPOPT acceptable tolerance (3 acceptable iterations stop it)."""
+    prediction_noise: float = 0.05
+    """Half-width of the U[1-a, 1+a] factors on the HDVs' predicted acceleration and steering (0 = none)."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        for name in ("horizon", "max_iter"):
+            setattr(self, name, _as_int(name, getattr(self, name)))
+        _coerce_floats(self, "v_des", "w_speed", "w_path", "w_heading", "w_boundary", "w_collision", "w_acc",
+                       "w_steer", "w_acc_rate", "w_steer_rate", "tau_front", "tau_rear", "lateral_axis",
+                       "merge_length", "end_softness", "acc_min", "acc_max", "steer_max", "tol", "acceptable_tol",
+                       "prediction_noise")
+        _check(self.horizon >= 1, f"horizon must be >= 1, got {self.horizon}")
+        _check(self.max_iter >= 1, f"max_iter must be >= 1, got {self.max_iter}")
+        _check_nonnegative(self, "w_speed", "w_path", "w_heading", "w_boundary", "w_collision", "w_acc", "w_steer",
+                           "w_acc_rate", "w_steer_rate", "tau_front", "tau_rear")
+        _check_positive(self, "lateral_axis", "merge_length", "end_softness", "steer_max", "tol", "acceptable_tol")
+        _check(self.hessian in HESSIANS, f"hessian must be one of {', '.join(HESSIANS)}, got {self.hessian!r}")
+        _check(self.acc_min < 0 < self.acc_max, f"need acc_min < 0 < acc_max, got {self.acc_min}, {self.acc_max}")
+        _check(0 <= self.prediction_noise < 1, f"prediction_noise must be in [0, 1), got {self.prediction_noise}")
+
+
+CONFIGS = {"ma2c": TrainConfig, "maa2c": MAA2CConfig, "mappo": MAPPOConfig, "maacktr": MAACKTRConfig}
+
+
+def config_class(algo: str):
+    """The config class of ``algo`` (ValueError naming the choices otherwise)."""
+    _check(algo in CONFIGS, f"unknown algo {algo!r}; choose one of {', '.join(CONFIGS)}")
+    return CONFIGS[algo]
+
+
+# --- validation shared by the configs --------------------------------------------------------------------
+def _check_run_fields(cfg, algos, supervisor: bool = False, eval_only: bool = False) -> None:
+    """Coerce and check the fields every config has (the RunSpec key fields and init_from)."""
+    for name in ("seed", "episodes", "eval_every", "eval_episodes"):
+        setattr(cfg, name, _as_int(name, getattr(cfg, name)))
+    cfg.w_c = _as_float("w_c", cfg.w_c)
+    if cfg.tn is not None:
+        cfg.tn = _as_int("tn", cfg.tn)
+    if cfg.init_from is not None:
+        cfg.init_from = str(cfg.init_from)
+    _check(cfg.algo in algos, f"unknown algo {cfg.algo!r}; choose one of {', '.join(algos)}")
+    _check(cfg.mode in MODES, f"unknown mode {cfg.mode!r}; choose one of {', '.join(MODES)}")
+    _check(cfg.reward in REWARDS, f"unknown reward {cfg.reward!r}; choose 'local' or 'global'")
+    _check(cfg.backend in BACKENDS, f"unknown backend {cfg.backend!r}; choose 'fast' or 'highway'")
+    if supervisor:
+        _check(cfg.tn is None or cfg.tn >= 1, f"tn (supervisor horizon) must be >= 1 policy step, got {cfg.tn}")
+    else:
+        _check(cfg.tn is None, f"tn must be None for {cfg.algo}: the benchmarks run without the supervisor, "
+                               f"got {cfg.tn}")
+    _check(cfg.seed >= 0, f"seed must be >= 0, got {cfg.seed}")
+    if eval_only:
+        _check(cfg.episodes == 0, f"episodes must be 0: {cfg.algo} is evaluation only, got {cfg.episodes}")
+        _check(cfg.init_from is None, f"init_from must be None: {cfg.algo} has nothing to initialise")
+        _check(cfg.backend == "fast", f"backend must be 'fast' (continuous commands), got {cfg.backend!r}")
+    else:
+        _check(cfg.episodes >= 1, f"episodes must be >= 1, got {cfg.episodes}")
+    _check(cfg.eval_every >= 1, f"eval_every must be >= 1, got {cfg.eval_every}")
+    n_eval = MAX_CAV[cfg.mode] - EVAL_CAV_OFFSET[cfg.mode] + 1
+    _check(1 <= cfg.eval_episodes <= n_eval,
+           f"eval_episodes must be in 1..{n_eval} for {cfg.mode}, got {cfg.eval_episodes}")
+    _check(cfg.init_from is None or cfg.init_from.strip() != "", "init_from must be a run directory")
+
+
+def _coerce_floats(cfg, *names: str) -> None:
+    for name in names:
+        setattr(cfg, name, _as_float(name, getattr(cfg, name)))
+
+
+def _check_positive(cfg, *names: str) -> None:
+    for name in names:
+        _check(getattr(cfg, name) > 0, f"{name} must be > 0, got {getattr(cfg, name)}")
+
+
+def _check_nonnegative(cfg, *names: str) -> None:
+    for name in names:
+        _check(getattr(cfg, name) >= 0, f"{name} must be >= 0, got {getattr(cfg, name)}")
+
+
+def _check_open_unit(cfg, *names: str) -> None:
+    for name in names:
+        _check(0 < getattr(cfg, name) < 1, f"{name} must be in (0, 1), got {getattr(cfg, name)}")
+
+
+def _check_returns(cfg) -> None:
+    _check(0 < cfg.gamma <= 1, f"gamma must be in (0, 1], got {cfg.gamma}")
+    _check(cfg.reward_scale > 0, f"reward_scale must be > 0, got {cfg.reward_scale}")
 
 
 def _check(ok: bool, message: str) -> None:

@@ -129,14 +129,26 @@ def summarize_test(rows: list[dict]) -> dict:
     }
 
 
+def algo_module(algo: str):
+    """The module ``repro.algos.<algo>`` of an algorithm (``TrainConfig``, ``train``, ``load_policy``, or
+    its own ``test_run``); ValueError for an unknown one."""
+    import importlib.util
+
+    name = f"repro.algos.{algo}"
+    if not (isinstance(algo, str) and algo.isidentifier() and importlib.util.find_spec(name) is not None):
+        raise ValueError(f"unknown algo {algo!r}")
+    return importlib.import_module(name)
+
+
 def test_run(run_dir, progress: bool = True, force: bool = False) -> dict:
-    """Final test of a trained run: 30 episodes (seeds 0, 20, ..., 580, random CAV counts) with the run's
-    own supervisor setting, actions sampled from a generator seeded from the run seed.
+    """Final test of a trained run of any algorithm (the manifest's): 30 episodes (seeds 0, 20, ..., 580,
+    random CAV counts) with the run's own supervisor setting, actions sampled from a generator seeded from
+    the run seed.
 
     Writes ``test.csv`` and ``test.json`` and returns the summary; an already tested run returns its
     ``test.json`` unless ``force``.
     """
-    from repro.algos import ma2c
+    from repro.algos.ma2c import make_train_env
 
     run_dir = Path(run_dir)
     if not runs.is_trained(run_dir):
@@ -144,9 +156,13 @@ def test_run(run_dir, progress: bool = True, force: bool = False) -> dict:
     if runs.is_complete(run_dir) and not force:
         return json.loads((run_dir / runs.TEST_JSON).read_text())
     manifest = runs.read_manifest(run_dir)
-    cfg = ma2c.TrainConfig(**manifest["config"])
-    policy = ma2c.load_policy(run_dir / runs.MODEL)
-    env = ma2c.make_train_env(cfg)
+    mod = algo_module(manifest["config"]["algo"])
+    own = getattr(mod, "test_run", test_run)
+    if own is not test_run:  # an algorithm with its own episode loop (the MPC)
+        return own(run_dir, progress=progress, force=force)
+    cfg = mod.TrainConfig(**manifest["config"])
+    policy = mod.load_policy(run_dir / runs.MODEL)
+    env = make_train_env(cfg)
     generator = policy_generator(cfg.seed, STREAM_TEST)
     episodes = [(s, None) for s in TEST_SEEDS]
     with _progress(progress, f"test {run_dir.name}", len(episodes)) as advance:

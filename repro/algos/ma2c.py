@@ -19,6 +19,10 @@ and resume.
 Acting is a NumPy forward (weights copied once per update; the three encoders fused into one block
 matrix; BLAS matmuls plus one numba kernel for head, mask, softmax and sampling) driven by uniforms from
 the torch generator; the update is one vectorised torch pass per episode.
+
+The benchmarks (``maa2c``, ``mappo``, ``maacktr``) reuse this file's pieces: ``_linear``,
+:class:`NumpyMLPPolicy`, :func:`discounted_returns`, :func:`a2c_loss` and the training loop
+:func:`train_run` (checkpoint/resume, evaluation, run directory), which takes the algorithm as a learner.
 """
 
 from __future__ import annotations
@@ -89,31 +93,20 @@ class ActorCritic(nn.Module):
 
 
 # --- 3. acting: NumPy forward, sampled with the torch generator's uniforms ------------------------------
-class NumpyPolicy:
-    """The actor of an :class:`ActorCritic` on NumPy arrays (weights copied by :meth:`sync`).
+class NumpyMLPPolicy:
+    """The actor of a two-hidden-layer MLP on NumPy arrays: logits = relu(relu(x w1 + b1) w2 + b2) w3 + b3.
 
-    The presence/position/speed encoders act on disjoint parts of the flattened observation, so they
-    are one (25 -> 160) block matrix; the two big layers are BLAS matmuls and the rest (bias, ReLU,
-    actor head, mask, softmax, sampling) is one compiled kernel.  ``act`` samples by inverting the masked
-    softmax's CDF at the given uniforms: a masked action has probability exactly 0 and is never returned.
+    A subclass's ``sync(net)`` copies a torch network's weights into ``w1, b1, w2, b2, w3, b3``.  The two
+    big layers are BLAS matmuls and the rest (bias, ReLU, actor head, mask, softmax, sampling) is one
+    compiled kernel.  ``act`` samples by inverting the masked softmax's CDF at the given uniforms: a
+    masked action has probability exactly 0 and is never returned.
     """
 
-    def __init__(self, net: ActorCritic):
+    def __init__(self, net):
         self.sync(net)
 
-    def sync(self, net: ActorCritic) -> None:
-        sd = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in net.state_dict().items()}
-        w1 = np.zeros((25, 160), np.float32)
-        for j in range(5):  # flat index of obs[j, c] is 5 * j + c
-            w1[5 * j, 0:32] = sd["presence.weight"][:, j]
-            for c in (1, 2):
-                w1[5 * j + c, 32:96] = sd["positions.weight"][:, 2 * j + c - 1]
-            for c in (3, 4):
-                w1[5 * j + c, 96:160] = sd["speeds.weight"][:, 2 * j + c - 3]
-        self.w1 = w1
-        self.b1 = np.concatenate([sd["presence.bias"], sd["positions.bias"], sd["speeds.bias"]])
-        self.w2, self.b2 = np.ascontiguousarray(sd["trunk.weight"].T), sd["trunk.bias"]
-        self.w3, self.b3 = np.ascontiguousarray(sd["actor.weight"].T), sd["actor.bias"]
+    def sync(self, net) -> None:
+        raise NotImplementedError
 
     def _sample(self, obs: np.ndarray, mask: np.ndarray, u: np.ndarray):
         n = obs.shape[0]
@@ -134,6 +127,25 @@ class NumpyPolicy:
     def act(self, obs: np.ndarray, mask: np.ndarray, u: np.ndarray) -> np.ndarray:
         """One action per agent, sampled from the masked softmax with uniforms ``u`` in [0, 1)."""
         return self._sample(obs, mask, u)[1]
+
+
+class NumpyPolicy(NumpyMLPPolicy):
+    """The actor of an :class:`ActorCritic`: the presence/position/speed encoders act on disjoint parts of
+    the flattened observation, so they are one (25 -> 160) block matrix."""
+
+    def sync(self, net: ActorCritic) -> None:
+        sd = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in net.state_dict().items()}
+        w1 = np.zeros((25, 160), np.float32)
+        for j in range(5):  # flat index of obs[j, c] is 5 * j + c
+            w1[5 * j, 0:32] = sd["presence.weight"][:, j]
+            for c in (1, 2):
+                w1[5 * j + c, 32:96] = sd["positions.weight"][:, 2 * j + c - 1]
+            for c in (3, 4):
+                w1[5 * j + c, 96:160] = sd["speeds.weight"][:, 2 * j + c - 3]
+        self.w1 = w1
+        self.b1 = np.concatenate([sd["presence.bias"], sd["positions.bias"], sd["speeds.bias"]])
+        self.w2, self.b2 = np.ascontiguousarray(sd["trunk.weight"].T), sd["trunk.bias"]
+        self.w3, self.b3 = np.ascontiguousarray(sd["actor.weight"].T), sd["actor.bias"]
 
 
 @njit(cache=True)
@@ -226,10 +238,11 @@ def episode_batch(buf: EpisodeBuffer, cfg: TrainConfig):
             torch.from_numpy(actions.copy()), torch.from_numpy(returns.astype(np.float32)))
 
 
-def update(net: ActorCritic, optimizer: torch.optim.Optimizer, buf: EpisodeBuffer, cfg: TrainConfig):
-    """One gradient step on one episode's transitions of all agents; returns (loss, entropy)."""
+def update(net: nn.Module, optimizer: torch.optim.Optimizer, buf: EpisodeBuffer, cfg, masked: bool = True):
+    """One gradient step on one episode's transitions of all agents; returns (loss, entropy).
+    ``masked=False`` (MAA2C): the policy is the softmax over all 5 actions."""
     obs, mask, actions, returns = episode_batch(buf, cfg)
-    logits, values = net(obs, mask)
+    logits, values = net(obs, mask) if masked else net(obs)
     loss, pieces = a2c_loss(logits, values, actions, returns, cfg.entropy_coef, cfg.value_coef)
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
@@ -239,37 +252,82 @@ def update(net: ActorCritic, optimizer: torch.optim.Optimizer, buf: EpisodeBuffe
 
 
 # --- 5. training loop ---------------------------------------------------------------------------------
-def make_train_env(cfg: TrainConfig):
+class MA2C:
+    """MA2C's learner for :func:`train_run`: the network, its RMSprop, and the NumPy policy acting with it.
+    MAA2C subclasses it with another network and policy class and ``masked = False``."""
+
+    network_class = ActorCritic
+    policy_class = NumpyPolicy
+    masked = True
+
+    def __init__(self, cfg: TrainConfig):
+        self.cfg = cfg
+        self.net = init_network(cfg, self.network_class)
+        self.optimizer = torch.optim.RMSprop(self.net.parameters(), lr=cfg.lr, alpha=cfg.rms_alpha,
+                                             eps=cfg.rms_eps)
+        self.policy = self.policy_class(self.net)
+
+    def update(self, buf: EpisodeBuffer) -> tuple[float, float]:
+        out = update(self.net, self.optimizer, buf, self.cfg, self.masked)
+        self.policy.sync(self.net)
+        return out
+
+    def state_dict(self) -> dict:
+        return {"model": self.net.state_dict(), "optimizer": self.optimizer.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.net.load_state_dict(state["model"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.policy.sync(self.net)
+
+
+def make_train_env(cfg):
     from repro.sim import make_env
 
     return make_env(cfg.mode, backend=cfg.backend, reward=cfg.reward, w_c=cfg.w_c, supervisor=cfg.tn)
 
 
-def init_network(cfg: TrainConfig) -> ActorCritic:
+def init_network(cfg, network_class: type[nn.Module] = ActorCritic) -> nn.Module:
     """The network a run starts from: fresh (init stream of the run seed) or the curriculum parent's
     final weights (``init_from``; the parent must be a finished run)."""
-    net = ActorCritic(policy_generator(cfg.seed, STREAM_INIT))
+    net = network_class(policy_generator(cfg.seed, STREAM_INIT))
     if cfg.init_from is not None:
-        parent = _check_parent(cfg.init_from)
-        net.load_state_dict(torch.load(parent / runs.MODEL, weights_only=True))
+        net.load_state_dict(parent_weights(cfg))
     return net
 
 
-def _check_parent(init_from: str) -> Path:
-    parent = Path(init_from)
+def parent_weights(cfg) -> dict:
+    """The final weights (model.pt) of the curriculum parent ``cfg.init_from``, a finished run of the same
+    algorithm family (MA2C for ma2c, else the algorithm itself)."""
+    return torch.load(_check_parent(cfg) / runs.MODEL, weights_only=True)
+
+
+def _check_parent(cfg) -> Path:
+    parent = Path(cfg.init_from)
     if not parent.is_dir():
-        raise ValueError(f"init_from {init_from}: no such run directory")
+        raise ValueError(f"init_from {cfg.init_from}: no such run directory")
     if not runs.is_trained(parent):
-        raise ValueError(f"init_from {init_from}: not a complete run (training unfinished or no model.pt)")
+        raise ValueError(f"init_from {cfg.init_from}: not a complete run (training unfinished or no model.pt)")
     algo = runs.read_manifest(parent).get("config", {}).get("algo")
-    if algo not in ALGOS:
-        raise ValueError(f"init_from {init_from}: parent algo {algo!r} has no MA2C weights")
+    family = ALGOS if cfg.algo in ALGOS else (cfg.algo,)
+    if algo not in family:
+        weights = "MA2C" if cfg.algo in ALGOS else cfg.algo
+        raise ValueError(f"init_from {cfg.init_from}: parent algo {algo!r} has no {weights} weights")
     return parent
 
 
 def train(cfg: TrainConfig, run_dir, progress: bool = True, stop_after: int | None = None) -> Path:
+    """Train MA2C ``cfg`` into ``run_dir`` (see :func:`train_run`)."""
+    return train_run(cfg, run_dir, MA2C, progress, stop_after)
+
+
+def train_run(cfg, run_dir, learner_cls, progress: bool = True, stop_after: int | None = None) -> Path:
     """Train ``cfg`` into ``run_dir`` (resuming from its checkpoint.pt; a trained run is skipped).
 
+    ``learner_cls(cfg)`` builds the algorithm (the curriculum parent's weights included): ``.policy`` acts
+    (``act(obs, mask, uniforms)``), ``.update(buffer) -> (loss, entropy)`` learns from one episode and
+    re-syncs the policy, ``.state_dict()`` / ``.load_state_dict()`` are its checkpoint entries, whose
+    ``"model"`` entry is the final model.pt.
     ``stop_after``: return, as if interrupted, once that many episodes are done (for tests).
     """
     run_dir = Path(run_dir)
@@ -279,7 +337,7 @@ def train(cfg: TrainConfig, run_dir, progress: bool = True, stop_after: int | No
     if runs.is_trained(run_dir):
         return run_dir
     if cfg.init_from is not None:
-        _check_parent(cfg.init_from)
+        _check_parent(cfg)
     run_dir.mkdir(parents=True, exist_ok=True)
     if manifest is None:
         manifest = runs.new_manifest(cfg)
@@ -288,14 +346,13 @@ def train(cfg: TrainConfig, run_dir, progress: bool = True, stop_after: int | No
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        return _train(cfg, run_dir, manifest, progress, stop_after)
+        return _train(cfg, run_dir, manifest, learner_cls, progress, stop_after)
     finally:
         torch.set_num_threads(threads)
 
 
-def _train(cfg, run_dir, manifest, progress, stop_after) -> Path:
-    net = init_network(cfg)
-    optimizer = torch.optim.RMSprop(net.parameters(), lr=cfg.lr, alpha=cfg.rms_alpha, eps=cfg.rms_eps)
+def _train(cfg, run_dir, manifest, learner_cls, progress, stop_after) -> Path:
+    learner = learner_cls(cfg)
     generator = policy_generator(cfg.seed, STREAM_TRAIN)
     train_rows = {c: [] for c in runs.TRAIN_COLUMNS}
     eval_rows = {c: [] for c in runs.EVAL_COLUMNS}
@@ -304,28 +361,27 @@ def _train(cfg, run_dir, manifest, progress, stop_after) -> Path:
     ckpt_path = run_dir / runs.CHECKPOINT
     if ckpt_path.is_file():
         ckpt = torch.load(ckpt_path, weights_only=True)
-        net.load_state_dict(ckpt["model"])
-        optimizer.load_state_dict(ckpt["optimizer"])
+        learner.load_state_dict(ckpt)
         generator.set_state(ckpt["generator"])
         train_rows, eval_rows = ckpt["train_rows"], ckpt["eval_rows"]
         done, steps_done, wall = ckpt["episodes_done"], ckpt["steps_done"], ckpt["wall_time_s"]
 
     env, eval_env = make_train_env(cfg), make_train_env(cfg)
-    policy = NumpyPolicy(net)
     buf = EpisodeBuffer(MAX_CAV[cfg.mode])
     schedule = eval_schedule(cfg.mode, cfg.eval_episodes)
+    stored_action = getattr(cfg, "stored_action", "executed")  # the benchmarks: no supervisor, both agree
 
     def save(final: bool) -> None:
+        state = learner.state_dict()
         runs.atomic_torch_save(ckpt_path, {
-            "model": net.state_dict(), "optimizer": optimizer.state_dict(),
-            "generator": generator.get_state(),
+            **state, "generator": generator.get_state(),
             "episodes_done": done, "steps_done": steps_done, "wall_time_s": wall,
             "train_rows": train_rows, "eval_rows": eval_rows, "config_hash": runs.config_hash(cfg)})
         runs.atomic_write_csv(run_dir / runs.EVALS_CSV, eval_rows, runs.EVAL_COLUMNS)
         if final:  # the training log only at the end: rewriting 20k rows every checkpoint costs ~10 %
             runs.atomic_write_csv(run_dir / runs.TRAIN_CSV, train_rows, runs.TRAIN_COLUMNS,
                                   runs.TRAIN_FLOAT_FORMAT)
-            runs.atomic_torch_save(run_dir / runs.MODEL, net.state_dict())
+            runs.atomic_torch_save(run_dir / runs.MODEL, state["model"])
         manifest.update(episodes_done=done, wall_time_s=round(wall, 3),
                         steps_per_s=round(steps_done / wall, 1) if wall > 0 else None)
         if final:
@@ -336,11 +392,10 @@ def _train(cfg, run_dir, manifest, progress, stop_after) -> Path:
     with _TrainProgress(progress, runs.run_name(cfg), cfg.episodes, done) as bar:
         t0 = time.perf_counter()
         while done < cfg.episodes:
-            # rollout of training episode `done`, then one update on all its transitions
-            row = run_episode(env, policy, generator, np.random.SeedSequence([cfg.seed, done]), buffer=buf,
-                              stored_action=cfg.stored_action)
-            loss, entropy = update(net, optimizer, buf, cfg)
-            policy.sync(net)
+            # rollout of training episode `done`, then the update on its transitions
+            row = run_episode(env, learner.policy, generator, np.random.SeedSequence([cfg.seed, done]), buffer=buf,
+                              stored_action=stored_action)
+            loss, entropy = learner.update(buf)
             row = {"episode": done, **row, "loss": loss, "entropy": entropy}
             for c in runs.TRAIN_COLUMNS:
                 train_rows[c].append(row[c])
@@ -349,7 +404,7 @@ def _train(cfg, run_dir, manifest, progress, stop_after) -> Path:
 
             if done % cfg.eval_every == 0:
                 eval_gen = policy_generator(cfg.seed, STREAM_EVAL, done)  # never the training stream
-                ev = evaluate_policy(eval_env, policy, eval_gen, schedule)
+                ev = evaluate_policy(eval_env, learner.policy, eval_gen, schedule)
                 for i, r in enumerate(ev):
                     r = {"train_episode": done, "eval_index": i, **r}
                     for c in runs.EVAL_COLUMNS:

@@ -9,7 +9,8 @@ This is the contract with the artifact pipeline (``repro.experiments``); the nam
   finishes (a running run's rows so far are in checkpoint.pt);
 - ``evals.csv``      one row per evaluation episode during training (:data:`EVAL_COLUMNS`; rewritten at every
   checkpoint, so a running run shows its learning curve);
-- ``model.pt``       the final weights (a ``state_dict``);
+- ``model.pt``       the final weights (a ``state_dict``; none for an evaluation-only run, whose manifest has
+  ``"eval_only": true``);
 - ``checkpoint.pt``  model, optimiser, generator state, episodes done and the rows so far (for resuming);
 - ``test.csv`` / ``test.json``  the final test (:data:`TEST_COLUMNS`; written by ``repro.algos.evaluate``).
 
@@ -216,9 +217,11 @@ def read_manifest(run_dir) -> dict | None:
 
 
 def is_trained(run_dir) -> bool:
-    """Training finished: manifest status "complete" and model.pt present."""
+    """Training finished: manifest status "complete" and model.pt present (an evaluation-only algorithm,
+    the MPC, has no model: its manifest says ``"eval_only": true``)."""
     m = read_manifest(run_dir)
-    return m is not None and m.get("status") == "complete" and (Path(run_dir) / MODEL).is_file()
+    return m is not None and m.get("status") == "complete" and (m.get("eval_only") is True
+                                                                 or (Path(run_dir) / MODEL).is_file())
 
 
 def is_complete(run_dir) -> bool:

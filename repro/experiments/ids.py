@@ -1,8 +1,8 @@
 """RunSpec -> TrainConfig -> run id, exactly as ``repro.algos.runs.run_id`` names run directories.
 
-For MA2C the config class (``repro.algos.config.TrainConfig``) and ``runs.run_id`` are torch-free, so
-figures find their runs by exact id. An algorithm without a torch-free config class falls back to the
-cache's field matching (``Cache.find``) when drawing, and imports its module only to train.
+For MA2C and the benchmarks (MARL and MPC) the config classes (``repro.algos.config``) and ``runs.run_id`` are
+torch-free, so figures find their runs by exact id. An algorithm without a torch-free config class falls
+back to the cache's field matching (``Cache.find``) when drawing, and imports its module only to train.
 """
 
 from __future__ import annotations
@@ -16,7 +16,9 @@ from repro.experiments.errors import AlgorithmNotImplementedError
 from repro.experiments.specs import KEY_FIELDS, RunSpec
 
 # algorithm -> "module:Class" of a config dataclass that imports without torch
-LIGHT_CONFIGS = {"ma2c": "repro.algos.config:TrainConfig"}
+LIGHT_CONFIGS = {"ma2c": "repro.algos.config:TrainConfig", "maa2c": "repro.algos.config:MAA2CConfig",
+                 "mappo": "repro.algos.config:MAPPOConfig", "maacktr": "repro.algos.config:MAACKTRConfig",
+                 "mpc": "repro.algos.config:MPCConfig"}
 
 
 def config_class(algo: str, light_only: bool = False):

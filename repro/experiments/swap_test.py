@@ -16,15 +16,25 @@ from repro.algos import runs
 
 def swap_test(run_dir: Path | str, tn: int | None) -> dict:
     """Summary (as in test.json) of the run's policy tested with supervisor horizon ``tn`` (None = off)."""
-    from repro.algos import ma2c
-    from repro.algos.evaluate import STREAM_TEST, TEST_SEEDS, evaluate_policy, policy_generator, summarize_test
+    from repro.algos.evaluate import (
+        STREAM_TEST,
+        TEST_SEEDS,
+        algo_module,
+        evaluate_policy,
+        policy_generator,
+        summarize_test,
+    )
     from repro.sim import make_env
 
     run_dir = Path(run_dir)
     if not runs.is_trained(run_dir):
         raise ValueError(f"{run_dir}: not a trained run (needs a finished manifest.json and model.pt)")
-    cfg = ma2c.TrainConfig(**runs.read_manifest(run_dir)["config"])
-    policy = ma2c.load_policy(run_dir / runs.MODEL)
+    config = runs.read_manifest(run_dir)["config"]
+    mod = algo_module(config["algo"])
+    if not hasattr(mod, "load_policy"):
+        raise ValueError(f"{run_dir}: {config['algo']} has no learned policy to test")
+    cfg = mod.TrainConfig(**config)
+    policy = mod.load_policy(run_dir / runs.MODEL)
     env = make_env(cfg.mode, backend=cfg.backend, reward=cfg.reward, w_c=cfg.w_c, supervisor=tn)
     rows = evaluate_policy(env, policy, policy_generator(cfg.seed, STREAM_TEST), [(s, None) for s in TEST_SEEDS])
     env.close()

@@ -78,7 +78,7 @@ class Trainer:
             if not runs.is_trained(d):
                 mod.train(ids.train_config(s, data_dir), d, progress=False)
             if not runs.is_complete(d):
-                getattr(mod, "test_run", evaluate.test_run)(d, progress=False)
+                evaluate.test_run(d, progress=False)  # dispatches to the algorithm's own test if it has one
         d = self.run_dir(spec, data_dir)
         if record_episode and not (d / POLICY_EPISODE).exists():
             from repro.experiments.policy_episode import record_policy_episode

@@ -10,8 +10,6 @@ from repro.experiments import ids, registry
 from repro.experiments.errors import AlgorithmNotImplementedError, NotBuildableError, UnknownArtifactError
 from repro.experiments.specs import SEEDS, Budget, topological
 
-BENCHMARKS_MISSING = not registry.algorithm_available("maa2c")
-
 
 def runs_of(*artifact_ids):
     return set(topological(s for a in artifact_ids for s in registry.get(a).specs()))
@@ -121,8 +119,8 @@ def test_get_and_unknown():
         registry.get(99)
 
 
-@pytest.mark.skipif(not BENCHMARKS_MISSING, reason="benchmarks implemented")
-def test_unbuildable_artifacts_fail_with_one_line_naming_the_algorithm():
+def test_unbuildable_artifacts_fail_with_one_line_naming_the_algorithm(monkeypatch):
+    monkeypatch.setitem(registry.ALGO_MODULES, "maa2c", "repro.algos.not_written_yet")
     for aid in ("fig13", "fig14", "table3"):
         with pytest.raises(AlgorithmNotImplementedError) as e:
             registry.runs_for([aid])

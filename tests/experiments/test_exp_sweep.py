@@ -111,8 +111,8 @@ def test_process_pool(tmp_path):
     assert len(index(tmp_path)) == 9
 
 
-@pytest.mark.skipif(registry.algorithm_available("maa2c"), reason="benchmarks implemented")
-def test_unbuildable_artifact_fails_before_training(tmp_path):
+def test_unbuildable_artifact_fails_before_training(tmp_path, monkeypatch):
+    monkeypatch.setitem(registry.ALGO_MODULES, "maa2c", "repro.algos.not_written_yet")
     with pytest.raises(AlgorithmNotImplementedError, match="maa2c"):
         sweep(["fig13"], budget="smoke", data_dir=tmp_path, progress=False)
     assert not tmp_path.joinpath("runs").exists()
