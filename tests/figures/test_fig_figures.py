@@ -177,10 +177,10 @@ def test_road_constants_of_the_policy_figure():
     assert (draw.ROAD_END, draw.RAMP_Y) == (road.ROAD_END, road.RAMP_Y)
 
 
-def test_a_figure_is_fast_and_torch_free(cache, tmp_path):
-    code = ("import sys, time; t = time.perf_counter(); from repro.figures import figure; "
+def test_a_figure_is_torch_free(cache, tmp_path):
+    # drawing never imports torch (a figure from a fresh clone takes seconds: benchmarks/test_bench_figures.py)
+    code = ("import sys; from repro.figures import figure; "
             f"figure(11, budget='smoke', data_dir={str(cache)!r}, out={str(tmp_path)!r}); "
-            "print(time.perf_counter() - t, 'torch' in sys.modules)")
+            "print('torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
-    assert out[1] == "False"
-    assert float(out[0]) < 5.0
+    assert out == ["False"]
