@@ -168,6 +168,11 @@ def test_run(run_dir, progress: bool = True, force: bool = False) -> dict:
     with _progress(progress, f"test {run_dir.name}", len(episodes)) as advance:
         rows = evaluate_policy(env, policy, generator, episodes, on_episode=lambda row: advance())
     env.close()
+    return write_test(run_dir, manifest, rows)
+
+
+def write_test(run_dir: Path, manifest: dict, rows: list[dict]) -> dict:
+    """Write a run's final-test episodes (test.csv) and their summary (test.json); return the summary."""
     runs.atomic_write_csv(run_dir / runs.TEST_CSV, {k: [r[k] for r in rows] for k in runs.TEST_COLUMNS},
                           runs.TEST_COLUMNS)
     summary = {"run_id": manifest["run_id"], **summarize_test(rows)}

@@ -331,9 +331,7 @@ def train_run(cfg, run_dir, learner_cls, progress: bool = True, stop_after: int 
     ``stop_after``: return, as if interrupted, once that many episodes are done (for tests).
     """
     run_dir = Path(run_dir)
-    manifest = runs.read_manifest(run_dir)
-    if manifest is not None and manifest.get("config_hash") != runs.config_hash(cfg):
-        raise ValueError(f"{run_dir} holds run {manifest.get('run_id')}, not {runs.run_id(cfg)}")
+    manifest = runs.read_own_manifest(run_dir, cfg)
     if runs.is_trained(run_dir):
         return run_dir
     if cfg.init_from is not None:

@@ -177,9 +177,7 @@ def train(cfg: TrainConfig, run_dir, progress: bool = True, stop_after: int | No
     """Nothing to train: write the run's manifest as complete (``eval_only``), so ``runs.is_trained`` holds.
     ``progress`` and ``stop_after`` are accepted for the algorithm API and unused."""
     run_dir = Path(run_dir)
-    manifest = runs.read_manifest(run_dir)
-    if manifest is not None and manifest.get("config_hash") != runs.config_hash(cfg):
-        raise ValueError(f"{run_dir} holds run {manifest.get('run_id')}, not {runs.run_id(cfg)}")
+    runs.read_own_manifest(run_dir, cfg)
     if runs.is_trained(run_dir):
         return run_dir
     manifest = runs.new_manifest(cfg)
@@ -203,11 +201,7 @@ def test_run(run_dir, progress: bool = True, force: bool = False) -> dict:
     manifest = runs.read_manifest(run_dir)
     cfg = TrainConfig(**manifest["config"])
     rows = play(cfg, [(s, None) for s in evaluate.TEST_SEEDS], progress, f"test {run_dir.name}")
-    runs.atomic_write_csv(run_dir / runs.TEST_CSV, {k: [r[k] for r in rows] for k in runs.TEST_COLUMNS},
-                          runs.TEST_COLUMNS)
-    summary = {"run_id": manifest["run_id"], **evaluate.summarize_test(rows)}
-    runs.atomic_write_json(run_dir / runs.TEST_JSON, summary)
-    return summary
+    return evaluate.write_test(run_dir, manifest, rows)
 
 
 def play(cfg: TrainConfig, episodes, progress: bool = False, description: str = "mpc") -> list[dict]:

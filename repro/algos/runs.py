@@ -216,6 +216,14 @@ def read_manifest(run_dir) -> dict | None:
         return json.load(f)
 
 
+def read_own_manifest(run_dir, cfg) -> dict | None:
+    """The manifest of ``run_dir`` (None for a new run), after checking it holds ``cfg``'s run."""
+    manifest = read_manifest(run_dir)
+    if manifest is not None and manifest.get("config_hash") != config_hash(cfg):
+        raise ValueError(f"{run_dir} holds run {manifest.get('run_id')}, not {run_id(cfg)}")
+    return manifest
+
+
 def is_trained(run_dir) -> bool:
     """Training finished: manifest status "complete" and model.pt present (an evaluation-only algorithm,
     the MPC, has no model: its manifest says ``"eval_only": true``)."""
