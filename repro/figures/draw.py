@@ -47,10 +47,10 @@ def curves(art: registry.Artifact, df, plt):
     order = [tex_label(g.label) for g in art.groups]
     labels = sorted(by_label, key=order.index)
     handles = [by_label[lab] for lab in labels]
-    if handles and n_series <= 4:  # the authors' legend: lower right, 2 columns
+    if handles and n_series <= 4 and max(map(len, labels)) <= 24:  # the authors' legend: lower right, 2 columns
         axes[0][-1].legend(handles, labels, loc="lower right", ncol=2, fontsize=15)
         fig.tight_layout()
-    elif handles:  # the T_n sweep has 9 curves: one row under the panels, clear of the data
+    elif handles:  # many curves (the T_n sweep) or long labels: one row under the panels, clear of the data
         fig.tight_layout(rect=(0, 0.1, 1, 1))
         fig.legend(handles, labels, loc="lower center", ncol=len(handles), fontsize=13, frameon=False)
     else:

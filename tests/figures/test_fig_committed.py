@@ -1,6 +1,6 @@
 """Committed outputs equal what the committed cache regenerates (numbers, not image bytes).
 
-Iterates over whatever figNN.csv / tableN.csv exist in paper_figures/; an artifact whose cache in data/
+Iterates over whatever figNN.csv / tableN.csv (and supplementary figSN / tableSN) exist in paper_figures/; an artifact whose cache in data/
 is not complete is skipped with the reason.
 """
 
@@ -19,7 +19,7 @@ DATA = ROOT / "data"
 
 def committed():
     files = sorted(OUT.glob("*.csv")) if OUT.is_dir() else []
-    return [f for f in files if re.fullmatch(r"(fig\d\d|table\d)\.csv", f.name)]
+    return [f for f in files if re.fullmatch(r"(fig\d\d|table\d|figS\d|tableS\d)\.csv", f.name)]
 
 
 def artifact_id(f: Path) -> str:
