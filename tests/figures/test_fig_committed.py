@@ -1,8 +1,7 @@
 """Committed outputs equal what the committed cache regenerates (numbers, not image bytes).
 
 Iterates over whatever figNN.csv / tableN.csv (and supplementary figSN / tableSN) exist in paper_figures/;
-an artifact whose cache in data/
-is not complete is skipped with the reason.
+an artifact whose cache in data/ is not complete is skipped with the reason.
 """
 
 import re
