@@ -86,12 +86,14 @@ def sweep(artifact: str = typer.Argument(..., help="Artifact id (fig8, table1, .
           jobs: int = typer.Option(2, help="Runs trained in parallel (one core each)."),
           executor: str = typer.Option("local", help="local (process pool) or ray."),
           dry_run: bool = typer.Option(False, "--dry-run", help="List the runs and their status only."),
-          data_dir: Path = typer.Option(None, help="Run cache (default: data/ for full, runs/smoke/ for smoke).")):
+          data_dir: Path = typer.Option(None, help="Run cache (default: data/ for full, runs/smoke/ for smoke)."),
+          algo: str = typer.Option(None, help="Only these algorithms' runs (comma list, e.g. mpc or maa2c,mappo).")):
     """Train and test every missing run of an artifact, parents first; complete runs are skipped."""
     from repro.experiments.sweep import sweep as run_sweep
 
     ids = "all" if artifact == "all" else [a.strip() for a in artifact.split(",") if a.strip()]
-    result = run_sweep(ids, budget=budget, jobs=jobs, executor=executor, dry_run=dry_run, data_dir=data_dir)
+    result = run_sweep(ids, budget=budget, jobs=jobs, executor=executor, dry_run=dry_run, data_dir=data_dir,
+                       algos=None if algo is None else _csv(algo, str))
     if not result.ok:
         raise typer.Exit(1)
 

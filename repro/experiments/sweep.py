@@ -247,11 +247,20 @@ class SweepResult:
 
 
 def plan(artifact_ids="all", budget="full", data_dir: Path | str | None = None,
-         trainer: Trainer | None = None) -> tuple[list[PlannedRun], list[str]]:
+         trainer: Trainer | None = None, algos: Iterable[str] | None = None) -> tuple[list[PlannedRun], list[str]]:
+    """The runs of the artifacts (parents first) with their status; ``algos``: only those algorithms'
+    runs (a curriculum parent is always of its child's algorithm, so none goes missing)."""
     trainer = trainer or Trainer()
     data_dir = Path(data_dir) if data_dir is not None else default_data_dir(budget)
     arts, skipped = registry.resolve(artifact_ids)
     specs = registry.runs_for([a.id for a in arts], budget) if arts else []
+    if algos is not None:
+        algos = set(algos)
+        unknown = algos - set(registry.ALGO_MODULES)
+        if unknown:
+            raise ValueError(f"unknown algo(s) {', '.join(sorted(unknown))}; "
+                             f"choose from {', '.join(registry.ALGO_MODULES)}")
+        specs = [s for s in specs if s.algo in algos]
     out = []
     for s in specs:
         d = trainer.run_dir(s, data_dir)
@@ -264,15 +273,16 @@ def plan(artifact_ids="all", budget="full", data_dir: Path | str | None = None,
 
 def sweep(artifact_ids: Iterable[str] | str = "all", budget: str = "full", jobs: int = 1,
           executor: str = "local", dry_run: bool = False, data_dir: Path | str | None = None,
-          trainer: Trainer | None = None, progress: bool = True, poll_s: float = 5.0) -> SweepResult:
-    """Make every run of the artifacts complete; see the module docstring. ``data_dir`` defaults to
-    ``data`` for the full budget and to the git-ignored ``runs/<budget>`` otherwise."""
+          trainer: Trainer | None = None, progress: bool = True, poll_s: float = 5.0,
+          algos: Iterable[str] | None = None) -> SweepResult:
+    """Make every run of the artifacts complete (only ``algos``' runs if given); see the module docstring.
+    ``data_dir`` defaults to ``data`` for the full budget and to the git-ignored ``runs/<budget>`` otherwise."""
     from rich.console import Console
 
     trainer = trainer or Trainer()
     data_dir = Path(data_dir) if data_dir is not None else default_data_dir(budget)
     console = Console(stderr=True, quiet=not progress)
-    planned, skipped = plan(artifact_ids, budget, data_dir, trainer)
+    planned, skipped = plan(artifact_ids, budget, data_dir, trainer, algos)
     result = SweepResult(planned, skipped_artifacts=skipped, data_dir=data_dir)
     for msg in skipped:
         console.print(f"[yellow]skipping[/] {msg}")

@@ -150,3 +150,12 @@ def test_limit_threads(monkeypatch):
         assert torch.get_num_threads() == 1
     finally:
         torch.set_num_threads(threads)
+
+
+def test_only_some_algorithms(tmp_path):
+    planned, _ = plan(["table3"], "smoke", tmp_path, FakeTrainer(), algos=["mpc"])
+    assert len(planned) == 9 and {p.spec.algo for p in planned} == {"mpc"}
+    planned, _ = plan(["fig9"], "smoke", tmp_path, FakeTrainer(), algos=["ma2c"])
+    assert len(planned) == 9  # the curriculum parents come along (same algorithm)
+    with pytest.raises(ValueError, match="unknown algo"):
+        plan(["table3"], "smoke", tmp_path, FakeTrainer(), algos=["dqn"])
