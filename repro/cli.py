@@ -142,13 +142,17 @@ def compare(data_dir: Path = typer.Option(Path("data"), help="Run cache."),
 def check(data_dir: Path = typer.Option(Path("data"), help="Run cache."),
           bounds: Path = typer.Option(Path("data/tolerances.toml"), help="Tolerance bands."),
           suggest: str = typer.Option(None, help="Print bands around the cached cells of this table "
-                                                 "(e.g. table2) as TOML to append to the bounds file.")):
+                                                 "(e.g. table2) as TOML to append to the bounds file."),
+          write: bool = typer.Option(False, help="With --suggest: replace that table's bands in the bounds file.")):
     """Check every headline number of the cache against its band in data/tolerances.toml (exit 1 if any leaves)."""
     from repro.experiments import tolerances
 
     if suggest is not None:
-        console.print(tolerances.to_toml(tolerances.suggest(suggest, data_dir)), end="", highlight=False,
-                      markup=False, soft_wrap=True)
+        if write:
+            console.print(f"{len(tolerances.rewrite(suggest, data_dir, bounds))} bands for {suggest} in {bounds}")
+        else:
+            console.print(tolerances.to_toml(tolerances.suggest(suggest, data_dir)), end="", highlight=False,
+                          markup=False, soft_wrap=True)
         return
     violations = tolerances.check(data_dir, path=bounds)
     for v in violations:

@@ -150,3 +150,20 @@ def to_toml(bounds: list[Bound]) -> str:
                 lines.append(f"{k} = {v:.4f}" if isinstance(v, float) else f'{k} = "{v}"')
         blocks.append("\n".join(lines))
     return "\n\n".join(blocks) + "\n"
+
+
+def rewrite(artifact_id: str, data_dir: Path | str | None = None, path: Path | str = DEFAULT_PATH,
+            budget: str = "full") -> list[Bound]:
+    """Replace the bands of one table in the bounds file by :func:`suggest`'s (the file's leading comment and
+    every other artifact's bands are kept); returns the new bands."""
+    path = Path(path)
+    art = registry.get(artifact_id, "table")
+    new = suggest(art.id, data_dir, budget)
+    text = path.read_text() if path.is_file() else ""
+    at = text.find("[[bound]]")
+    header = text[:at] if at >= 0 else text
+    keep = [b for b in load(path) if b.artifact != art.id] if at >= 0 else []
+    from repro.experiments.cache import atomic_write_text
+
+    atomic_write_text(path, header + to_toml(keep + new))
+    return new

@@ -142,3 +142,26 @@ def test_suggested_bands_hold_on_their_cache_and_round_trip(cache, tmp_path):
     p = write(tmp_path, tolerances.to_toml(bounds))
     assert tolerances.load(p) == bounds
     assert tolerances.check(cache, path=p, budget="smoke") == []
+
+
+def test_rewriting_one_tables_bands_keeps_the_rest(cache, tmp_path):
+    p = write(tmp_path, """# leading comment
+
+[[bound]]
+artifact = "fig9"
+mode = "hard"
+series = "bs + curriculum"
+min = -1000.0
+
+[[bound]]
+artifact = "table1"
+mode = "medium"
+method = "w_c=10"
+metric = "collision_rate"
+max = 2.0
+""")
+    new = tolerances.rewrite("table1", cache, path=p, budget="smoke")
+    bounds = tolerances.load(p)
+    assert p.read_text().startswith("# leading comment\n")
+    assert bounds[0].artifact == "fig9" and bounds[1:] == new == tolerances.suggest("table1", cache, "smoke")
+    assert tolerances.rewrite("table1", cache, path=p, budget="smoke") == new and tolerances.load(p) == bounds
