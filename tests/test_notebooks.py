@@ -2,7 +2,7 @@
 
 Each notebook is executed with nbclient in a fresh kernel of the running Python (a kernel spec written
 for ``sys.executable``, so another ``python3`` kernel on the Jupyter path cannot be picked up), with the
-repository root as working directory. Both take a few seconds each (they only read the run cache and
+repository root as working directory. Each takes a few seconds (they only read the run cache and
 simulate a handful of episodes), so they are in the default suite.
 """
 
@@ -39,7 +39,7 @@ def kernel_manager_factory(tmp_path_factory):
 
 def test_notebooks_exist():
     names = [p.name for p in NOTEBOOKS]
-    assert "01_learned_policy.ipynb" in names and "02_safety_supervisor.ipynb" in names
+    assert {"01_learned_policy.ipynb", "02_safety_supervisor.ipynb", "03_supervised_policy_collapse.ipynb"} <= set(names)
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
