@@ -38,8 +38,8 @@ def kernel_manager_factory(tmp_path_factory):
 
 
 def test_notebooks_exist():
-    names = [p.name for p in NOTEBOOKS]
-    assert {"01_learned_policy.ipynb", "02_safety_supervisor.ipynb", "03_supervised_policy_collapse.ipynb"} <= set(names)
+    names = {p.name for p in NOTEBOOKS}
+    assert {"01_learned_policy.ipynb", "02_safety_supervisor.ipynb", "03_supervised_policy_collapse.ipynb"} <= names
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
