@@ -24,9 +24,14 @@ BACKENDS = ("fast", "highway")
 STORED_ACTIONS = ("executed", "proposed")
 # Fields added after the first cached runs: hashed only when they differ from their default, so the ids
 # of runs made before they existed stay valid.
-LATER_FIELDS = {"stored_action": "executed"}
-MAX_CAV = {"easy": 3, "medium": 4, "hard": 6}  # = repro.sim.scene.MAX_CAV (a test checks)
-EVAL_CAV_OFFSET = {"easy": 1, "medium": 2, "hard": 4}  # evaluation episode i runs i + offset CAVs
+LATER_FIELDS = {"stored_action": "executed", "lanes": 1, "w_l": None}
+LANES = (1, 2)  # through lanes of the scenarios built (= repro.sim.road.THROUGH_LANES, a test checks)
+# = repro.sim.scene.MAX_CAV_BY_LANES; evaluation episode i runs i + offset CAVs, the offset being the
+# density's lowest CAV count (a test checks both)
+MAX_CAV_BY_LANES = {1: {"easy": 3, "medium": 4, "hard": 6}, 2: {"easy": 4, "medium": 6, "hard": 8}}
+EVAL_CAV_OFFSET_BY_LANES = {1: {"easy": 1, "medium": 2, "hard": 4}, 2: {"easy": 2, "medium": 4, "hard": 6}}
+MAX_CAV = MAX_CAV_BY_LANES[1]
+EVAL_CAV_OFFSET = EVAL_CAV_OFFSET_BY_LANES[1]
 
 
 @dataclass
@@ -106,11 +111,20 @@ class TrainConfig(A2CConfig):
     """Learning algorithm: ma2c (the paper's baseline, shared actor-critic with action masking)."""
     stored_action: str = "executed"
     """Action the update learns from: executed (the safe one, paper Alg. 2) or proposed (the authors' code)."""
+    lanes: int = 1
+    """Through lanes: 1 (the paper's main scenario) or 2 (the multiple through-lane case, paper §V-G: N = 8
+    observed vehicles, more traffic, lane-change cost)."""
+    w_l: float | None = None
+    """Lane-change cost weight w_l of the reward (r_l = -1 per executed valid lane change); None = the
+    scenario's: 0 with 1 through lane, 2 with 2."""
 
     def __post_init__(self):
         super().__post_init__()
         _check(self.stored_action in STORED_ACTIONS,
                f"unknown stored_action {self.stored_action!r}; choose 'executed' or 'proposed'")
+        if self.w_l is not None:
+            self.w_l = _as_float("w_l", self.w_l)
+            _check(self.w_l >= 0, f"w_l must be >= 0, got {self.w_l}")
 
 
 # --- the paper's MARL benchmarks (DECISIONS.md §5; reference-code.md §7.3-7.4): global reward by default,
@@ -361,10 +375,20 @@ def _check_run_fields(cfg, algos, supervisor: bool = False, eval_only: bool = Fa
     else:
         _check(cfg.episodes >= 1, f"episodes must be >= 1, got {cfg.episodes}")
     _check(cfg.eval_every >= 1, f"eval_every must be >= 1, got {cfg.eval_every}")
-    n_eval = MAX_CAV[cfg.mode] - EVAL_CAV_OFFSET[cfg.mode] + 1
+    lanes = run_lanes(cfg)
+    n_eval = MAX_CAV_BY_LANES[lanes][cfg.mode] - EVAL_CAV_OFFSET_BY_LANES[lanes][cfg.mode] + 1
     _check(1 <= cfg.eval_episodes <= n_eval,
            f"eval_episodes must be in 1..{n_eval} for {cfg.mode}, got {cfg.eval_episodes}")
     _check(cfg.init_from is None or cfg.init_from.strip() != "", "init_from must be a run directory")
+
+
+def run_lanes(cfg) -> int:
+    """The config's through lanes (1 for a config without the field), coerced and checked in place."""
+    if not hasattr(cfg, "lanes"):
+        return 1
+    cfg.lanes = _as_int("lanes", cfg.lanes)
+    _check(cfg.lanes in LANES, f"lanes must be {' or '.join(map(str, LANES))} (through lanes), got {cfg.lanes}")
+    return cfg.lanes
 
 
 def _coerce_floats(cfg, *names: str) -> None:

@@ -22,11 +22,11 @@ import numpy as np
 import torch
 
 from repro.algos import runs
-from repro.algos.config import EVAL_CAV_OFFSET
+from repro.algos.config import EVAL_CAV_OFFSET_BY_LANES
 from repro.algos.stats import mean_ci
 
 POLICY_STEPS = 100  # = repro.sim.env.POLICY_STEPS (kept here so this module imports without the env)
-OBS_SHAPE = (5, 5)
+OBS_SHAPE = (5, 5)  # one through lane; (8, 5) with two (obs_shape)
 N_ACTIONS = 5
 EVAL_SEEDS = (0, 20, 40)
 TEST_SEEDS = tuple(range(0, 600, 20))  # 0, 20, ..., 580
@@ -40,16 +40,22 @@ def policy_generator(*entropy: int) -> torch.Generator:
     return torch.Generator().manual_seed(int(state))
 
 
-def eval_schedule(mode: str, episodes: int = 3) -> list[tuple[int, int]]:
-    """(seed, n_cav) of the in-training evaluation episodes: seeds 0, 20, 40 with i + 1/2/4 CAVs."""
-    return [(EVAL_SEEDS[i], i + EVAL_CAV_OFFSET[mode]) for i in range(episodes)]
+def obs_shape(lanes: int = 1) -> tuple[int, int]:
+    """One agent's observation: (N, 5) with N = 5 vehicles, 8 with two through lanes (paper §V-G)."""
+    return (5, 5) if lanes == 1 else (8, 5)
+
+
+def eval_schedule(mode: str, episodes: int = 3, lanes: int = 1) -> list[tuple[int, int]]:
+    """(seed, n_cav) of the in-training evaluation episodes: seeds 0, 20, 40 with i + the density's lowest
+    CAV count (1/2/4 for Easy/Medium/Hard; 2/4/6 with two through lanes)."""
+    return [(EVAL_SEEDS[i], i + EVAL_CAV_OFFSET_BY_LANES[lanes][mode]) for i in range(episodes)]
 
 
 class EpisodeBuffer:
     """One episode's transitions of all agents: observation, mask, executed action, training reward."""
 
-    def __init__(self, max_cav: int, steps: int = POLICY_STEPS):
-        self.obs = np.zeros((steps, max_cav, *OBS_SHAPE), np.float32)
+    def __init__(self, max_cav: int, steps: int = POLICY_STEPS, obs: tuple[int, int] = OBS_SHAPE):
+        self.obs = np.zeros((steps, max_cav, *obs), np.float32)
         self.mask = np.zeros((steps, max_cav, N_ACTIONS), bool)
         self.actions = np.zeros((steps, max_cav), np.int64)
         self.rewards = np.zeros((steps, max_cav), np.float64)

@@ -4,7 +4,8 @@ CleanRL-style, top to bottom: config -> network -> sampling -> loss -> training 
 DECISIONS.md §3 (paper §III-B/C, Fig. 4, Algorithm 2):
 
 - network: presence (5) -> 32, positions (10) -> 64, speeds (10) -> 64, ReLU each, concat (160) -> 128
-  ReLU -> actor logits (5) and critic V(s) (1); invalid actions' logits set to -1e8 before the softmax;
+  ReLU -> actor logits (5) and critic V(s) (1); invalid actions' logits set to -1e8 before the softmax
+  (sized from the observation: N = 8 vehicles with two through lanes gives 8 -> 32, 16 -> 64, 16 -> 64);
 - loss: -log pi(a|s) * (G - V) (advantage detached) - 0.01 * entropy + 1.0 * MSE(V, G), with G the
   Monte-Carlo return of reward / 20 per agent over the episode (time limit terminal, bootstrap 0);
 - RMSprop (lr 5e-4, alpha 0.99, eps 1e-5), gradient-norm clip 5, ONE update per training episode over
@@ -37,7 +38,7 @@ from numba import njit
 from torch import nn
 
 from repro.algos import runs
-from repro.algos.config import ALGOS, MAX_CAV, TrainConfig
+from repro.algos.config import ALGOS, MAX_CAV_BY_LANES, TrainConfig, run_lanes
 from repro.algos.evaluate import (
     STREAM_EVAL,
     STREAM_INIT,
@@ -45,6 +46,7 @@ from repro.algos.evaluate import (
     EpisodeBuffer,
     eval_schedule,
     evaluate_policy,
+    obs_shape,
     policy_generator,
     run_episode,
 )
@@ -67,24 +69,26 @@ def _linear(n_in: int, n_out: int, generator: torch.Generator) -> nn.Linear:
 
 
 class ActorCritic(nn.Module):
-    """State-split shared actor-critic. Input: observations (B, 5, 5) rows [presence, x, y, vx, vy]."""
+    """State-split shared actor-critic. Input: observations (B, N, 5) rows [presence, x, y, vx, vy] of
+    N = ``n_obs`` vehicles (5; 8 with two through lanes)."""
 
-    def __init__(self, generator: torch.Generator | None = None):
+    def __init__(self, generator: torch.Generator | None = None, n_obs: int = 5):
         super().__init__()
         g = generator if generator is not None else torch.Generator().manual_seed(0)
-        self.presence = _linear(5, 32, g)
-        self.positions = _linear(10, 64, g)
-        self.speeds = _linear(10, 64, g)
+        self.n_obs = n_obs
+        self.presence = _linear(n_obs, 32, g)
+        self.positions = _linear(2 * n_obs, 64, g)
+        self.speeds = _linear(2 * n_obs, 64, g)
         self.trunk = _linear(160, 128, g)
         self.actor = _linear(128, 5, g)
         self.critic = _linear(128, 1, g)
 
     def forward(self, obs: torch.Tensor, mask: torch.Tensor | None = None):
         """(masked logits (B, 5), V (B,)); masked-out actions get logit -1e8."""
-        b = obs.shape[0]
+        b, n2 = obs.shape[0], 2 * self.n_obs
         h = torch.cat([torch.relu(self.presence(obs[:, :, 0])),
-                       torch.relu(self.positions(obs[:, :, 1:3].reshape(b, 10))),
-                       torch.relu(self.speeds(obs[:, :, 3:5].reshape(b, 10)))], dim=1)
+                       torch.relu(self.positions(obs[:, :, 1:3].reshape(b, n2))),
+                       torch.relu(self.speeds(obs[:, :, 3:5].reshape(b, n2)))], dim=1)
         h = torch.relu(self.trunk(h))
         logits = self.actor(h)
         if mask is not None:
@@ -110,7 +114,7 @@ class NumpyMLPPolicy:
 
     def _sample(self, obs: np.ndarray, mask: np.ndarray, u: np.ndarray):
         n = obs.shape[0]
-        h = obs.reshape(n, 25) @ self.w1
+        h = obs.reshape(n, self.w1.shape[0]) @ self.w1
         _bias_relu(h, self.b1)
         h = h @ self.w2
         logits = np.empty((n, self.w3.shape[1]), np.float64)
@@ -131,12 +135,13 @@ class NumpyMLPPolicy:
 
 class NumpyPolicy(NumpyMLPPolicy):
     """The actor of an :class:`ActorCritic`: the presence/position/speed encoders act on disjoint parts of
-    the flattened observation, so they are one (25 -> 160) block matrix."""
+    the flattened observation, so they are one (5 N -> 160) block matrix."""
 
     def sync(self, net: ActorCritic) -> None:
         sd = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in net.state_dict().items()}
-        w1 = np.zeros((25, 160), np.float32)
-        for j in range(5):  # flat index of obs[j, c] is 5 * j + c
+        n_obs = sd["presence.weight"].shape[1]
+        w1 = np.zeros((5 * n_obs, 160), np.float32)
+        for j in range(n_obs):  # flat index of obs[j, c] is 5 * j + c
             w1[5 * j, 0:32] = sd["presence.weight"][:, j]
             for c in (1, 2):
                 w1[5 * j + c, 32:96] = sd["positions.weight"][:, 2 * j + c - 1]
@@ -192,8 +197,9 @@ def _head_sample(h, b2, w3, b3, mask, u, logits, actions):
 
 
 def load_policy(model_path) -> NumpyPolicy:
-    net = ActorCritic()
-    net.load_state_dict(torch.load(model_path, weights_only=True))
+    state = torch.load(model_path, weights_only=True)
+    net = ActorCritic(n_obs=int(state["presence.weight"].shape[1]))  # sized from the saved observation
+    net.load_state_dict(state)
     return NumpyPolicy(net)
 
 
@@ -228,13 +234,14 @@ def episode_batch(buf: EpisodeBuffer, cfg: TrainConfig):
     """One episode's transitions of all agents as flat tensors: (obs, mask, executed action, return G)
     with G the Monte-Carlo return of reward / reward_scale per agent (bootstrap 0 at the last step)."""
     T, n = buf.steps, buf.n_cav
+    obs_rows = buf.obs.shape[2:]
     actions = buf.actions[:T, :n].reshape(T * n)
     mask = buf.mask[:T, :n].reshape(T * n, 5).copy()
     # The executed action is valid under the mask (the supervisor picks among valid actions); should one
     # not be, unmasking it keeps its log-probability finite.  Normally a no-op.
     mask[np.arange(T * n), actions] = True
     returns = discounted_returns(buf.rewards[:T, :n] / cfg.reward_scale, cfg.gamma).reshape(T * n)
-    return (torch.from_numpy(buf.obs[:T, :n].reshape(T * n, 5, 5)), torch.from_numpy(mask),
+    return (torch.from_numpy(buf.obs[:T, :n].reshape(T * n, *obs_rows)), torch.from_numpy(mask),
             torch.from_numpy(actions.copy()), torch.from_numpy(returns.astype(np.float32)))
 
 
@@ -284,13 +291,17 @@ class MA2C:
 def make_train_env(cfg):
     from repro.sim import make_env
 
-    return make_env(cfg.mode, backend=cfg.backend, reward=cfg.reward, w_c=cfg.w_c, supervisor=cfg.tn)
+    extra = {}
+    if run_lanes(cfg) != 1 or getattr(cfg, "w_l", None) is not None:  # the multi-lane scenario / r_l
+        extra = {"lanes": run_lanes(cfg), "w_l": getattr(cfg, "w_l", None)}
+    return make_env(cfg.mode, backend=cfg.backend, reward=cfg.reward, w_c=cfg.w_c, supervisor=cfg.tn, **extra)
 
 
 def init_network(cfg, network_class: type[nn.Module] = ActorCritic) -> nn.Module:
     """The network a run starts from: fresh (init stream of the run seed) or the curriculum parent's
     final weights (``init_from``; the parent must be a finished run)."""
-    net = network_class(policy_generator(cfg.seed, STREAM_INIT))
+    g = policy_generator(cfg.seed, STREAM_INIT)
+    net = network_class(g, n_obs=obs_shape(run_lanes(cfg))[0]) if run_lanes(cfg) != 1 else network_class(g)
     if cfg.init_from is not None:
         net.load_state_dict(parent_weights(cfg))
     return net
@@ -308,7 +319,11 @@ def _check_parent(cfg) -> Path:
         raise ValueError(f"init_from {cfg.init_from}: no such run directory")
     if not runs.is_trained(parent):
         raise ValueError(f"init_from {cfg.init_from}: not a complete run (training unfinished or no model.pt)")
-    algo = runs.read_manifest(parent).get("config", {}).get("algo")
+    parent_cfg = runs.read_manifest(parent).get("config", {})
+    if parent_cfg.get("lanes", 1) != getattr(cfg, "lanes", 1):
+        raise ValueError(f"init_from {cfg.init_from}: parent has {parent_cfg.get('lanes', 1)} through lane(s), "
+                         f"this run {cfg.lanes}")
+    algo = parent_cfg.get("algo")
     family = ALGOS if cfg.algo in ALGOS else (cfg.algo,)
     if algo not in family:
         weights = "MA2C" if cfg.algo in ALGOS else cfg.algo
@@ -365,8 +380,9 @@ def _train(cfg, run_dir, manifest, learner_cls, progress, stop_after) -> Path:
         done, steps_done, wall = ckpt["episodes_done"], ckpt["steps_done"], ckpt["wall_time_s"]
 
     env, eval_env = make_train_env(cfg), make_train_env(cfg)
-    buf = EpisodeBuffer(MAX_CAV[cfg.mode])
-    schedule = eval_schedule(cfg.mode, cfg.eval_episodes)
+    lanes = run_lanes(cfg)
+    buf = EpisodeBuffer(MAX_CAV_BY_LANES[lanes][cfg.mode], obs=obs_shape(lanes))
+    schedule = eval_schedule(cfg.mode, cfg.eval_episodes, lanes)
     stored_action = getattr(cfg, "stored_action", "executed")  # the benchmarks: no supervisor, both agree
 
     def save(final: bool) -> None:

@@ -59,7 +59,7 @@ def semantic_config(cfg) -> dict:
 
     d = dataclasses.asdict(cfg)
     for key, default in LATER_FIELDS.items():
-        if d.get(key) == default:
+        if key in d and d[key] == default:
             del d[key]
     if d.get("init_from") is not None:
         d["init_from"] = Path(str(d["init_from"])).name
@@ -73,10 +73,15 @@ def config_hash(cfg) -> str:
 
 
 def run_name(cfg) -> str:
-    """Readable name, e.g. ``ma2c-hard-local-wc200-tn8-s0`` (``-cur`` appended for curriculum runs)."""
+    """Readable name, e.g. ``ma2c-hard-local-wc200-tn8-s0`` (``-cur`` appended for curriculum runs,
+    ``-lanes2`` for the multiple through-lane scenario)."""
     parts = [cfg.algo, cfg.mode, cfg.reward, f"wc{cfg.w_c:g}"]
     if cfg.tn is not None:
         parts.append(f"tn{cfg.tn}")
+    if getattr(cfg, "lanes", 1) != 1:
+        parts.append(f"lanes{cfg.lanes}")
+    if getattr(cfg, "w_l", None) is not None:
+        parts.append(f"wl{cfg.w_l:g}")
     if getattr(cfg, "stored_action", "executed") != "executed":
         parts.append(f"store-{cfg.stored_action}")
     parts.append(f"s{cfg.seed}")

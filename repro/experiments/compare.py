@@ -130,7 +130,8 @@ def scorecard(data_dir: Path, budget: str = "full") -> str:
               f"{counts['machine-dependent']} machine-dependent, {counts['not run yet']} not run yet",
               f"- claims: {claim_counts['holds']} hold, {claim_counts['fails']} fail, "
               f"{claim_counts['not run yet']} not run yet",
-              "- not compared: Fig. 15 (qualitative policy snapshots), Fig. 16 (multi-lane, not built)", ""]
+              "- not compared: Fig. 15 (qualitative policy snapshots), "
+              "Fig. 16 (multi-lane: the paper gives no numbers)", ""]
     return "\n".join(lines)
 
 

@@ -66,12 +66,14 @@ class Artifact:
 
 # --- spec builders ------------------------------------------------------------------------------
 def bs(mode: str, seed: int, *, reward: str = "local", w_c: float = 200.0, tn: int | None = None,
-       curriculum: bool = False, stored_action: str = "executed") -> RunSpec:
+       curriculum: bool = False, stored_action: str = "executed", lanes: int = 1) -> RunSpec:
     """The paper's baseline MA2C (+ supervisor T_n); Hard with curriculum starts from the same Medium run.
-    ``stored_action`` other than the default (DECISIONS.md §3) is pinned as a TrainConfig override."""
-    parent = bs("medium", seed, reward=reward, w_c=w_c, tn=tn, stored_action=stored_action) \
+    ``stored_action`` other than the default (DECISIONS.md §3) and ``lanes`` other than 1 (the multiple
+    through-lane scenario, §V-G) are pinned as TrainConfig overrides."""
+    parent = bs("medium", seed, reward=reward, w_c=w_c, tn=tn, stored_action=stored_action, lanes=lanes) \
         if curriculum and mode == "hard" else None
-    extra = (("stored_action", stored_action),) if stored_action != "executed" else ()
+    extra = (("lanes", lanes),) if lanes != 1 else ()
+    extra += (("stored_action", stored_action),) if stored_action != "executed" else ()
     return RunSpec(algo="ma2c", mode=mode, seed=seed, reward=reward, w_c=float(w_c), tn=tn, parent=parent,
                    extra=extra)
 
@@ -113,6 +115,14 @@ def _stored_action_groups():
                     dashed=True)
         yield Group(m, "bs + T_n=8, proposed a stored",
                     seeds(bs, mode=m, tn=8, curriculum=True, stored_action="proposed"), color=PALETTE["ours"])
+
+
+def _multilane_groups():
+    # Fig. 16 (§V-G): the supervisor on two through lanes, bs and bs + T_n = 8 (the paper's comparison
+    # horizon), Hard from Medium (curriculum, as every Hard run of the proposed method)
+    for m in MODES:
+        yield Group(m, "bs", seeds(bs, mode=m, curriculum=True, lanes=2), color=7, dashed=True)
+        yield Group(m, "bs + T_n=8", seeds(bs, mode=m, tn=8, curriculum=True, lanes=2), color=PALETTE["ours"])
 
 
 def _benchmark_groups(algos):
@@ -160,10 +170,8 @@ def _declare() -> dict[str, Artifact]:
                  "supplementary (Alg. 2 vs the authors' code)", "runs", metric="eval_return", groups=store),
         Artifact("tableS1", "table", "Supervised bs (T_n=8) learning from a' vs a (ours)",
                  "supplementary (Alg. 2 vs the authors' code)", "runs", metric="test", groups=store),
-        Artifact("fig16", "figure", "Evaluation reward, multiple through lanes", "Fig. 16, §V-G",
-                 "not_buildable", metric="eval_return",
-                 reason="the multi-lane scenario (paper §V-G) is not built yet "
-                        "(repro.sim.make_env supports lanes=1 only)"),
+        Artifact("fig16", "figure", "Evaluation reward with the n-step safety supervisor, multiple through lanes",
+                 "Fig. 16, §V-G", "runs", metric="eval_return", groups=tuple(_multilane_groups())),
     ]
     return {a.id: a for a in arts}
 

@@ -41,12 +41,11 @@ from numba import njit
 
 from repro.sim import dynamics as dyn
 from repro.sim import road, rules
-from repro.sim.road import BC1, MERGE_START, OBSTACLE_X, OBSTACLE_Y
-from repro.sim.scene import MAX_CAV
+from repro.sim.scene import MAX_CAV_BY_LANES
 
 # --- parameters (DECISIONS.md §4) -----------------------------------------------------------------
 P_MERGE = 0.5  # p_m on the merge section
-MERGE_LENGTH = 100.0  # L of p_d = x / L (the merge section b-c-1)
+# L of p_d = x / L: the merge section's length, x measured from its start (road.LANE_START / LANE_LENGTH)
 HEADWAY_TIME = rules.HEADWAY_TIME  # t_h = 1.2 s of p_h
 SIGMA_STD = 0.001  # sigma ~ Normal(0, 0.001): read as the standard deviation (docs/supervisor.md)
 NOISE = 0.05  # HDV command factors ~ U[1 - NOISE, 1 + NOISE]
@@ -54,7 +53,7 @@ MARGIN_CAP = rules.HEADWAY_CAP  # 60 m: the headway rule's cap, also the lane-ch
 # Tie order after the proposal (paper: none; DECISIONS.md §4).
 TIE_ORDER = (rules.IDLE, rules.SLOWER, rules.FASTER, rules.LANE_LEFT, rules.LANE_RIGHT)
 _TIE_ORDER = np.array(TIE_ORDER, np.int64)
-MAX_CAV_ALL = max(MAX_CAV.values())
+MAX_CAV_ALL = max(c for by_mode in MAX_CAV_BY_LANES.values() for c in by_mode.values())
 
 # Rows of the integer output array ``out_i`` (n_cav columns) and the float one ``out_f``.
 R_EXEC, R_ORDER, R_CONFLICT, R_ROLLOUTS = range(4)
@@ -75,9 +74,9 @@ def priority_terms(f, k, n, i):
     """(p_m, p_d, p_h) of CAV i on the state (f, k)."""
     x, y, v, lane = f[dyn.X], f[dyn.Y], f[dyn.V], k[dyn.LANE]
     pm = pd = 0.0
-    if lane[i] == BC1:
+    if road.IS_MERGE[lane[i]]:
         pm = P_MERGE
-        pd = (x[i] - MERGE_START) / MERGE_LENGTH
+        pd = (x[i] - road.LANE_START[lane[i], 0]) / road.LANE_LENGTH[lane[i]]
     ph = 0.0
     if v[i] > 0:
         ph = -math.log(rules.headway_distance(i, x, y, lane, n) / (HEADWAY_TIME * v[i]))
@@ -87,10 +86,13 @@ def priority_terms(f, k, n, i):
 @njit(cache=True)
 def safety_margin(f, k, n, ego, lane_change):
     """Eq. 11 at one (predicted) state: for a lane change the smallest centre x-distance to the vehicles in
-    the ego's 4 neighbour slots (front/rear on the current and the target lane, shared rule), else the
-    distance headway (shared rule); both capped at 60 m and, while the ego is on the merge section, by the
-    distance to the obstacle."""
+    the ego's 4 neighbour slots (front/rear on the current and the target lane, shared rule) and, when the
+    lane it is changing to is not one of the slot lanes (two through lanes: e.g. a-b-1 past x = 220, whose
+    slots look at the ramp), to the front/rear vehicles of that target lane; else the distance headway
+    (shared rule); both capped at 60 m and, while the ego is on the merge section, by the distance to the
+    obstacle."""
     x, lane = f[dyn.X], k[dyn.LANE]
+    li = lane[ego]
     if lane_change:
         m = MARGIN_CAP
         fl, rl, fr, rr = rules.neighbour_slots(ego, x, lane, n)
@@ -99,10 +101,18 @@ def safety_margin(f, k, n, ego, lane_change):
                 d = abs(x[j] - x[ego])
                 if d < m:
                     m = d
+        t = k[dyn.TLANE, ego]
+        if t != li and road.LANE_ROAD[t] == road.LANE_ROAD[li] and not rules.slot_lane(li, x[ego], t):
+            front, rear = rules.front_rear(ego, x, lane, n, t)
+            for j in (front, rear):
+                if j >= 0:
+                    d = abs(x[j] - x[ego])
+                    if d < m:
+                        m = d
     else:
         m = rules.headway_distance(ego, x, f[dyn.Y], lane, n)
-    if lane[ego] == BC1:
-        d = OBSTACLE_X - x[ego]
+    if road.IS_MERGE[li]:
+        d = road.obstacle_of(road.LANE_NET[li])[0] - x[ego]
         if d < m:
             m = d
     return m
@@ -190,22 +200,25 @@ CLOSE2 = rules.LENGTH ** 2 * (1 + 1e-9) + 1e-9  # > the collision pre-check's sq
 
 
 @njit(cache=True)
-def _near_anything(fs, d, n):
-    """Whether vehicle d is within the collision pre-check distance of another vehicle or the obstacle."""
+def _near_anything(fs, d, n, net):
+    """Whether vehicle d is within the collision pre-check distance of another vehicle or the obstacle of
+    road ``net``."""
     xd, yd = fs[dyn.X, d], fs[dyn.Y, d]
     for j in range(n):
         if j != d and (fs[dyn.X, j] - xd) ** 2 + (fs[dyn.Y, j] - yd) ** 2 <= CLOSE2:
             return True
-    return (OBSTACLE_X - xd) ** 2 + (OBSTACLE_Y - yd) ** 2 <= CLOSE2
+    ox, oy = road.obstacle_of(net)
+    return (ox - xd) ** 2 + (oy - yd) ** 2 <= CLOSE2
 
 
 @njit(cache=True)
-def _near_anything_taped(tf, b, p, d, n):
+def _near_anything_taped(tf, b, p, d, n, net):
     xd, yd = tf[b, p, dyn.X, d], tf[b, p, dyn.Y, d]
     for j in range(n):
         if j != d and (tf[b, p, dyn.X, j] - xd) ** 2 + (tf[b, p, dyn.Y, j] - yd) ** 2 <= CLOSE2:
             return True
-    return (OBSTACLE_X - xd) ** 2 + (OBSTACLE_Y - yd) ** 2 <= CLOSE2
+    ox, oy = road.obstacle_of(net)
+    return (ox - xd) ** 2 + (oy - yd) ** 2 <= CLOSE2
 
 
 # Tape access by explicit indices and scalar loops: numba array views and slices cost more than the
@@ -302,6 +315,7 @@ def rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, tf, tk, src, dst, i
             traj[0, j, 0] = fs[dyn.X, j]
             traj[0, j, 1] = fs[dyn.Y, j]
     lane_change = acts[ego] == rules.LANE_LEFT or acts[ego] == rules.LANE_RIGHT
+    net = dyn.road_of(k0)
     was_crashed = k0[dyn.CRASHED, ego] != 0
     ego_step = -1
     rmin = np.inf
@@ -352,17 +366,17 @@ def rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, tf, tk, src, dst, i
         # collisions: the shared rule; in an incremental prediction it can only differ from the base one
         # if a re-simulated vehicle is within the rule's pre-check distance of something (here or there)
         if not inc:
-            rules.resolve_collisions(fs[dyn.X], fs[dyn.Y], fs[dyn.H], fs[dyn.V], ks[dyn.CRASHED], n)
+            rules.resolve_collisions(fs[dyn.X], fs[dyn.Y], fs[dyn.H], fs[dyn.V], ks[dyn.CRASHED], n, net)
             _tape_all(tf, tk, dst, p + 3, fs, ks, n)
         else:
             near = False
             for q in range(nd):
                 d = dlist[q]
-                if _near_anything(fs, d, n) or _near_anything_taped(tf, src, p + 2, d, n):
+                if _near_anything(fs, d, n, net) or _near_anything_taped(tf, src, p + 2, d, n, net):
                     near = True
                     break
             if near:
-                rules.resolve_collisions(fs[dyn.X], fs[dyn.Y], fs[dyn.H], fs[dyn.V], ks[dyn.CRASHED], n)
+                rules.resolve_collisions(fs[dyn.X], fs[dyn.Y], fs[dyn.H], fs[dyn.V], ks[dyn.CRASHED], n, net)
                 for j in range(n):
                     if not in_d[j] and _differs_from_tape(fs, ks, tf, tk, src, p + 3, j, _COLLIDE_F, _COLLIDE_K):
                         in_d[j] = True

@@ -29,7 +29,6 @@ import numpy as np
 from numba import njit
 
 from repro.sim import road, rules
-from repro.sim.road import OBSTACLE_X, OBSTACLE_Y
 
 X, Y, H, V, TSPEED, TIMER, STEER, ACC = range(8)
 NF = 8
@@ -81,9 +80,10 @@ def _clip(x, lo, hi):
 # reference-count updates (atomic, a few ns each), so the per-vehicle hot path below calls scalar helpers
 # (``_leader``'s search aside); the public array functions are thin wrappers around the same helpers.
 @njit(cache=True)
-def _pos(f, j):
+def _pos(f, j, lane):
+    """Position of vehicle j, or of the obstacle of ``lane``'s road."""
     if j == OBSTACLE:
-        return OBSTACLE_X, OBSTACLE_Y
+        return road.obstacle_of(road.LANE_NET[lane])
     return f[X, j], f[Y, j]
 
 
@@ -104,7 +104,7 @@ def _neighbours(f, n, ego, lane):
         if j == ego:
             continue
         c = OBSTACLE if j == n else j
-        px, py = _pos(f, c)
+        px, py = _pos(f, c, lane)
         # cheap rejections first (same outcome as on_lane: its longitudinal range, then a lower bound of
         # |lateral| that spares a sine lane's trigonometry)
         s_v = road.longitudinal(lane, px, py)
@@ -157,7 +157,7 @@ def desired_gap(f, ego, front):
 @njit(cache=True)
 def lane_distance_to(f, k, ego, other):
     lane = k[LANE, ego]
-    ox, oy = _pos(f, other)
+    ox, oy = _pos(f, other, lane)
     return road.longitudinal(lane, ox, oy) - road.longitudinal(lane, f[X, ego], f[Y, ego])
 
 
@@ -340,7 +340,7 @@ def integrate_one(f, k, i, dt):
     f[Y, i] += v * np.sin(h + beta) * dt
     f[H, i] = h + v * np.sin(beta) / (rules.LENGTH / 2) * dt
     f[V, i] = v + acc * dt
-    k[LANE, i] = road.closest_lane(f[X, i], f[Y, i], f[H, i])
+    k[LANE, i] = road.closest_lane(f[X, i], f[Y, i], f[H, i], road.LANE_NET[k[LANE, i]])
 
 
 @njit(cache=True, inline="always")
@@ -358,11 +358,17 @@ def integrate(f, k, n, dt):
         integrate_one(f, k, i, dt)
 
 
+@njit(cache=True, inline="always")
+def road_of(k):
+    """The road id of a scene (every vehicle is on one road: read off the first one's lane)."""
+    return road.LANE_NET[k[LANE, 0]]
+
+
 @njit(cache=True)
 def substep(f, k, n, gain):
     act(f, k, n, gain)
     integrate(f, k, n, DT)
-    rules.resolve_collisions(f[X], f[Y], f[H], f[V], k[CRASHED], n)
+    rules.resolve_collisions(f[X], f[Y], f[H], f[V], k[CRASHED], n, road_of(k))
 
 
 @njit(cache=True)
@@ -416,7 +422,7 @@ def substep_commands(f, k, n, n_cav, acc, steer, gain, collide):
             act_one(f, k, n, i, gain)
     integrate(f, k, n, DT)
     if collide:
-        rules.resolve_collisions(f[X], f[Y], f[H], f[V], k[CRASHED], n)
+        rules.resolve_collisions(f[X], f[Y], f[H], f[V], k[CRASHED], n, road_of(k))
 
 
 @njit(cache=True)
@@ -441,7 +447,7 @@ def place(f, k, lane, s, speed, target_speed, is_cav):
         f[X, i], f[Y, i] = x, y
         f[H, i] = road.heading_at(lane[i], s[i])
         f[V, i] = speed[i]
-        k[LANE, i] = road.closest_lane(x, y, f[H, i])
+        k[LANE, i] = road.closest_lane(x, y, f[H, i], road.LANE_NET[lane[i]])
         k[TLANE, i] = k[LANE, i]
         k[CAV, i] = is_cav[i]
         if is_cav[i]:

@@ -14,9 +14,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from repro.sim import road, rules
-from repro.sim.scene import MODES, Scene, sample_scene
+from repro.sim.scene import MAX_CAV_BY_LANES, MAX_VEHICLES_BY_LANES, MODES, Scene, sample_scene
 
 POLICY_STEPS = 100  # 20 s at 5 Hz; the time limit is terminal
+# Lane-change weight w_l when not given: the single through-lane reward has no r_l (paper Eq. 1), the
+# multiple through-lane one weighs it 2 (DECISIONS.md §6, as coded).
+DEFAULT_W_L = {1: 0.0, 2: 2.0}
 SIM_FREQUENCY = 15
 POLICY_FREQUENCY = 5
 SUBSTEPS = SIM_FREQUENCY // POLICY_FREQUENCY
@@ -25,27 +28,33 @@ DT = 1.0 / SIM_FREQUENCY
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Weights of the per-agent reward (paper Eq. 1; reference-code.md §4.1)."""
+    """Weights of the per-agent reward (paper Eq. 1; reference-code.md §4.1; w_l: §V-G's lane-change cost)."""
 
     w_c: float = 200.0
     w_s: float = 1.0
     w_h: float = 4.0
     w_m: float = 4.0
+    w_l: float = 0.0
 
 
 class MergeEnv(ABC):
-    """On-ramp merge with ``n_cav`` learning agents (the CAVs) among IDM/MOBIL HDVs.
+    """On-ramp merge with ``n_cav`` learning agents (the CAVs) among IDM/MOBIL HDVs, on the road with
+    ``lanes`` through lanes (1: the paper's main scenario; 2: §V-G).
 
     ``reset(seed=None, scene=None) -> (obs, info)``; ``step(actions) -> (obs, rewards, terminated,
-    truncated, info)`` with ``obs`` (n_cav, 5, 5) float32 and ``rewards`` (n_cav,) the training reward
-    (regional "local" reward, or the global mean with ``reward="global"``).
+    truncated, info)`` with ``obs`` (n_cav, N, 5) float32 (N = 5 vehicles, 8 with two through lanes) and
+    ``rewards`` (n_cav,) the training reward (regional "local" reward, or the global mean with
+    ``reward="global"``).  ``w_l`` (None = 0 for one through lane, 2 for two) weighs the lane-change
+    cost r_l = -1 of a CAV whose executed action is a valid LANE_LEFT / LANE_RIGHT.
     """
 
     backend: str = ""
 
     def __init__(self, mode: str = "easy", reward: str = "local", w_c: float = 200.0, w_s: float = 1.0,
                  w_h: float = 4.0, w_m: float = 4.0, supervisor: int | None = None, seed=None,
-                 render_mode: str | None = "rgb_array"):
+                 render_mode: str | None = "rgb_array", lanes: int = 1, w_l: float | None = None):
+        self.road_spec = road.road_spec(lanes)
+        self.lanes = int(lanes)
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
         if reward not in ("local", "global"):
@@ -54,7 +63,11 @@ class MergeEnv(ABC):
             raise ValueError(f"supervisor horizon T_n must be >= 1 policy step, got {supervisor}")
         self.mode = mode
         self.reward_type = reward
-        self.weights = RewardWeights(float(w_c), float(w_s), float(w_h), float(w_m))
+        w_l = DEFAULT_W_L[self.lanes] if w_l is None else float(w_l)
+        self.weights = RewardWeights(float(w_c), float(w_s), float(w_h), float(w_m), w_l)
+        self.obs_vehicles = rules.OBS_VEHICLES_BY_LANES[self.lanes]
+        self.max_cav = MAX_CAV_BY_LANES[self.lanes][mode]
+        self.max_vehicles = MAX_VEHICLES_BY_LANES[self.lanes][mode]
         self.supervisor_tn = None if supervisor is None else int(supervisor)
         self.render_mode = render_mode
         self.rng = np.random.default_rng(seed)
@@ -62,6 +75,7 @@ class MergeEnv(ABC):
         self.n = self.n_cav = 0
         self.scene: Scene | None = None
         self.last_executed = np.zeros(0, np.int64)
+        self._mask = np.zeros((0, rules.N_ACTIONS), np.bool_)  # the masks the next actions are chosen under
         self._supervisor = None
 
     # --- what a backend provides -----------------------------------------------------------------
@@ -90,15 +104,14 @@ class MergeEnv(ABC):
         if seed is not None:
             self.rng = np.random.default_rng(seed)
         if scene is None:
-            scene = sample_scene(self.rng, self.mode, n_cav)
+            scene = sample_scene(self.rng, self.mode, n_cav, self.lanes)
+        codes = [self.road_spec.lane_code(v.lane) for v in scene.vehicles]  # ValueError: not on this road
         self.scene = scene
         self.n, self.n_cav = len(scene.vehicles), scene.n_cav
         self.steps = 0
         self.last_executed = np.full(self.n_cav, rules.IDLE, np.int64)
         self._place(scene)
-        ramp = np.array([v.lane[0] in ("j", "k") or tuple(v.lane) == ("b", "c", 1)
-                         for v in scene.vehicles[: self.n_cav]])
-        self._ramp_cav = ramp
+        self._ramp_cav = ~road.IS_MAIN[np.array(codes[: self.n_cav], np.int64)]  # spawned off the main road
         obs, info = self._observe()
         return obs, info
 
@@ -113,9 +126,10 @@ class MergeEnv(ABC):
         if self.supervisor_tn is not None:
             a, sup_info = self._supervise(a)
         self.steps += 1
+        changed = rules.lane_changes(a, self._mask, self.n_cav) if self.weights.w_l != 0.0 else None
         self._simulate(a, self.steps >= POLICY_STEPS)
         self.last_executed = a
-        obs, info = self._observe()
+        obs, info = self._observe(changed)
         info["proposed_actions"] = proposed
         info["executed_actions"] = a.copy()
         info.update(sup_info)
@@ -152,13 +166,21 @@ class MergeEnv(ABC):
 
         return supervise(self, actions)
 
-    def _observe(self):
+    def _observe(self, changed=None):
+        """Observation and info of the current state; ``changed``: who changed lanes on the step just
+        simulated (r_l; None = nobody).  (Every argument of the compiled rules is passed explicitly:
+        numba's dispatcher is slower on omitted default arguments.)"""
         x, y, h, v, lane, crashed, is_cav, sidx = self.arrays()
         n, nc, w = self.n, self.n_cav, self.weights
-        obs = rules.observe(x, y, h, v, lane, n, nc)
-        agent, local, glob = rules.rewards(x, y, v, lane, crashed, is_cav, n, nc, w.w_c, w.w_s, w.w_h, w.w_m)
+        obs = rules.observe(x, y, h, v, lane, n, nc, self.obs_vehicles)
+        if changed is None:
+            agent, local, glob = rules.rewards(x, y, v, lane, crashed, is_cav, n, nc, w.w_c, w.w_s, w.w_h, w.w_m)
+        else:
+            agent, local, glob = rules.rewards_lane_changes(x, y, v, lane, crashed, is_cav, n, nc, w.w_c, w.w_s,
+                                                            w.w_h, w.w_m, w.w_l, changed)
+        self._mask = rules.action_masks(x, y, lane, sidx, nc)  # what the next actions are chosen under (r_l)
         info = {
-            "action_mask": rules.action_masks(x, y, lane, sidx, nc),
+            "action_mask": self._mask,
             "agent_rewards": agent,
             "local_rewards": local,
             "global_reward": float(glob),
@@ -177,7 +199,7 @@ class MergeEnv(ABC):
         x, y, h, v, lane, crashed, is_cav, _ = self.arrays()
         return [
             {"kind": "cav" if is_cav[i] else "hdv", "x": float(x[i]), "y": float(y[i]),
-             "heading": float(h[i]), "speed": float(v[i]), "lane": road.LANES[int(lane[i])].index,
+             "heading": float(h[i]), "speed": float(v[i]), "lane": road.LANE_TABLE[int(lane[i])].index,
              "crashed": bool(crashed[i])}
             for i in range(self.n)
         ]
@@ -191,19 +213,21 @@ class MergeEnv(ABC):
 
 
 def make_env(mode: str = "easy", backend: str = "fast", lanes: int = 1, **config) -> MergeEnv:
-    """The merge scenario on the ``fast`` (numba, default) or ``highway`` (highway-env 1.12.1) backend.
+    """The merge scenario on the ``fast`` (numba, default) or ``highway`` (highway-env 1.12.1) backend,
+    with ``lanes`` through lanes (1: the paper's main scenario; 2: the multiple through-lane case of
+    §V-G, DECISIONS.md §6).
 
-    ``config``: ``reward`` ("local" | "global"), ``w_c``, ``w_s``, ``w_h``, ``w_m``, ``supervisor`` (T_n
-    policy steps, None = off), ``seed``, ``render_mode``.
+    ``config``: ``reward`` ("local" | "global"), ``w_c``, ``w_s``, ``w_h``, ``w_m``, ``w_l`` (lane-change
+    cost; None = 0 for one through lane, 2 for two), ``supervisor`` (T_n policy steps, None = off),
+    ``seed``, ``render_mode``.
     """
-    if lanes != 1:
-        raise ValueError(f"lanes={lanes}: only the single through-lane scenario (lanes=1) is built so far")
+    road.road_spec(lanes)  # ValueError for an unbuilt lane count
     if backend == "fast":
         from repro.sim.fast import FastMergeEnv
 
-        return FastMergeEnv(mode, **config)
+        return FastMergeEnv(mode, lanes=lanes, **config)
     if backend == "highway":
         from repro.sim.highway import HighwayMergeEnv
 
-        return HighwayMergeEnv(mode, **config)
+        return HighwayMergeEnv(mode, lanes=lanes, **config)
     raise ValueError(f"unknown backend {backend!r}; choose 'fast' or 'highway'")

@@ -14,8 +14,8 @@ from numba import njit
 
 from repro.sim import dynamics as dyn
 from repro.sim import road, rules
-from repro.sim.env import POLICY_STEPS, MergeEnv
-from repro.sim.scene import MAX_CAV, MAX_VEHICLES, MODES, Scene, sample_scene
+from repro.sim.env import DEFAULT_W_L, POLICY_STEPS, MergeEnv
+from repro.sim.scene import MAX_CAV_BY_LANES, MAX_VEHICLES_BY_LANES, MODES, Scene, sample_scene
 
 
 @dataclass
@@ -34,10 +34,12 @@ class TrafficState:
     def clone(self) -> TrafficState:
         return TrafficState(self.f.copy(), self.k.copy(), self.n, self.n_cav)
 
-    def place(self, scene: Scene) -> None:
+    def place(self, scene: Scene, lanes: int = 1) -> None:
+        """Put the scene's vehicles on the road with ``lanes`` through lanes."""
         v = scene.vehicles
         self.n, self.n_cav = len(v), scene.n_cav
-        lane = np.array([road.LANE_CODE[s.lane] for s in v], np.int64)
+        spec = road.road_spec(lanes)
+        lane = np.array([spec.lane_code(s.lane) for s in v], np.int64)
         s = np.array([s.s for s in v], np.float64)
         speed = np.array([s.speed for s in v], np.float64)
         target = np.array([s.speed if s.target_speed is None else s.target_speed for s in v], np.float64)
@@ -66,7 +68,7 @@ class FastMergeEnv(MergeEnv):
 
     def __init__(self, mode: str = "easy", **config):
         super().__init__(mode, **config)
-        self.state = TrafficState.empty(MAX_VEHICLES[mode] + 1)
+        self.state = TrafficState.empty(self.max_vehicles + 1)
         self._gain = np.ones((2, self.state.f.shape[1]))
         self._viewer = None
 
@@ -74,7 +76,7 @@ class FastMergeEnv(MergeEnv):
         if len(scene.vehicles) > self.state.f.shape[1]:
             self.state = TrafficState.empty(len(scene.vehicles))
             self._gain = np.ones((2, len(scene.vehicles)))
-        self.state.place(scene)
+        self.state.place(scene, self.lanes)
 
     def _simulate(self, actions: np.ndarray, stop_on_time: bool) -> None:
         dyn.policy_step(self.state.f, self.state.k, self.state.n, self.state.n_cav, actions, stop_on_time,
@@ -98,7 +100,7 @@ class FastMergeEnv(MergeEnv):
         """RGB frame through highway-env's viewer, drawn from this state (see repro.sim.highway)."""
         from repro.sim.highway import render_state
 
-        self._viewer, frame = render_state(self._viewer, self.vehicle_states())
+        self._viewer, frame = render_state(self._viewer, self.vehicle_states(), self.lanes)
         return frame
 
 
@@ -106,35 +108,39 @@ class FastMergeEnv(MergeEnv):
 @njit(cache=True)
 def _vec_step(f, k, n, n_cav, steps, actions, gain, weights, obs, rew_agent, rew_local, rew_global, mask,
               done, crashed_out, speed_out):
-    w_c, w_s, w_h, w_m = weights[0], weights[1], weights[2], weights[3]
+    w_c, w_s, w_h, w_m, w_l = weights[0], weights[1], weights[2], weights[3], weights[4]
     cand = np.empty(f.shape[2], np.int64)
     scratch = np.empty((3, f.shape[2]))
+    changed = np.zeros(mask.shape[1], np.bool_)
     for e in range(f.shape[0]):
         steps[e] += 1
         fe, ke = f[e], k[e]
+        if w_l != 0.0:  # r_l: valid lane changes under the masks the actions were chosen with
+            rules.lane_change_into(actions[e], mask[e], n_cav[e], changed)
         dyn.policy_step(fe, ke, n[e], n_cav[e], actions[e], steps[e] >= POLICY_STEPS, gain)
-        _vec_observe_scene(e, fe, ke, n[e], n_cav[e], w_c, w_s, w_h, w_m, obs, rew_agent, rew_local, rew_global,
-                           mask, crashed_out, speed_out, cand, scratch)
+        _vec_observe_scene(e, fe, ke, n[e], n_cav[e], w_c, w_s, w_h, w_m, w_l, changed, obs, rew_agent, rew_local,
+                           rew_global, mask, crashed_out, speed_out, cand, scratch)
         done[e] = dyn.cav_crashed(ke, n_cav[e]) or steps[e] >= POLICY_STEPS
 
 
 @njit(cache=True)
-def _vec_observe(e, fe, ke, n, nc, w_c, w_s, w_h, w_m, obs, rew_agent, rew_local, rew_global, mask, crashed_out,
-                 speed_out):
-    """Observation, rewards, masks, crash flags and speeds of scene e, written in place (rows past the
-    scene's CAV count zeroed)."""
-    _vec_observe_scene(e, fe, ke, n, nc, w_c, w_s, w_h, w_m, obs, rew_agent, rew_local, rew_global, mask,
-                       crashed_out, speed_out, np.empty(fe.shape[1], np.int64), np.empty((3, fe.shape[1])))
+def _vec_observe(e, fe, ke, n, nc, w_c, w_s, w_h, w_m, w_l, obs, rew_agent, rew_local, rew_global, mask,
+                 crashed_out, speed_out):
+    """Observation, rewards (nobody changed lanes: a reset), masks, crash flags and speeds of scene e,
+    written in place (rows past the scene's CAV count zeroed)."""
+    _vec_observe_scene(e, fe, ke, n, nc, w_c, w_s, w_h, w_m, w_l, np.zeros(mask.shape[1], np.bool_), obs,
+                       rew_agent, rew_local, rew_global, mask, crashed_out, speed_out,
+                       np.empty(fe.shape[1], np.int64), np.empty((3, fe.shape[1])))
 
 
 @njit(cache=True)
-def _vec_observe_scene(e, fe, ke, n, nc, w_c, w_s, w_h, w_m, obs, rew_agent, rew_local, rew_global, mask,
-                       crashed_out, speed_out, cand, scratch):
+def _vec_observe_scene(e, fe, ke, n, nc, w_c, w_s, w_h, w_m, w_l, changed, obs, rew_agent, rew_local, rew_global,
+                       mask, crashed_out, speed_out, cand, scratch):
     x, y, h, v = fe[dyn.X], fe[dyn.Y], fe[dyn.H], fe[dyn.V]
     lane, crashed, is_cav, sidx = ke[dyn.LANE], ke[dyn.CRASHED], ke[dyn.CAV], ke[dyn.SIDX]
     rules._observe_into(x, y, h, v, lane, n, nc, obs[e], cand, scratch)
-    rew_global[e] = rules.rewards_into(x, y, v, lane, crashed, is_cav, n, nc, w_c, w_s, w_h, w_m, rew_agent[e],
-                                       rew_local[e])
+    rew_global[e] = rules.rewards_into(x, y, v, lane, crashed, is_cav, n, nc, w_c, w_s, w_h, w_m, w_l, changed,
+                                       rew_agent[e], rew_local[e])
     rules.action_masks_into(x, y, lane, sidx, nc, mask[e])
     for i in range(nc):
         crashed_out[e, i] = crashed[i] != 0
@@ -159,13 +165,14 @@ class FastVecEnv:
     """
 
     def __init__(self, n_envs: int, mode: str = "easy", reward: str = "local", w_c: float = 200.0,
-                 w_s: float = 1.0, w_h: float = 4.0, w_m: float = 4.0):
+                 w_s: float = 1.0, w_h: float = 4.0, w_m: float = 4.0, lanes: int = 1, w_l: float | None = None):
+        road.road_spec(lanes)
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
         if n_envs < 1:
             raise ValueError(f"n_envs must be >= 1, got {n_envs}")
-        self.n_envs, self.mode, self.reward_type = n_envs, mode, reward
-        self.max_cav, n_max = MAX_CAV[mode], MAX_VEHICLES[mode] + 1
+        self.n_envs, self.mode, self.reward_type, self.lanes = n_envs, mode, reward, int(lanes)
+        self.max_cav, n_max = MAX_CAV_BY_LANES[self.lanes][mode], MAX_VEHICLES_BY_LANES[self.lanes][mode] + 1
         self.f = np.zeros((n_envs, dyn.NF, n_max))
         self.k = np.zeros((n_envs, dyn.NK, n_max), np.int64)
         self.n = np.zeros(n_envs, np.int64)
@@ -173,9 +180,10 @@ class FastVecEnv:
         self.steps = np.zeros(n_envs, np.int64)
         self.episode = np.zeros(n_envs, np.int64)
         self.gain = np.ones((2, n_max))
-        self.weights = np.array([w_c, w_s, w_h, w_m], np.float64)
+        w_l = DEFAULT_W_L[self.lanes] if w_l is None else float(w_l)
+        self.weights = np.array([w_c, w_s, w_h, w_m, w_l], np.float64)
         e, c = n_envs, self.max_cav
-        self.obs = np.zeros((e, c, rules.OBS_VEHICLES, rules.OBS_FEATURES), np.float32)
+        self.obs = np.zeros((e, c, rules.OBS_VEHICLES_BY_LANES[self.lanes], rules.OBS_FEATURES), np.float32)
         self.rew_agent, self.rew_local = np.zeros((e, c)), np.zeros((e, c))
         self.rew_global = np.zeros(e)
         self.mask = np.zeros((e, c, rules.N_ACTIONS), np.bool_)
@@ -185,14 +193,14 @@ class FastVecEnv:
 
     def _reset_one(self, e: int) -> None:
         rng = np.random.default_rng(np.random.SeedSequence([self.seed, e, int(self.episode[e])]))
-        scene = sample_scene(rng, self.mode)
+        scene = sample_scene(rng, self.mode, lanes=self.lanes)
         st = TrafficState(self.f[e], self.k[e], 0, 0)
-        st.place(scene)
+        st.place(scene, self.lanes)
         self.n[e], self.n_cav[e], self.steps[e] = st.n, st.n_cav, 0
         self.episode[e] += 1
         w = self.weights
-        _vec_observe(e, self.f[e], self.k[e], st.n, st.n_cav, w[0], w[1], w[2], w[3], self.obs, self.rew_agent,
-                     self.rew_local, self.rew_global, self.mask, self.crashed, self.speeds)
+        _vec_observe(e, self.f[e], self.k[e], st.n, st.n_cav, w[0], w[1], w[2], w[3], w[4], self.obs,
+                     self.rew_agent, self.rew_local, self.rew_global, self.mask, self.crashed, self.speeds)
 
     @property
     def agents(self) -> np.ndarray:

@@ -1,7 +1,8 @@
 """Gymnasium view of the merge scenario: ``gymnasium.make("repro/Merge-v0", mode=..., backend=...)``.
 
 The number of CAVs changes from episode to episode, so everything per agent is padded to the mode's
-maximum (``scene.MAX_CAV``): observation ``(max_cav, 5, 5)`` float32 with zero rows for absent agents,
+maximum (``scene.MAX_CAV_BY_LANES``): observation ``(max_cav, N, 5)`` float32 (N = 5; 8 with ``lanes=2``)
+with zero rows for absent agents,
 action ``MultiDiscrete([5] * max_cav)`` whose extra entries are ignored, and ``info["agents"]`` marks
 the agents present.  The scalar reward is the global reward (mean over CAVs); the per-agent arrays of
 the underlying :class:`~repro.sim.env.MergeEnv` are in ``info``, padded the same way (padded
@@ -16,14 +17,14 @@ from gymnasium import spaces
 
 from repro.sim import rules
 from repro.sim.env import make_env
-from repro.sim.scene import MAX_CAV
+from repro.sim.scene import MAX_CAV_BY_LANES
 
 
 class MergeGymEnv(gymnasium.Env):
     """``reset(seed=None, options={"scene": Scene, "n_cav": int})``; ``step(action) -> (obs, global
     reward, terminated, truncated, info)``.  Keyword arguments other than ``mode`` and ``backend`` go to
-    :func:`repro.sim.env.make_env` (``reward``, ``w_c``, ``w_s``, ``w_h``, ``w_m``, ``supervisor``,
-    ``seed``)."""
+    :func:`repro.sim.env.make_env` (``lanes``, ``reward``, ``w_c``, ``w_s``, ``w_h``, ``w_m``, ``w_l``,
+    ``supervisor``, ``seed``)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
 
@@ -32,8 +33,8 @@ class MergeGymEnv(gymnasium.Env):
             raise ValueError(f"render_mode {render_mode!r} is not supported; use 'rgb_array' or None")
         self.render_mode = render_mode
         self.env = make_env(mode, backend=backend, render_mode=render_mode, **config)
-        self.max_cav = MAX_CAV[mode]
-        self.observation_space = spaces.Box(-np.inf, np.inf, (self.max_cav, rules.OBS_VEHICLES,
+        self.max_cav = MAX_CAV_BY_LANES[self.env.lanes][mode]
+        self.observation_space = spaces.Box(-np.inf, np.inf, (self.max_cav, self.env.obs_vehicles,
                                                               rules.OBS_FEATURES), np.float32)
         self.action_space = spaces.MultiDiscrete([rules.N_ACTIONS] * self.max_cav)
 

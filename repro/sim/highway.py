@@ -33,7 +33,7 @@ from highway_env.vehicle.objects import Obstacle
 from repro.sim import road as geo
 from repro.sim import rules
 from repro.sim.env import DT, SUBSTEPS, MergeEnv
-from repro.sim.scene import MAX_VEHICLES, Scene
+from repro.sim.scene import Scene
 
 _LINE_TYPES = {"continuous": LineType.CONTINUOUS_LINE, "striped": LineType.STRIPED, "none": LineType.NONE}
 
@@ -119,12 +119,14 @@ class MergeSineLane(_FloatGeometry, SineLane):
 
 
 class MergeRoadNetwork(RoadNetwork):
-    """The merge road of ``repro.sim.road.LANES``, lanes inserted in that order (it fixes the tie order
-    of ``get_closest_lane_index``, mirrored by ``road.closest_lane``)."""
+    """The merge road ``repro.sim.road.ROADS[lanes]`` (default: the single through-lane road), lanes
+    inserted in its order (it fixes the tie order of ``get_closest_lane_index``, mirrored by
+    ``road.closest_lane``)."""
 
-    def __init__(self):
+    def __init__(self, lanes: int = 1):
         super().__init__()
-        for spec in geo.LANES:
+        self.spec = geo.road_spec(lanes)
+        for spec in self.spec.lanes:
             line_types = [_LINE_TYPES[t] for t in spec.line_types]
             if spec.kind == geo.SINE:
                 lane = MergeSineLane(spec.start, spec.end, spec.amplitude, spec.pulsation, spec.phase,
@@ -132,8 +134,8 @@ class MergeRoadNetwork(RoadNetwork):
             else:
                 lane = MergeStraightLane(spec.start, spec.end, line_types, spec.forbidden)
             self.add_lane(spec.index[0], spec.index[1], lane)
-        self._indexed = [(spec.index, self.get_lane(spec.index)) for spec in geo.LANES]
-        assert [i for i, _ in self._indexed] == list(self.lanes_dict()), "graph order differs from LANES"
+        self._indexed = [(spec.index, self.get_lane(spec.index)) for spec in self.spec.lanes]
+        assert [i for i, _ in self._indexed] == list(self.lanes_dict()), "graph order differs from the road's"
 
     def get_closest_lane_index(self, position, heading: float | None = None):
         x, y = float(position[0]), float(position[1])
@@ -154,6 +156,7 @@ class MergeRoad(Road):
         super().__init__(network=network, vehicles=[], road_objects=[], np_random=np.random.default_rng(0),
                          record_history=False, neighbour_vehicles_connected_lanes=False)
         self.obstacle_hit = False
+        self.net = getattr(network, "spec", geo.SINGLE).net  # a stock network: the single-lane road
 
     def neighbour_vehicles(self, vehicle, lane_index=None):
         """Leader and follower on one lane segment (merge-v0 semantics, no connected segments): the
@@ -186,7 +189,7 @@ class MergeRoad(Road):
         state = np.array([(v.position[0], v.position[1], v.heading, v.speed) for v in vehicles]).T.copy()
         crashed = np.array([v.crashed for v in vehicles], np.bool_)
         speed = state[3]
-        if rules.resolve_collisions(state[0], state[1], state[2], speed, crashed, n):
+        if rules.resolve_collisions(state[0], state[1], state[2], speed, crashed, n, self.net):
             self.obstacle_hit = True
             for o in self.objects:
                 o.hit = True
@@ -390,18 +393,18 @@ class MergeViewer:
         self._viewer.close()
 
 
-_RENDER_NETWORK: list[MergeRoadNetwork] = []
+_RENDER_NETWORK: dict[int, MergeRoadNetwork] = {}
 
 
-def render_state(viewer: MergeViewer | None, states: list[dict]) -> tuple[MergeViewer, np.ndarray]:
-    """Draw vehicle states (``MergeEnv.vehicle_states()`` dicts, any backend) with highway-env's viewer;
-    returns the viewer to reuse and the frame."""
+def render_state(viewer: MergeViewer | None, states: list[dict], lanes: int = 1) -> tuple[MergeViewer, np.ndarray]:
+    """Draw vehicle states (``MergeEnv.vehicle_states()`` dicts, any backend) on the road with ``lanes``
+    through lanes with highway-env's viewer; returns the viewer to reuse and the frame."""
     if viewer is None:
         viewer = MergeViewer()
-    if not _RENDER_NETWORK:
-        _RENDER_NETWORK.append(MergeRoadNetwork())
-    road = MergeRoad(_RENDER_NETWORK[0])
-    road.objects.append(Obstacle(road, [geo.OBSTACLE_X, geo.OBSTACLE_Y]))
+    if lanes not in _RENDER_NETWORK:
+        _RENDER_NETWORK[lanes] = MergeRoadNetwork(lanes)
+    road = MergeRoad(_RENDER_NETWORK[lanes])
+    road.objects.append(Obstacle(road, list(geo.road_spec(lanes).obstacle)))
     for st in states:
         cls = MergeCAV if st["kind"] == "cav" else MergeHDV
         v = cls(road, [st["x"], st["y"]], st["heading"], st["speed"])
@@ -422,7 +425,8 @@ class HighwayMergeEnv(MergeEnv):
 
     def __init__(self, mode: str = "easy", **config):
         super().__init__(mode, **config)
-        self.network = MergeRoadNetwork()
+        self.network = MergeRoadNetwork(self.lanes)
+        self._code = self.road_spec.code
         self.road: MergeRoad | None = None
         self.cavs: list[MergeCAV] = []
         self.hdvs: list[MergeHDV] = []
@@ -433,7 +437,7 @@ class HighwayMergeEnv(MergeEnv):
     # --- backend interface ---------------------------------------------------------------------------
     def _place(self, scene: Scene) -> None:
         road = self.road_class(self.network)
-        self.obstacle = Obstacle(road, [geo.OBSTACLE_X, geo.OBSTACLE_Y])
+        self.obstacle = Obstacle(road, list(self.road_spec.obstacle))
         road.objects.append(self.obstacle)
         cavs, hdvs = [], []
         for spec in scene.vehicles:
@@ -461,7 +465,7 @@ class HighwayMergeEnv(MergeEnv):
         vehicles = self.road.vehicles
         state = np.array([(v.position[0], v.position[1], v.heading, v.speed) for v in vehicles],
                          np.float64).reshape(-1, 4).T.copy()
-        lane = np.array([geo.LANE_CODE[v.lane_index] for v in vehicles], np.int64)
+        lane = np.array([self._code[v.lane_index] for v in vehicles], np.int64)
         crashed = np.array([v.crashed for v in vehicles], np.bool_)
         speed_index = np.array([int(v.speed_index) for v in self.cavs] + [-1] * len(self.hdvs), np.int64)
         return state[0], state[1], state[2], state[3], lane, crashed, self._is_cav.copy(), speed_index
@@ -473,7 +477,7 @@ class HighwayMergeEnv(MergeEnv):
         from repro.sim.fast import TrafficState
 
         vehicles = self.road.vehicles
-        state = TrafficState.empty(max(MAX_VEHICLES[self.mode] + 1, len(vehicles)))
+        state = TrafficState.empty(max(self.max_vehicles + 1, len(vehicles)))
         state.n, state.n_cav = len(vehicles), len(self.cavs)
         f, k = state.f, state.k
         for i, v in enumerate(vehicles):
@@ -483,8 +487,8 @@ class HighwayMergeEnv(MergeEnv):
             f[dyn.TSPEED, i] = v.target_speed
             f[dyn.TIMER, i] = 0.0 if cav else v.timer
             f[dyn.STEER, i], f[dyn.ACC, i] = v.action["steering"], v.action["acceleration"]
-            k[dyn.LANE, i] = geo.LANE_CODE[v.lane_index]
-            k[dyn.TLANE, i] = geo.LANE_CODE[v.target_lane_index]
+            k[dyn.LANE, i] = self._code[v.lane_index]
+            k[dyn.TLANE, i] = self._code[v.target_lane_index]
             k[dyn.SIDX, i] = int(v.speed_index) if cav else -1
             k[dyn.CAV, i] = cav
             k[dyn.CRASHED, i] = v.crashed

@@ -167,6 +167,6 @@ class StockHighwayMergeEnv(HighwayMergeEnv):
             obs[i] = self.observation_type.observe()
         return obs
 
-    def _observe(self):
-        _, info = super()._observe()  # rewards, masks, info: the shared rules
+    def _observe(self, changed=None):
+        _, info = super()._observe(changed)  # rewards, masks, info: the shared rules
         return self.observe_kinematics(), info

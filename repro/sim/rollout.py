@@ -28,7 +28,7 @@ def _rows(step: int, env, actions=None, rewards=None):
     for i in range(env.n):
         cav = bool(is_cav[i])
         yield (step, i, "cav" if cav else "hdv", repr(float(x[i])), repr(float(y[i])), repr(float(h[i])),
-               repr(float(v[i])), "-".join(map(str, road.LANES[int(lane[i])].index)), int(crashed[i]),
+               repr(float(v[i])), "-".join(map(str, road.LANE_TABLE[int(lane[i])].index)), int(crashed[i]),
                int(actions[i]) if cav and actions is not None else "",
                repr(float(rewards[i])) if cav and rewards is not None else "")
 

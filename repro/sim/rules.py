@@ -5,7 +5,9 @@ Every function works on the flat vehicle arrays of one scene (CAVs first, then H
 with numba, so the fast backend calls them inside its kernels, the highway backend calls them on
 arrays read off its highway-env vehicles, and the safety supervisor calls them on predicted states.
 The exact rules are those of the authors' code (reference-code.md §2.4, §3, §4, §5, §6.3) with the
-decisions of DECISIONS.md §1.
+decisions of DECISIONS.md §1; on the two through-lane road (§6, reference-code.md §8) the same rules
+read that road's lanes (every road-specific lane relation comes from :mod:`repro.sim.road`'s tables),
+the observation has 8 rows and the per-agent reward a lane-change cost.
 """
 
 from __future__ import annotations
@@ -17,15 +19,16 @@ from numba import njit
 
 from repro.sim import road
 from repro.sim.road import (
-    BC1,
     IS_MAIN,
+    IS_MERGE,
     LANE_GROUP,
     MERGE_END,
     MERGE_START,
     OBSTACLE_LENGTH,
     OBSTACLE_WIDTH,
-    OBSTACLE_X,
-    OBSTACLE_Y,
+    SLOT_ALONG_X,
+    SLOT_QUERY,
+    SLOT_QUERY_ALONG,
 )
 
 # --- constants of the scenario (reference-code.md §2, §3, §4) -------------------------------------
@@ -34,7 +37,8 @@ SPEED_LEVELS = np.array([10.0, 15.0, 20.0, 25.0, 30.0])  # MDPVehicle target spe
 N_ACTIONS = 5
 LANE_LEFT, IDLE, LANE_RIGHT, FASTER, SLOWER = 0, 1, 2, 3, 4
 ACTION_NAMES = ("LANE_LEFT", "IDLE", "LANE_RIGHT", "FASTER", "SLOWER")
-OBS_VEHICLES = 5  # rows of an observation (ego + 4 neighbours)
+OBS_VEHICLES = 5  # rows of an observation (ego + 4 neighbours), single through lane
+OBS_VEHICLES_BY_LANES = {1: OBS_VEHICLES, 2: 8}  # paper §V-G: N = 8 on the multiple through-lane road
 OBS_FEATURES = 5  # presence, x, y, vx, vy
 PERCEPTION_DISTANCE = 6 * 30.0  # 6 * SPEED_MAX
 OBS_X_RANGE = 5 * 30.0  # features_range: x in [-150, 150]
@@ -115,14 +119,15 @@ def vehicles_collide(x, y, h, i, j):
 
 
 @njit(cache=True)
-def hits_obstacle(x, y, h, i):
-    return boxes_collide(x[i], y[i], h[i], LENGTH, WIDTH, OBSTACLE_X, OBSTACLE_Y, 0.0, OBSTACLE_LENGTH,
-                         OBSTACLE_WIDTH)
+def hits_obstacle(x, y, h, i, net=0):
+    """Vehicle i against the obstacle of road ``net``."""
+    ox, oy = road.obstacle_of(net)
+    return boxes_collide(x[i], y[i], h[i], LENGTH, WIDTH, ox, oy, 0.0, OBSTACLE_LENGTH, OBSTACLE_WIDTH)
 
 
 @njit(cache=True, inline="always")
-def resolve_collisions(x, y, h, v, crashed, n):
-    """Collision handling after a simulation sub-step; mutates ``v`` and ``crashed``.
+def resolve_collisions(x, y, h, v, crashed, n, net=0):
+    """Collision handling after a simulation sub-step on road ``net``; mutates ``v`` and ``crashed``.
 
     Every vehicle, in order, checks every other vehicle (ordered pairs) and then the obstacle; a vehicle
     already crashed checks nothing more.  A vehicle-vehicle hit gives both the speed of smaller
@@ -141,7 +146,7 @@ def resolve_collisions(x, y, h, v, crashed, n):
                 v[j] = s
                 crashed[i] = True
                 crashed[j] = True
-        if not crashed[i] and hits_obstacle(x, y, h, i):
+        if not crashed[i] and hits_obstacle(x, y, h, i, net):
             v[i] = v[i] if abs(v[i]) <= 0.0 else 0.0
             crashed[i] = True
             obstacle_hit = True
@@ -155,7 +160,7 @@ def resolve_collisions(x, y, h, v, crashed, n):
 def _route_next(lane_i, x_i, y_i):
     """The lane after the ego's whose vehicles also count for its headway; none (-1) on the merge
     section."""
-    return road.next_lane(lane_i, x_i, y_i) if lane_i != BC1 else -1
+    return road.next_lane(lane_i, x_i, y_i) if not IS_MERGE[lane_i] else -1
 
 
 @njit(cache=True)
@@ -164,7 +169,7 @@ def _headway(i, x, lane, n, nxt):
     for j in range(n):
         if j == i or x[j] <= x[i]:
             continue
-        if lane[j] == lane[i] or (lane[i] != BC1 and lane[j] == nxt):
+        if lane[j] == lane[i] or (nxt >= 0 and lane[j] == nxt):
             d = x[j] - x[i]
             if d < hd:
                 hd = d
@@ -181,18 +186,10 @@ def headway_distance(i, x, y, lane, n):
 @njit(cache=True)
 def _slot_queries(lane_i, x_i):
     """Query lanes of the left and the right slot pair of an ego on ``lane_i`` (-1: the pair stays
-    empty); see ``neighbour_slots``."""
-    if IS_MAIN[lane_i]:
-        if lane_i == road.BC0:
-            return lane_i, road.BC1
-        if lane_i == road.AB0 and x_i > road.ENDS[0]:
-            return lane_i, road.KB0
-        return lane_i, -1
-    if lane_i == BC1:
-        return road.BC0, lane_i
-    if lane_i == road.KB0:
-        return road.AB0, lane_i
-    return -1, lane_i
+    empty); see ``neighbour_slots`` (the tables: :mod:`repro.sim.road`)."""
+    if x_i > SLOT_ALONG_X[lane_i]:
+        return SLOT_QUERY_ALONG[lane_i, 0], SLOT_QUERY_ALONG[lane_i, 1]
+    return SLOT_QUERY[lane_i, 0], SLOT_QUERY[lane_i, 1]
 
 
 @njit(cache=True)
@@ -211,11 +208,14 @@ def _front_rear_step(j, x_j, x_i, front, x_front, rear, x_rear):
 def neighbour_slots(i, x, lane, n):
     """The 4 neighbour slots (front_left, rear_left, front_right, rear_right) of vehicle i, -1 = empty.
 
-    "Left" = the main-road side.  A main-road ego fills the left slots from its own lane group and the
-    right slots from the merge section (on b-c-0) or the sine ramp (on a-b-0 past x = 220); a ramp ego
-    fills the right slots from its own lane group and the left ones from b-c-0 (on b-c-1) or a-b-0 (on
-    k-b-0).  A slot pair holds the nearest vehicle ahead / behind among those whose lane is in the query
-    lane's group (``LANE_GROUP``).
+    One pair of slots looks at the ego's own lane, the other at a partner lane; "left" = the pair whose
+    lane has the smaller y (the main-road side).  Single through lane (the authors' rule): a main-road ego
+    fills the left slots from its own lane group and the right slots from the merge section (on b-c-0) or
+    the sine ramp (on a-b-0 past x = 220); a ramp ego fills the right slots from its own lane group and
+    the left ones from b-c-0 (on b-c-1) or a-b-0 (on k-b-0).  In general the partner is the side lane
+    toward the ramp, else the other side lane, and the ramp-side through lane of a-b and the sine ramp
+    are partners past the ramp's start (``road.SLOT_QUERY``, ``SLOT_QUERY_ALONG``).  A slot pair holds the
+    nearest vehicle ahead / behind among those whose lane is in the query lane's group (``LANE_GROUP``).
     """
     q_left, q_right = _slot_queries(lane[i], x[i])
     fl = rl = fr = rr = -1
@@ -231,6 +231,25 @@ def neighbour_slots(i, x, lane, n):
     return fl, rl, fr, rr
 
 
+@njit(cache=True)
+def slot_lane(lane_i, x_i, q):
+    """Whether lane q is one of the two lanes the neighbour slots of an ego on ``lane_i`` at x look at."""
+    q_left, q_right = _slot_queries(lane_i, x_i)
+    return q == q_left or q == q_right
+
+
+@njit(cache=True)
+def front_rear(i, x, lane, n, q):
+    """The nearest vehicle ahead and behind vehicle i (by world x, -1 = none) among those whose lane is in
+    query lane q's group: one slot pair of ``neighbour_slots``, for any lane q."""
+    front = rear = -1
+    x_front = x_rear = 0.0
+    for j in range(n):
+        if j != i and LANE_GROUP[q, lane[j]]:
+            front, x_front, rear, x_rear = _front_rear_step(j, x[j], x[i], front, x_front, rear, x_rear)
+    return front, rear
+
+
 # --- rewards (reference-code.md §4) ----------------------------------------------------------------
 @njit(cache=True)
 def merging_cost(x):
@@ -239,32 +258,55 @@ def merging_cost(x):
 
 
 @njit(cache=True)
-def _agent_reward(v_i, x_i, lane_i, crashed_i, headway, w_c, w_s, w_h, w_m):
-    """``agent_reward`` of a CAV from its scalars and its ``headway_distance``."""
+def _agent_reward(v_i, x_i, lane_i, crashed_i, headway, w_c, w_s, w_h, w_m, w_l, changed_i):
+    """``agent_reward`` of a CAV from its scalars, its ``headway_distance`` and whether it changed lanes."""
     lo, hi = REWARD_SPEED_RANGE
     r_s = min(max(0.0 + (v_i - lo) * (1.0 - 0.0) / (hi - lo), 0.0), 1.0)
-    r_m = merging_cost(x_i) if lane_i == BC1 else 0.0
+    r_m = merging_cost(x_i) if IS_MERGE[lane_i] else 0.0
     r_h = 0.0
     if v_i > 0:
         q = headway / (HEADWAY_TIME * v_i)
         if q < 1.0:  # log(q) >= 0 otherwise, and only min(r_h, 0) counts: the log is skipped
             r_h = math.log(q)
-    return w_c * (-1.0 * crashed_i) + w_s * r_s + w_m * r_m + w_h * (r_h if r_h < 0 else 0.0)
+    r = w_c * (-1.0 * crashed_i) + w_s * r_s + w_m * r_m + w_h * (r_h if r_h < 0 else 0.0)
+    if changed_i:  # r_l = -1 (paper §V-G); r_l = 0 adds nothing (so the sum's floats stay those without it)
+        r += w_l * -1.0
+    return r
 
 
 @njit(cache=True)
-def agent_reward(i, x, y, v, lane, crashed, n, w_c, w_s, w_h, w_m):
-    """Per-agent reward r = -w_c*crashed + w_s*r_s + w_m*r_m + w_h*min(r_h, 0)."""
+def agent_reward(i, x, y, v, lane, crashed, n, w_c, w_s, w_h, w_m, w_l=0.0, changed_i=False):
+    """Per-agent reward r = -w_c*crashed + w_s*r_s + w_m*r_m + w_h*min(r_h, 0) + w_l*r_l, with r_l = -1
+    when the CAV changed lanes on this step (``lane_changes``), else 0."""
     return _agent_reward(v[i], x[i], lane[i], crashed[i], headway_distance(i, x, y, lane, n), w_c, w_s, w_h,
-                         w_m)
+                         w_m, w_l, changed_i)
 
 
 @njit(cache=True)
-def rewards_into(x, y, v, lane, crashed, is_cav, n, n_cav, w_c, w_s, w_h, w_m, agent, local):
-    """``rewards`` written into ``agent[:n_cav]`` and ``local[:n_cav]``; returns the global reward."""
+def lane_change_into(actions, mask, n_cav, out):
+    """``out[i]`` = CAV i changed lanes on the step: its executed meta-action is LANE_LEFT or LANE_RIGHT
+    and valid under the action mask of the state it was taken in (``mask``: that step's masks)."""
+    for i in range(n_cav):
+        a = actions[i]
+        out[i] = (a == LANE_LEFT or a == LANE_RIGHT) and mask[i, a]
+
+
+@njit(cache=True)
+def lane_changes(actions, mask, n_cav):
+    """r_l's event per CAV (see ``lane_change_into``)."""
+    out = np.zeros(n_cav, np.bool_)
+    lane_change_into(actions, mask, n_cav, out)
+    return out
+
+
+@njit(cache=True)
+def rewards_into(x, y, v, lane, crashed, is_cav, n, n_cav, w_c, w_s, w_h, w_m, w_l, changed, agent, local):
+    """``rewards`` written into ``agent[:n_cav]`` and ``local[:n_cav]``; returns the global reward.
+    ``changed``: who changed lanes on the step (``lane_changes``; None = nobody)."""
     for i in range(n_cav):  # agent_reward(i, ...), its helpers called directly
         hd = _headway(i, x, lane, n, _route_next(lane[i], x[i], y[i]))
-        agent[i] = _agent_reward(v[i], x[i], lane[i], crashed[i], hd, w_c, w_s, w_h, w_m)
+        changed_i = False if changed is None else changed[i]  # (None: resolved at compile time)
+        agent[i] = _agent_reward(v[i], x[i], lane[i], crashed[i], hd, w_c, w_s, w_h, w_m, w_l, changed_i)
     for i in range(n_cav):
         fl, rl, fr, rr = neighbour_slots(i, x, lane, n)
         total, count = agent[i], 1
@@ -278,14 +320,24 @@ def rewards_into(x, y, v, lane, crashed, is_cav, n, n_cav, w_c, w_s, w_h, w_m, a
 
 @njit(cache=True)
 def rewards(x, y, v, lane, crashed, is_cav, n, n_cav, w_c, w_s, w_h, w_m):
-    """(per-agent reward, regional "local" reward, global reward) for the n_cav CAVs.
+    """(per-agent reward, regional "local" reward, global reward) for the n_cav CAVs, nobody having
+    changed lanes (``rewards_lane_changes`` otherwise).
 
     The regional reward of a CAV is the mean of the per-agent rewards of itself and of the CAVs among
     its 4 neighbour slots; the global reward is the mean over all CAVs, crashed ones included.
     """
     agent = np.empty(n_cav)
     local = np.empty(n_cav)
-    glob = rewards_into(x, y, v, lane, crashed, is_cav, n, n_cav, w_c, w_s, w_h, w_m, agent, local)
+    glob = rewards_into(x, y, v, lane, crashed, is_cav, n, n_cav, w_c, w_s, w_h, w_m, 0.0, None, agent, local)
+    return agent, local, glob
+
+
+@njit(cache=True)
+def rewards_lane_changes(x, y, v, lane, crashed, is_cav, n, n_cav, w_c, w_s, w_h, w_m, w_l, changed):
+    """``rewards`` with the lane-change cost w_l * r_l of the CAVs that ``changed`` lanes on the step."""
+    agent = np.empty(n_cav)
+    local = np.empty(n_cav)
+    glob = rewards_into(x, y, v, lane, crashed, is_cav, n, n_cav, w_c, w_s, w_h, w_m, w_l, changed, agent, local)
     return agent, local, glob
 
 
@@ -327,9 +379,10 @@ def _lmap(v, lo, hi):
 
 @njit(cache=True)
 def observe_row(i, x, y, h, v, lane, n, out):
-    """Kinematics observation of vehicle i into ``out`` (5 x 5): ego row absolute, 4 nearest others
-    (Euclidean distance < 180 m, sorted by |longitudinal distance| on the ego's lane, stable) relative,
-    normalised to [-1, 1] by the feature ranges without clipping, missing rows zero."""
+    """Kinematics observation of vehicle i into ``out`` (N x 5, N = 5 or 8 rows): ego row absolute, the
+    N - 1 nearest others (Euclidean distance < 180 m, sorted by |longitudinal distance| on the ego's
+    lane, stable) relative, normalised to [-1, 1] by the feature ranges without clipping, missing rows
+    zero."""
     scratch = np.empty((3, n))
     _velocities(h, v, n, scratch[1], scratch[2])
     _observe_row(i, x, y, scratch[1], scratch[2], lane, n, out, np.empty(n, np.int64), scratch[0])
@@ -372,7 +425,7 @@ def _observe_row(i, x, y, vx, vy, lane, n, out, cand, key):
     out[0, 2] = _lmap(y[i], -OBS_Y_RANGE, OBS_Y_RANGE)
     out[0, 3] = _lmap(vx_i, -OBS_V_RANGE, OBS_V_RANGE)
     out[0, 4] = _lmap(vy_i, -OBS_V_RANGE, OBS_V_RANGE)
-    for r in range(min(m, OBS_VEHICLES - 1)):
+    for r in range(min(m, out.shape[0] - 1)):
         j = cand[r]
         out[r + 1, 0] = 1.0
         out[r + 1, 1] = _lmap(x[j] - x[i], -OBS_X_RANGE, OBS_X_RANGE)
@@ -383,7 +436,7 @@ def _observe_row(i, x, y, vx, vy, lane, n, out, cand, key):
 
 @njit(cache=True)
 def observe_into(x, y, h, v, lane, n, n_cav, out):
-    """``observe`` written into ``out[:n_cav]`` (float32 or float64, n_cav x 5 x 5 or more rows)."""
+    """``observe`` written into ``out[:n_cav]`` (float32 or float64, n_cav x N x 5: N rows per CAV)."""
     _observe_into(x, y, h, v, lane, n, n_cav, out, np.empty(n, np.int64), np.empty((3, n)))
 
 
@@ -397,8 +450,9 @@ def _observe_into(x, y, h, v, lane, n, n_cav, out, cand, scratch):
 
 
 @njit(cache=True)
-def observe(x, y, h, v, lane, n, n_cav):
-    obs = np.zeros((n_cav, OBS_VEHICLES, OBS_FEATURES), np.float32)
+def observe(x, y, h, v, lane, n, n_cav, rows=OBS_VEHICLES):
+    """(n_cav, rows, 5) float32 observations (``observe_row``)."""
+    obs = np.zeros((n_cav, rows, OBS_FEATURES), np.float32)
     observe_into(x, y, h, v, lane, n, n_cav, obs)
     return obs
 

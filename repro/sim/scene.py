@@ -10,6 +10,13 @@ numpy ``Generator`` draws in the fork's order):
    (the rest), 5.-6. the same two draws for the HDVs from the points left,
 7. initial speeds ``random(n + m) * 2 + 25``, 8. position noise ``random(n + m) * 3 - 1.5``,
 both consumed in vehicle order: CAVs on main, CAVs on ramp, HDVs on main, HDVs on ramp.
+
+With two through lanes (DECISIONS.md §6, reference-code.md §8) the same draws are made per spawn lane:
+lane 0, lane 1, then the ramp, ``n // 3`` vehicles on each through lane and the rest (``n - 2 (n // 3)``,
+not the authors' ``n - 2 n // 3``, which drops one when n = 2 mod 3) on the ramp.  Hard scenes can need
+more ramp points than there are (up to 4 CAVs + 4 HDVs for 6): HDVs beyond the ramp's free points go to
+the through lanes, lane 0 first (docs/deviations.md, "Multi-lane").  With one through lane that never
+happens, and the draws are exactly those above.
 """
 
 from __future__ import annotations
@@ -18,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from repro.sim.road import LANE_CODE
+from repro.sim.road import ROADS, road_spec
 
 MODES = ("easy", "medium", "hard")
 # Densities (reference-code.md §1.2): inclusive ranges of CAV and HDV counts.
@@ -27,12 +34,54 @@ DENSITY = {
     "medium": ((2, 4), (2, 4)),
     "hard": ((4, 6), (3, 5)),
 }
-MAX_CAV = {m: DENSITY[m][0][1] for m in MODES}
-MAX_VEHICLES = {m: DENSITY[m][0][1] + DENSITY[m][1][1] for m in MODES}
+# Two through lanes (DECISIONS.md §6): CAVs and as many HDVs.
+DENSITY_MULTI = {
+    "easy": ((2, 4), (2, 4)),
+    "medium": ((4, 6), (4, 6)),
+    "hard": ((6, 8), (6, 8)),
+}
+DENSITY_BY_LANES = {1: DENSITY, 2: DENSITY_MULTI}
+MAX_CAV_BY_LANES = {lanes: {m: d[m][0][1] for m in MODES} for lanes, d in DENSITY_BY_LANES.items()}
+MAX_VEHICLES_BY_LANES = {lanes: {m: d[m][0][1] + d[m][1][1] for m in MODES} for lanes, d in DENSITY_BY_LANES.items()}
+MAX_CAV = MAX_CAV_BY_LANES[1]
+MAX_VEHICLES = MAX_VEHICLES_BY_LANES[1]
 MAIN_SPAWN = np.array([10.0, 50.0, 90.0, 130.0, 170.0, 210.0])
 RAMP_SPAWN = np.array([5.0, 45.0, 85.0, 125.0, 165.0, 205.0])
 MAIN_LANE = ("a", "b", 0)
 RAMP_LANE = ("j", "k", 0)
+# Spawn lanes and points in draw order: the through lanes (lane 0 first), then the ramp (reference-code.md
+# §1.2; §8: lane 1 uses the ramp's points).
+SPAWN_BY_LANES = {
+    1: ((MAIN_LANE, MAIN_SPAWN), (RAMP_LANE, RAMP_SPAWN)),
+    2: ((MAIN_LANE, MAIN_SPAWN), (("a", "b", 1), RAMP_SPAWN), (RAMP_LANE, RAMP_SPAWN)),
+}
+_ALL_LANES = frozenset(index for r in ROADS.values() for index in r.code)
+
+
+def density(mode: str, lanes: int = 1):
+    """((CAV lo, hi), (HDV lo, hi)) of a traffic density on the road with ``lanes`` through lanes."""
+    road_spec(lanes)
+    if mode not in MODES:
+        raise ValueError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
+    return DENSITY_BY_LANES[lanes][mode]
+
+
+def spawn_counts(count: int, free: list[int]) -> list[int]:
+    """Vehicles per spawn lane (through lanes, then the ramp): ``count // k`` on each of the k - 1 through
+    lanes, the rest on the ramp; what does not fit on the ramp's ``free[-1]`` points goes to the through
+    lanes in turn, lane 0 first."""
+    through = len(free) - 1
+    share = count // (through + 1)
+    counts = [share] * through + [count - through * share]
+    if counts[-1] <= free[-1] and share <= min(free[:-1]):  # the common case: everything fits
+        return counts
+    over = max(0, counts[-1] - free[-1])
+    counts[-1] -= over
+    for k in range(over):
+        counts[k % through] += 1
+    if any(c > f for c, f in zip(counts, free, strict=True)):
+        raise ValueError(f"{count} vehicles do not fit the free spawn points {free}")
+    return counts
 
 
 @dataclass(frozen=True)
@@ -52,8 +101,8 @@ class VehicleSpec:
     def __post_init__(self):
         if self.kind not in ("cav", "hdv"):
             raise ValueError(f"vehicle kind must be 'cav' or 'hdv', got {self.kind!r}")
-        if tuple(self.lane) not in LANE_CODE:
-            raise ValueError(f"unknown lane {self.lane!r}; lanes are {sorted(LANE_CODE)}")
+        if tuple(self.lane) not in _ALL_LANES:
+            raise ValueError(f"unknown lane {self.lane!r}; lanes are {sorted(_ALL_LANES)}")
         object.__setattr__(self, "lane", tuple(self.lane))
 
 
@@ -80,22 +129,24 @@ class Scene:
         return len(self.vehicles) - self.n_cav
 
 
-def sample_scene(rng: np.random.Generator, mode: str, n_cav: int | None = None) -> Scene:
-    """Draw the start of an episode of traffic density ``mode`` (see the module doc for the order)."""
-    (c_lo, c_hi), (h_lo, h_hi) = DENSITY[mode]
+def sample_scene(rng: np.random.Generator, mode: str, n_cav: int | None = None, lanes: int = 1) -> Scene:
+    """Draw the start of an episode of traffic density ``mode`` on the road with ``lanes`` through lanes
+    (see the module doc for the order)."""
+    (c_lo, c_hi), (h_lo, h_hi) = density(mode, lanes)
     n = int(rng.choice(np.arange(c_lo, c_hi + 1))) if n_cav is None else int(n_cav)
     m = int(rng.choice(np.arange(h_lo, h_hi + 1)))
-    main, ramp = MAIN_SPAWN.copy(), RAMP_SPAWN.copy()
-    cav_main = rng.choice(main, n // 2, replace=False)
-    cav_ramp = rng.choice(ramp, n - n // 2, replace=False)
-    main = main[~np.isin(main, cav_main)]
-    ramp = ramp[~np.isin(ramp, cav_ramp)]
-    hdv_main = rng.choice(main, m // 2, replace=False)
-    hdv_ramp = rng.choice(ramp, m - m // 2, replace=False)
+    spawn = SPAWN_BY_LANES[lanes]
+    points = [pts.copy() for _, pts in spawn]
+    placed = []
+    for kind, count in (("cav", n), ("hdv", m)):
+        counts = spawn_counts(count, [len(p) for p in points])
+        for g in range(len(spawn)):
+            chosen = rng.choice(points[g], counts[g], replace=False)
+            placed += [(kind, spawn[g][0], s) for s in chosen]
+            if kind == "cav":  # the HDVs draw from the points left
+                points[g] = points[g][~np.isin(points[g], chosen)]
     speeds = rng.random(n + m) * 2 + 25
     noise = rng.random(n + m) * 3 - 1.5
-    placed = [("cav", MAIN_LANE, s) for s in cav_main] + [("cav", RAMP_LANE, s) for s in cav_ramp]
-    placed += [("hdv", MAIN_LANE, s) for s in hdv_main] + [("hdv", RAMP_LANE, s) for s in hdv_ramp]
     return Scene(tuple(VehicleSpec(kind, lane, float(s + noise[k]), float(speeds[k]))
                        for k, (kind, lane, s) in enumerate(placed)))
 

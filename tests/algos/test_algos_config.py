@@ -60,3 +60,38 @@ def test_bad_input_is_a_one_line_value_error(kwargs, words):
     with pytest.raises(ValueError) as e:
         TrainConfig(**kwargs)
     assert words in str(e.value) and "\n" not in str(e.value)
+
+
+def test_multi_lane_fields():
+    from repro.algos import runs
+    from repro.algos.config import EVAL_CAV_OFFSET_BY_LANES, LANES, MAX_CAV_BY_LANES
+    from repro.algos.evaluate import eval_schedule
+    from repro.sim import road, scene
+
+    assert LANES == road.THROUGH_LANES
+    assert MAX_CAV_BY_LANES == scene.MAX_CAV_BY_LANES
+    for lanes in LANES:
+        for mode in MODES:
+            assert EVAL_CAV_OFFSET_BY_LANES[lanes][mode] == scene.DENSITY_BY_LANES[lanes][mode][0][0]
+    assert eval_schedule("hard", 3, lanes=2) == [(0, 6), (20, 7), (40, 8)]
+    assert eval_schedule("easy", 3) == [(0, 1), (20, 2), (40, 3)]
+    # added later: hashed only when not the default, so the ids of single-lane runs stay as they were
+    assert runs.config_hash(TrainConfig(lanes=1, w_l=None)) == runs.config_hash(TrainConfig())
+    assert "lanes" not in runs.semantic_config(TrainConfig()) and "w_l" not in runs.semantic_config(TrainConfig())
+    two = TrainConfig(lanes=2)
+    assert runs.semantic_config(two)["lanes"] == 2 and runs.config_hash(two) != runs.config_hash(TrainConfig())
+    assert runs.run_name(TrainConfig(lanes=2, tn=8, w_l=1)) == "ma2c-hard-local-wc200-tn8-lanes2-wl1-s0"
+    assert TrainConfig(lanes="2", w_l=2).w_l == 2.0 and TrainConfig(eval_episodes=3, lanes=2).lanes == 2
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"lanes": 3}, "lanes must be 1 or 2"),
+    ({"lanes": 0}, "lanes must be 1 or 2"),
+    ({"lanes": "two"}, "lanes must be an integer"),
+    ({"w_l": -1}, "w_l must be >= 0"),
+    ({"w_l": "x"}, "w_l must be a number"),
+])
+def test_bad_multi_lane_input(kwargs, words):
+    with pytest.raises(ValueError) as e:
+        TrainConfig(**kwargs)
+    assert words in str(e.value) and "\n" not in str(e.value)

@@ -107,3 +107,26 @@ def test_sampler_follows_the_masked_softmax(net):
     # inverse CDF: the action is a monotone function of u
     a = [policy.act(obs, mask, np.array([x]))[0] for x in np.linspace(0, 1 - 1e-12, 50)]
     assert a == sorted(a)
+
+
+def test_multi_lane_network_is_sized_from_the_observation(tmp_path):
+    """N = 8 observed vehicles (two through lanes): presence 8 -> 32, positions 16 -> 64, speeds 16 -> 64."""
+    from repro.algos.config import TrainConfig
+    from repro.algos.ma2c import init_network, load_policy
+
+    big = init_network(TrainConfig(lanes=2))
+    shapes = {k: tuple(v.shape) for k, v in big.state_dict().items()}
+    assert (shapes["presence.weight"], shapes["positions.weight"], shapes["speeds.weight"]) == \
+        ((32, 8), (64, 16), (64, 16))
+    assert shapes["trunk.weight"] == (128, 160)
+    rng = np.random.default_rng(1)
+    obs = rng.normal(size=(16, 8, 5)).astype(np.float32)
+    mask = np.ones((16, 5), bool)
+    ref, _ = big(torch.from_numpy(obs), torch.from_numpy(mask))
+    assert np.allclose(NumpyPolicy(big).logits(obs, mask), ref.detach().numpy(), atol=1e-5)
+    torch.save(big.state_dict(), tmp_path / "model.pt")
+    assert np.allclose(load_policy(tmp_path / "model.pt").logits(obs, mask), ref.detach().numpy(), atol=1e-5)
+    small = init_network(TrainConfig())  # one through lane: the same draws as before the field existed
+    assert all(torch.equal(a, b) for a, b in zip(small.state_dict().values(),
+                                                  ActorCritic(policy_generator(0, 0)).state_dict().values(),
+                                                  strict=True))

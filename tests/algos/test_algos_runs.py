@@ -26,7 +26,7 @@ def test_config_hash_covers_every_field():
     changes = {"mode": "easy", "seed": 1, "reward": "global", "w_c": 100.0, "tn": 8, "episodes": 10,
                "init_from": "p", "backend": "highway", "eval_every": 100, "eval_episodes": 2, "lr": 1e-3,
                "rms_alpha": 0.9, "rms_eps": 1e-8, "grad_clip": 1.0, "gamma": 0.9, "reward_scale": 1.0,
-               "entropy_coef": 0.0, "value_coef": 0.5, "stored_action": "proposed"}
+               "entropy_coef": 0.0, "value_coef": 0.5, "stored_action": "proposed", "lanes": 2, "w_l": 1.0}
     assert set(changes) | {"algo"} == {f.name for f in dataclasses.fields(TrainConfig)}
     for name, value in changes.items():
         assert runs.config_hash(dataclasses.replace(base, **{name: value})) != h, name

@@ -20,7 +20,7 @@ def test_every_paper_artifact_is_declared():
                                        "fig13", "fig14", "table3", "fig15", "fig16", "figS1", "tableS1"}
     assert registry.get("fig3").source == "analytic"
     assert registry.get("tables1") is registry.get("tableS1")  # ids are case-insensitive
-    assert registry.get("fig16").source == "not_buildable"
+    assert registry.get("fig16").source == "runs"
 
 
 def test_stored_action_supplement_shares_the_executed_runs_with_table2():
@@ -43,7 +43,7 @@ def test_run_counts_and_sharing():
     assert len(runs_of("fig13") - before) == 27  # 3 MARL benchmarks x 3 modes x 3 seeds
     assert len(runs_of("table3") - before) == 36  # + MPC
     assert runs_of("fig15") <= before
-    assert len(runs_of(*registry.ARTIFACTS)) == 18 + 12 + 3 + 72 + 36 + 9  # + the stored-action supplement
+    assert len(runs_of(*registry.ARTIFACTS)) == 18 + 12 + 3 + 72 + 36 + 9 + 18  # + stored-action supplement, fig16
 
 
 def test_table1_w_c_200_is_the_fig8_medium_local_run():
@@ -126,12 +126,15 @@ def test_unbuildable_artifacts_fail_with_one_line_naming_the_algorithm(monkeypat
             registry.runs_for([aid])
         msg = str(e.value)
         assert "\n" not in msg and "maa2c" in msg and aid in msg
-    with pytest.raises(NotBuildableError, match="multi-lane"):
-        registry.runs_for(["fig16"])
+    monkeypatch.setattr(registry, "ARTIFACTS", {**registry.ARTIFACTS, "figX": dataclasses.replace(
+        registry.get("fig16"), id="figX", source="not_buildable", reason="not built yet")})
+    monkeypatch.setattr(registry, "_BY_LOWER", {k.lower(): k for k in registry.ARTIFACTS})
+    with pytest.raises(NotBuildableError, match="not built yet"):
+        registry.runs_for(["figX"])
     ok, skipped = registry.resolve("all")
-    assert {a.id for a, _ in skipped} == {"fig13", "fig14", "table3", "fig16"}
+    assert {a.id for a, _ in skipped} == {"fig13", "fig14", "table3", "figX"}
     assert {a.id for a in ok} == {"fig8", "table1", "fig9", "fig10", "fig11", "fig12", "table2", "fig15", "figS1",
-                                  "tableS1"}
+                                  "tableS1", "fig16"}
 
 
 def test_policy_episode_only_for_fig15_run():

@@ -64,8 +64,6 @@ def test_allow_partial_draws_what_exists(tmp_path):
 
 
 def test_unbuildable_figures(tmp_path, cache):
-    with pytest.raises(NotBuildableError, match="multi-lane"):
-        figures.figure(16, data_dir=cache, out=tmp_path)
     if not registry.algorithm_available("maa2c"):
         with pytest.raises(NotBuildableError, match="maa2c"):
             figures.figure(13, data_dir=tmp_path / "empty", out=tmp_path)
@@ -151,7 +149,7 @@ def test_rendering_is_deterministic(cache, tmp_path):
 def test_figure_list(cache, tmp_path):
     status = {s.id: s for s in figures.figure_list("smoke", cache)}
     assert status["fig3"].status == "analytic"
-    assert status["fig16"].status.startswith("not buildable")
+    assert status["fig16"].total == 18  # bs, bs + T_n=8 x 3 modes x 3 seeds (Hard's parents: the Medium runs)
     assert all(status[a].status == "complete" for a in RUN_ARTIFACTS)
     assert status["fig11"].total == 81 and status["fig9"].total == 6
     empty = {s.id: s.status for s in figures.figure_list("full", tmp_path)}
