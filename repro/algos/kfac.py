@@ -143,6 +143,14 @@ class KFAC:
 
 
 def _eigh(m: torch.Tensor):
-    """Eigenvalues (those <= EIGEN_FLOOR set to 0) and eigenvectors of a symmetric factor."""
+    """Eigenvalues (those <= EIGEN_FLOOR set to 0) and eigenvectors of a symmetric factor.
+
+    LAPACK's single-precision solver can return NaN on a finite, rank-deficient factor (many dead ReLU
+    inputs: zero rows and columns); it did after 12,600 Hard episodes of MAACKTR seed 0 and the NaN then
+    reached the weights.  Only then the factor is decomposed again in double precision: every
+    decomposition that was finite stays exactly what it was."""
     d, q = torch.linalg.eigh(m)
+    if not (torch.isfinite(d).all() and torch.isfinite(q).all()):
+        d64, q64 = torch.linalg.eigh(m.double())
+        d, q = d64.to(m.dtype), q64.to(m.dtype)
     return d * (d > EIGEN_FLOOR).to(d.dtype), q

@@ -161,3 +161,24 @@ def test_only_linear_layers_with_bias():
         opt = KFAC([layer], lr=0.1)
         layer(batch()).sum().backward()
         opt.step()
+
+
+def test_a_non_finite_single_precision_decomposition_is_redone_in_double(monkeypatch):
+    # LAPACK's float32 eigh returned NaN on a finite rank-deficient factor in a Hard MAACKTR run; the
+    # fallback must give the double-precision decomposition, and leave finite float32 results untouched.
+    from repro.algos import kfac
+
+    m = torch.diag(torch.tensor([2.0, 0.0, 1.0]))
+    finite = kfac._eigh(m)
+    real_eigh = torch.linalg.eigh
+
+    def nan_in_single(t):
+        d, q = real_eigh(t)
+        return (torch.full_like(d, math.nan), q) if t.dtype == torch.float32 else (d, q)
+
+    monkeypatch.setattr(torch.linalg, "eigh", nan_in_single)
+    d, q = kfac._eigh(m)
+    assert d.dtype == q.dtype == torch.float32
+    d64, q64 = real_eigh(m.double())
+    assert torch.equal(d, (d64 * (d64 > kfac.EIGEN_FLOOR)).float()) and torch.equal(q, q64.float())
+    assert torch.equal(d, finite[0]) and torch.equal(q, finite[1])  # (this factor: the same either way)
