@@ -38,7 +38,6 @@ def curves(art: registry.Artifact, df, plt):
             span = max(hi - lo, 1.0)
             dlo, dhi = float((sub["mean"] - sub["std"]).min()), float((sub["mean"] + sub["std"]).max())
             ax.set_ylim(min(lo, dlo - 0.05 * span), max(hi, dhi + 0.05 * span))
-    n_series = len({g.label for g in art.groups})
     # one legend entry per series, from whichever panels draw it (a partial cache may miss some)
     by_label = {}
     for ax in axes[0]:
@@ -47,10 +46,7 @@ def curves(art: registry.Artifact, df, plt):
     order = [tex_label(g.label) for g in art.groups]
     labels = sorted(by_label, key=order.index)
     handles = [by_label[lab] for lab in labels]
-    if handles and n_series <= 4 and max(map(len, labels)) <= 24:  # the authors' legend: lower right, 2 columns
-        axes[0][-1].legend(handles, labels, loc="lower right", ncol=2, fontsize=15)
-        fig.tight_layout()
-    elif handles:  # many curves (the T_n sweep) or long labels: one row under the panels, clear of the data
+    if handles:  # one row under the panels: clear of the data (the authors' lower-right legend hid curves)
         fig.tight_layout(rect=(0, 0.1, 1, 1))
         fig.legend(handles, labels, loc="lower center", ncol=len(handles), fontsize=13, frameon=False)
     else:
