@@ -126,10 +126,11 @@ def test_enough_cases_declared():
     assert len(MODES) * len(STREAMS) * 23 >= 200  # the slow seeded set below
 
 
+@pytest.mark.parametrize("lanes", [1, 2])
 @pytest.mark.parametrize("mode", MODES)
-def test_same_seed_same_initial_scene(mode):
+def test_same_seed_same_initial_scene(mode, lanes):
     for seed in range(5):
-        fast, highway = make_env(mode, backend="fast"), make_env(mode, backend="highway")
+        fast, highway = make_env(mode, backend="fast", lanes=lanes), make_env(mode, backend="highway", lanes=lanes)
         fast.reset(seed=seed)
         highway.reset(seed=seed)
         assert fast.vehicle_states() == highway.vehicle_states()
@@ -227,15 +228,6 @@ def multi_lane_scenes() -> list[tuple[str, str, Scene]]:
 
 
 MULTI_SCENES = multi_lane_scenes()
-
-
-@pytest.mark.parametrize("mode", MODES)
-def test_multi_lane_same_seed_same_initial_scene(mode):
-    for seed in range(5):
-        fast, highway = make_env(mode, backend="fast", lanes=2), make_env(mode, backend="highway", lanes=2)
-        fast.reset(seed=seed)
-        highway.reset(seed=seed)
-        assert fast.vehicle_states() == highway.vehicle_states()
 
 
 @pytest.mark.parametrize("mode", MODES)
