@@ -167,13 +167,14 @@ def rollout(backend: str = typer.Option("highway", help="fast or highway."),
             mode: str = typer.Option("hard", help="easy, medium or hard."),
             seed: int = typer.Option(0, help="Episode seed."),
             policy: str = typer.Option("idle", help="idle or random (uniform over valid actions)."),
+            lanes: int = typer.Option(1, help="Through lanes: 1 (the paper's main scenario) or 2 (§V-G)."),
             out: Path = typer.Option(Path("rollout.csv"), help="CSV of per-step vehicle states and rewards.")):
     """Run one episode and write every vehicle's state and reward per step (debugging, parity work)."""
     from repro.sim.rollout import rollout as run_rollout
 
     if policy not in ("idle", "random"):
         raise InputError(f"unknown policy {policy!r}; choose idle or random")
-    console.print(str(run_rollout(backend, mode, seed, policy, out)))
+    console.print(str(run_rollout(backend, mode, seed, policy, out, lanes=lanes)))
 
 
 @bench_app.command("sim")

@@ -28,6 +28,7 @@ def run(capsys, *argv):
     (["check", "--suggest", "fig8"], "is a figure"),
     (["check", "--suggest", "table9"], "unknown artifact"),
     (["rollout", "--policy", "clever"], "unknown policy"),
+    (["rollout", "--lanes", "3"], "lanes=3"),
     (["eval", "no/such/run"], "not a run directory"),
     (["eval", str(ROOT / "data" / "runs" / "none"), "--tn", "x"], "not a run directory"),
     (["bench", "train", "--tns", "x"], "cannot parse"),
@@ -67,3 +68,13 @@ def test_check_passes_on_the_committed_cache(capsys, monkeypatch):
     monkeypatch.chdir(ROOT)
     code, out, _ = run(capsys, "check")
     assert code == 0 and "0 violated" in out
+
+
+def test_rollout_on_two_through_lanes(capsys, tmp_path):
+    out = tmp_path / "ep.csv"
+    code, _, _ = run(capsys, "rollout", "--backend", "fast", "--mode", "easy", "--lanes", "2", "--policy", "random",
+                     "--out", str(out))
+    import csv
+
+    lanes = {row["lane"] for row in csv.DictReader(out.open())}
+    assert code == 0 and "a-b-1" in lanes, sorted(lanes)  # the second through lane exists on this road only
