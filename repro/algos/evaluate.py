@@ -26,7 +26,7 @@ from repro.algos.config import EVAL_CAV_OFFSET_BY_LANES
 from repro.algos.stats import mean_ci
 
 POLICY_STEPS = 100  # = repro.sim.env.POLICY_STEPS (kept here so this module imports without the env)
-OBS_SHAPE = (5, 5)  # one through lane; (8, 5) with two (obs_shape)
+OBS_SHAPE = (5, 5)  # one through lane; (8, 5) with two (obs_shape; = repro.sim.rules', a test checks)
 N_ACTIONS = 5
 EVAL_SEEDS = (0, 20, 40)
 TEST_SEEDS = tuple(range(0, 600, 20))  # 0, 20, ..., 580
@@ -42,7 +42,7 @@ def policy_generator(*entropy: int) -> torch.Generator:
 
 def obs_shape(lanes: int = 1) -> tuple[int, int]:
     """One agent's observation: (N, 5) with N = 5 vehicles, 8 with two through lanes (paper §V-G)."""
-    return (5, 5) if lanes == 1 else (8, 5)
+    return OBS_SHAPE if lanes == 1 else (8, 5)
 
 
 def eval_schedule(mode: str, episodes: int = 3, lanes: int = 1) -> list[tuple[int, int]]:

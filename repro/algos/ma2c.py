@@ -291,17 +291,17 @@ class MA2C:
 def make_train_env(cfg):
     from repro.sim import make_env
 
-    extra = {}
-    if run_lanes(cfg) != 1 or getattr(cfg, "w_l", None) is not None:  # the multi-lane scenario / r_l
-        extra = {"lanes": run_lanes(cfg), "w_l": getattr(cfg, "w_l", None)}
-    return make_env(cfg.mode, backend=cfg.backend, reward=cfg.reward, w_c=cfg.w_c, supervisor=cfg.tn, **extra)
+    # w_l None: the scenario's default (0 with one through lane: the reward has no r_l)
+    return make_env(cfg.mode, backend=cfg.backend, lanes=run_lanes(cfg), reward=cfg.reward, w_c=cfg.w_c,
+                    supervisor=cfg.tn, w_l=getattr(cfg, "w_l", None))
 
 
 def init_network(cfg, network_class: type[nn.Module] = ActorCritic) -> nn.Module:
     """The network a run starts from: fresh (init stream of the run seed) or the curriculum parent's
     final weights (``init_from``; the parent must be a finished run)."""
-    g = policy_generator(cfg.seed, STREAM_INIT)
-    net = network_class(g, n_obs=obs_shape(run_lanes(cfg))[0]) if run_lanes(cfg) != 1 else network_class(g)
+    g, lanes = policy_generator(cfg.seed, STREAM_INIT), run_lanes(cfg)
+    # only MA2C's network takes n_obs: the benchmarks' configs have one through lane (no lanes field)
+    net = network_class(g, n_obs=obs_shape(lanes)[0]) if lanes != 1 else network_class(g)
     if cfg.init_from is not None:
         net.load_state_dict(parent_weights(cfg))
     return net

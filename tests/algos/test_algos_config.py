@@ -65,11 +65,13 @@ def test_bad_input_is_a_one_line_value_error(kwargs, words):
 def test_multi_lane_fields():
     from repro.algos import runs
     from repro.algos.config import EVAL_CAV_OFFSET_BY_LANES, LANES, MAX_CAV_BY_LANES
-    from repro.algos.evaluate import eval_schedule
-    from repro.sim import road, scene
+    from repro.algos.evaluate import eval_schedule, obs_shape
+    from repro.sim import road, rules, scene
 
     assert LANES == road.THROUGH_LANES
     assert MAX_CAV_BY_LANES == scene.MAX_CAV_BY_LANES
+    for lanes in LANES:  # the torch side's copy of the observation shape
+        assert obs_shape(lanes) == (rules.OBS_VEHICLES_BY_LANES[lanes], rules.OBS_FEATURES)
     for lanes in LANES:
         for mode in MODES:
             assert EVAL_CAV_OFFSET_BY_LANES[lanes][mode] == scene.DENSITY_BY_LANES[lanes][mode][0][0]
