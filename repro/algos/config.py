@@ -30,8 +30,6 @@ LANES = (1, 2)  # through lanes of the scenarios built (= repro.sim.road.THROUGH
 # density's lowest CAV count (a test checks both)
 MAX_CAV_BY_LANES = {1: {"easy": 3, "medium": 4, "hard": 6}, 2: {"easy": 4, "medium": 6, "hard": 8}}
 EVAL_CAV_OFFSET_BY_LANES = {1: {"easy": 1, "medium": 2, "hard": 4}, 2: {"easy": 2, "medium": 4, "hard": 6}}
-MAX_CAV = MAX_CAV_BY_LANES[1]
-EVAL_CAV_OFFSET = EVAL_CAV_OFFSET_BY_LANES[1]
 
 
 @dataclass

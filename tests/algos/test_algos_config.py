@@ -4,7 +4,7 @@ import dataclasses
 
 import pytest
 
-from repro.algos.config import EVAL_CAV_OFFSET, MAX_CAV, MODES, TrainConfig
+from repro.algos.config import EVAL_CAV_OFFSET_BY_LANES, LANES, MAX_CAV_BY_LANES, MODES, TrainConfig
 from repro.config import field_docs
 
 
@@ -33,10 +33,11 @@ def test_constants_match_the_simulator():
     from repro.sim import scene
 
     assert MODES == scene.MODES
-    assert MAX_CAV == scene.MAX_CAV
-    for mode in MODES:  # every evaluation CAV count exists in the mode
-        assert EVAL_CAV_OFFSET[mode] + 2 <= scene.MAX_CAV[mode]
-        assert EVAL_CAV_OFFSET[mode] >= scene.DENSITY[mode][0][0]
+    assert MAX_CAV_BY_LANES[1] == scene.MAX_CAV
+    for lanes in LANES:
+        for mode in MODES:  # every evaluation CAV count exists in the mode
+            assert EVAL_CAV_OFFSET_BY_LANES[lanes][mode] + 2 <= scene.MAX_CAV_BY_LANES[lanes][mode]
+            assert EVAL_CAV_OFFSET_BY_LANES[lanes][mode] >= scene.DENSITY_BY_LANES[lanes][mode][0][0]
 
 
 @pytest.mark.parametrize("kwargs, words", [
@@ -64,7 +65,6 @@ def test_bad_input_is_a_one_line_value_error(kwargs, words):
 
 def test_multi_lane_fields():
     from repro.algos import runs
-    from repro.algos.config import EVAL_CAV_OFFSET_BY_LANES, LANES, MAX_CAV_BY_LANES
     from repro.algos.evaluate import eval_schedule, obs_shape
     from repro.sim import road, rules, scene
 
