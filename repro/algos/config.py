@@ -22,8 +22,9 @@ MODES = ("easy", "medium", "hard")
 REWARDS = ("local", "global")
 BACKENDS = ("fast", "highway")
 STORED_ACTIONS = ("executed", "proposed")
-# Fields added after the first cached runs: hashed only when they differ from their default, so the ids
-# of runs made before they existed stay valid.
+# Fields added after the first cached runs, with the value every run made before they existed implicitly had:
+# a field is hashed only when it differs from that value, so those runs keep their ids (this is a frozen
+# hashing rule, independent of the fields' current defaults).
 LATER_FIELDS = {"stored_action": "executed", "lanes": 1, "w_l": None}
 LANES = (1, 2)  # through lanes of the scenarios built (= repro.sim.road.THROUGH_LANES, a test checks)
 # = repro.sim.scene.MAX_CAV_BY_LANES; evaluation episode i runs i + offset CAVs, the offset being the
@@ -107,8 +108,9 @@ class TrainConfig(A2CConfig):
 
     algo: str = "ma2c"
     """Learning algorithm: ma2c (the paper's baseline, shared actor-critic with action masking)."""
-    stored_action: str = "executed"
-    """Action the update learns from: executed (the safe one, paper Alg. 2) or proposed (the authors' code)."""
+    stored_action: str = "proposed"
+    """Action the update learns from when the supervisor is on: proposed (the policy's sample; the supervisor is
+    part of the transition, DECISIONS.md §3) or executed (the safe a', the paper's Alg. 2 as written)."""
     lanes: int = 1
     """Through lanes: 1 (the paper's main scenario) or 2 (the multiple through-lane case, paper §V-G: N = 8
     observed vehicles, more traffic, lane-change cost)."""

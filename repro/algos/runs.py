@@ -61,6 +61,8 @@ def semantic_config(cfg) -> dict:
     for key, default in LATER_FIELDS.items():
         if key in d and d[key] == default:
             del d[key]
+    if d.get("tn", 0) is None:  # without a supervisor the proposed action is the executed one
+        d.pop("stored_action", None)
     if d.get("init_from") is not None:
         d["init_from"] = Path(str(d["init_from"])).name
     return d
@@ -82,7 +84,7 @@ def run_name(cfg) -> str:
         parts.append(f"lanes{cfg.lanes}")
     if getattr(cfg, "w_l", None) is not None:
         parts.append(f"wl{cfg.w_l:g}")
-    if getattr(cfg, "stored_action", "executed") != "executed":
+    if cfg.tn is not None and getattr(cfg, "stored_action", "executed") != "executed":
         parts.append(f"store-{cfg.stored_action}")
     parts.append(f"s{cfg.seed}")
     if cfg.init_from is not None:

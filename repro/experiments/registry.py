@@ -66,14 +66,15 @@ class Artifact:
 
 # --- spec builders ------------------------------------------------------------------------------
 def bs(mode: str, seed: int, *, reward: str = "local", w_c: float = 200.0, tn: int | None = None,
-       curriculum: bool = False, stored_action: str = "executed", lanes: int = 1) -> RunSpec:
+       curriculum: bool = False, stored_action: str = "proposed", lanes: int = 1) -> RunSpec:
     """The paper's baseline MA2C (+ supervisor T_n); Hard with curriculum starts from the same Medium run.
     ``stored_action`` other than the default (DECISIONS.md §3) and ``lanes`` other than 1 (the multiple
     through-lane scenario, §V-G) are pinned as TrainConfig overrides."""
     parent = bs("medium", seed, reward=reward, w_c=w_c, tn=tn, stored_action=stored_action, lanes=lanes) \
         if curriculum and mode == "hard" else None
     extra = (("lanes", lanes),) if lanes != 1 else ()
-    extra += (("stored_action", stored_action),) if stored_action != "executed" else ()
+    # "proposed" is TrainConfig's default (DECISIONS.md §3); without a supervisor both rules are one
+    extra += (("stored_action", stored_action),) if stored_action != "proposed" and tn is not None else ()
     return RunSpec(algo="ma2c", mode=mode, seed=seed, reward=reward, w_c=float(w_c), tn=tn, parent=parent,
                    extra=extra)
 
@@ -111,10 +112,10 @@ def _supervisor_groups():
 def _stored_action_groups():
     # Supplementary: which action the supervised learner stores (docs/deviations.md, "Known problem")
     for m in MODES:
-        yield Group(m, "bs + T_n=8, executed a' stored", seeds(bs, mode=m, tn=8, curriculum=True), color=0,
-                    dashed=True)
-        yield Group(m, "bs + T_n=8, proposed a stored",
-                    seeds(bs, mode=m, tn=8, curriculum=True, stored_action="proposed"), color=PALETTE["ours"])
+        yield Group(m, "bs + T_n=8, executed a' stored (Alg. 2 as written)",
+                    seeds(bs, mode=m, tn=8, curriculum=True, stored_action="executed"), color=0, dashed=True)
+        yield Group(m, "bs + T_n=8, proposed a stored", seeds(bs, mode=m, tn=8, curriculum=True),
+                    color=PALETTE["ours"])
 
 
 def _multilane_groups():

@@ -69,9 +69,14 @@ def test_stored_action_option_keeps_existing_run_ids():
     from repro.algos.runs import config_hash, run_id
 
     base = TrainConfig(mode="medium", seed=0)
+    assert base.stored_action == "proposed"  # the default (DECISIONS.md §3, revised)
     assert run_id(base) == "ma2c-medium-local-wc200-s0-2fc43ec6"  # a run cached before the option existed
-    other = TrainConfig(mode="medium", seed=0, tn=8, stored_action="proposed")
-    assert "store-proposed" in run_id(other) and config_hash(other) != config_hash(TrainConfig(mode="medium", tn=8))
+    # without a supervisor the rule is moot: both values name the same run
+    assert run_id(TrainConfig(mode="medium", seed=0, stored_action="executed")) == run_id(base)
+    executed = TrainConfig(mode="medium", seed=0, tn=8, stored_action="executed")
+    assert run_id(executed) == "ma2c-medium-local-wc200-tn8-s0-b9614887"  # cached before the default flipped
+    proposed = TrainConfig(mode="medium", seed=0, tn=8)
+    assert "store-proposed" in run_id(proposed) and config_hash(proposed) != config_hash(executed)
 
 
 def test_episode_metrics():

@@ -23,10 +23,13 @@ def test_every_paper_artifact_is_declared():
     assert registry.get("fig16").source == "runs"
 
 
-def test_stored_action_supplement_shares_the_executed_runs_with_table2():
+def test_stored_action_supplement_shares_the_proposed_runs_with_table2():
     supp, table2 = runs_of("tableS1"), runs_of("table2")
-    assert len(supp) == 18 and len(supp - table2) == 9  # the 9 proposed-action runs (Medium parents incl.)
-    assert all(dict(s.extra).get("stored_action") == "proposed" for s in supp - table2)
+    assert len(supp) == 18 and len(supp - table2) == 9  # the 9 executed-action runs (Medium parents incl.)
+    assert all(dict(s.extra).get("stored_action") == "executed" for s in supp - table2)
+    # DECISIONS.md §3: every supervised run of the paper's artifacts stores the proposal (TrainConfig's default)
+    for art in ("table2", "fig11", "fig12", "fig13", "fig14", "table3", "fig15", "fig16"):
+        assert all("stored_action" not in dict(s.extra) for s in runs_of(art))
 
 
 def test_run_counts_and_sharing():
@@ -102,7 +105,7 @@ def test_run_ids_match_the_training_api():
     assert runs.run_id(cfg) == ids.run_id(child)
     # the id does not depend on where the data lives
     assert runs.run_id(ids.train_config(child, "/elsewhere")) == ids.run_id(child)
-    assert ids.run_id(child).startswith("ma2c-hard-local-wc200-tn8-s0-cur-")
+    assert ids.run_id(child).startswith("ma2c-hard-local-wc200-tn8-store-proposed-s0-cur-")
     # every other TrainConfig field keeps its default
     defaults = TrainConfig()
     for f in dataclasses.fields(TrainConfig):
