@@ -18,7 +18,9 @@ from pathlib import Path
 from repro.experiments.specs import KEY_FIELDS, RunSpec, _norm
 
 INDEX_COLUMNS = ("run_id", "name", "algo", "mode", "reward", "w_c", "tn", "seed", "episodes", "init_from",
-                 "status", "wall_time_s", "collision_rate", "avg_speed")
+                 "stored_action", "variant", "status", "wall_time_s", "collision_rate", "avg_speed")
+# Algorithms with two variants (DECISIONS.md §5); their runs made before the field existed are "coded"
+VARIANT_ALGOS = ("mappo", "maacktr")
 _RANK = {"complete": 2, "trained": 1, "running": 0}
 
 
@@ -146,11 +148,23 @@ def index_rows(data_dir: Path | str) -> list[dict]:
             "run_id": r.run_id or rid, "name": r.manifest.get("name", ""), "algo": cfg.get("algo"),
             "mode": cfg.get("mode"), "reward": cfg.get("reward"), "w_c": cfg.get("w_c"), "tn": cfg.get("tn"),
             "seed": cfg.get("seed", r.manifest.get("seed")), "episodes": cfg.get("episodes"),
-            "init_from": r.parent_id, "status": r.status, "wall_time_s": r.manifest.get("wall_time_s"),
+            "init_from": r.parent_id, "stored_action": _stored_action(cfg), "variant": _variant(cfg),
+            "status": r.status, "wall_time_s": r.manifest.get("wall_time_s"),
             "collision_rate": (t.get("collision_rate") or {}).get("mean"),
             "avg_speed": (t.get("avg_speed") or {}).get("mean"),
         })
     return rows
+
+
+def _stored_action(cfg: dict) -> str | None:
+    """The learning rule of a supervised MA2C run (empty where no supervisor acts: both rules are one)."""
+    if cfg.get("algo") != "ma2c" or cfg.get("tn") is None:
+        return None
+    return cfg.get("stored_action", "executed")  # runs made before the field existed stored a'
+
+
+def _variant(cfg: dict) -> str | None:
+    return cfg.get("variant", "coded") if cfg.get("algo") in VARIANT_ALGOS else None
 
 
 def write_index(data_dir: Path | str) -> Path:
