@@ -220,6 +220,32 @@ def bench_train(modes: str = typer.Option("easy,medium,hard", help="Comma-separa
     _print_json(result) if as_json else print_train(result, console)
 
 
+@bench_app.command("decision")
+def bench_decision(artifact: str = typer.Argument("table2", help="Artifact whose supervised runs to time."),
+                   data_dir: Path = typer.Option(Path("data"), help="Run cache."),
+                   episodes: int = typer.Option(6, help="Test episodes replayed per run (the first warms up)."),
+                   force: bool = typer.Option(False, "--force", help="Measure runs already measured again."),
+                   as_json: bool = typer.Option(False, "--json", help="Print a JSON list.")):
+    """Table II's decision time: replay cached test episodes of each supervised run, time every supervisor call
+    and the simulator step around it; record the medians and their ratio in the run's timing.json."""
+    from repro.experiments import decision_time
+
+    if episodes < 2:
+        raise InputError(f"--episodes must be >= 2 (one warm-up episode), got {episodes}")
+    from repro.experiments import registry
+
+    registry.get(artifact)  # unknown artifact: a one-line error
+    result = decision_time.measure(decision_time.artifact_runs(artifact, data_dir), episodes, force=force,
+                                   progress=not as_json)
+    if as_json:
+        _print_json(result)
+        return
+    for r in result:
+        console.print(f"{r['run_id']}: {r['supervisor_ms_median']:.3f} ms per decision, "
+                      f"{r['sim_step_ms_median']:.3f} ms per simulator step (ratio {r['ratio']:.2f})")
+    console.print(f"{len(result)} runs measured")
+
+
 def _number(n: str) -> int | str:
     """A paper number (``9``) or an artifact id (``figS1``, ``tableS1``)."""
     return int(n) if n.strip().isdigit() else n.strip()

@@ -122,7 +122,8 @@ def evaluate_policy(env, policy, generator: torch.Generator, episodes, on_episod
 
 
 def summarize_test(rows: list[dict]) -> dict:
-    """test.json: collision rate, speed and return with 95 % bootstrap CIs, merge rate, supervisor time."""
+    """test.json: collision rate, speed and return with 95 % bootstrap CIs, merge rate, interventions (no
+    wall-clock time: those go to timing.json)."""
     col = {k: np.array([r[k] for r in rows], dtype=np.float64) for k in runs.TEST_COLUMNS}
     return {
         "episodes": len(rows),
@@ -131,7 +132,6 @@ def summarize_test(rows: list[dict]) -> dict:
         "return": mean_ci(col["return"]),
         "merge_rate": float(col["merged"].mean()),
         "interventions_mean": float(col["interventions"].mean()),
-        "supervisor_ms_mean": float(col["supervisor_ms"].mean()),
     }
 
 
@@ -182,6 +182,7 @@ def write_test(run_dir: Path, manifest: dict, rows: list[dict]) -> dict:
     runs.atomic_write_csv(run_dir / runs.TEST_CSV, {k: [r[k] for r in rows] for k in runs.TEST_COLUMNS},
                           runs.TEST_COLUMNS)
     summary = {"run_id": manifest["run_id"], **summarize_test(rows)}
+    runs.update_timing(run_dir, test=runs.wall_clock_means(rows))  # before test.json: it marks completion
     runs.atomic_write_json(run_dir / runs.TEST_JSON, summary)
     return summary
 

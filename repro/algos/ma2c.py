@@ -369,6 +369,7 @@ def _train(cfg, run_dir, manifest, learner_cls, progress, stop_after) -> Path:
     generator = policy_generator(cfg.seed, STREAM_TRAIN)
     train_rows = {c: [] for c in runs.TRAIN_COLUMNS}
     eval_rows = {c: [] for c in runs.EVAL_COLUMNS}
+    clock = {"train": runs.WallClock(), "evals": runs.WallClock()}  # timing.json's, kept apart from the rows
     done, steps_done, wall = 0, 0, 0.0
 
     ckpt_path = run_dir / runs.CHECKPOINT
@@ -377,6 +378,7 @@ def _train(cfg, run_dir, manifest, learner_cls, progress, stop_after) -> Path:
         learner.load_state_dict(ckpt)
         generator.set_state(ckpt["generator"])
         train_rows, eval_rows = ckpt["train_rows"], ckpt["eval_rows"]
+        clock = runs.WallClock.restore(ckpt.get("wall_clock"), train=train_rows, evals=eval_rows)
         done, steps_done, wall = ckpt["episodes_done"], ckpt["steps_done"], ckpt["wall_time_s"]
 
     env, eval_env = make_train_env(cfg), make_train_env(cfg)
@@ -390,12 +392,14 @@ def _train(cfg, run_dir, manifest, learner_cls, progress, stop_after) -> Path:
         runs.atomic_torch_save(ckpt_path, {
             **state, "generator": generator.get_state(),
             "episodes_done": done, "steps_done": steps_done, "wall_time_s": wall,
-            "train_rows": train_rows, "eval_rows": eval_rows, "config_hash": runs.config_hash(cfg)})
+            "train_rows": train_rows, "eval_rows": eval_rows, "config_hash": runs.config_hash(cfg),
+            "wall_clock": {k: c.state() for k, c in clock.items()}})
         runs.atomic_write_csv(run_dir / runs.EVALS_CSV, eval_rows, runs.EVAL_COLUMNS)
         if final:  # the training log only at the end: rewriting 20k rows every checkpoint costs ~10 %
             runs.atomic_write_csv(run_dir / runs.TRAIN_CSV, train_rows, runs.TRAIN_COLUMNS,
                                   runs.TRAIN_FLOAT_FORMAT)
             runs.atomic_torch_save(run_dir / runs.MODEL, state["model"])
+            runs.update_timing(run_dir, **{k: c.means() for k, c in clock.items()})
         manifest.update(episodes_done=done, wall_time_s=round(wall, 3),
                         steps_per_s=round(steps_done / wall, 1) if wall > 0 else None)
         if final:
@@ -413,6 +417,7 @@ def _train(cfg, run_dir, manifest, learner_cls, progress, stop_after) -> Path:
             row = {"episode": done, **row, "loss": loss, "entropy": entropy}
             for c in runs.TRAIN_COLUMNS:
                 train_rows[c].append(row[c])
+            clock["train"].add(row)
             done += 1
             steps_done += row["steps"]
 
@@ -423,6 +428,7 @@ def _train(cfg, run_dir, manifest, learner_cls, progress, stop_after) -> Path:
                     r = {"train_episode": done, "eval_index": i, **r}
                     for c in runs.EVAL_COLUMNS:
                         eval_rows[c].append(r[c])
+                    clock["evals"].add(r)
                 last_eval = float(np.mean([r["return"] for r in ev]))
                 now = time.perf_counter()
                 wall, t0 = wall + now - t0, now

@@ -12,7 +12,10 @@ This is the contract with the artifact pipeline (``repro.experiments``); the nam
 - ``model.pt``       the final weights (a ``state_dict``; none for an evaluation-only run, whose manifest has
   ``"eval_only": true``);
 - ``checkpoint.pt``  model, optimiser, generator state, episodes done and the rows so far (for resuming);
-- ``test.csv`` / ``test.json``  the final test (:data:`TEST_COLUMNS`; written by ``repro.algos.evaluate``).
+- ``test.csv`` / ``test.json``  the final test (:data:`TEST_COLUMNS`; written by ``repro.algos.evaluate``);
+- ``timing.json``    wall-clock measurements only (:data:`WALL_CLOCK_METRICS` of the training, evaluation and
+  test episodes, the decision-time pass of ``repro.experiments.decision_time``). Every other file is a
+  deterministic function of the config: the same run repeated on the same machine gives the same bytes.
 
 A run is identified by ``run_id(cfg) = f"{run_name(cfg)}-{config_hash(cfg)}"``: a readable name plus
 8 hex digits of the SHA-256 of the canonical JSON of every config field, where ``init_from`` (the
@@ -42,14 +45,18 @@ CHECKPOINT = "checkpoint.pt"
 TEST_CSV = "test.csv"
 TEST_JSON = "test.json"
 
+TIMING = "timing.json"
+
 EPISODE_METRICS = ("return", "avg_speed", "crashed", "steps", "merged", "interventions", "supervisor_ms")
+# Per-episode metrics that are wall-clock times: never written to the deterministic files (the CSVs below,
+# test.json); their means go to timing.json.
+WALL_CLOCK_METRICS = ("supervisor_ms",)
 TRAIN_FLOAT_FORMAT = "%.8g"
 TRAIN_COLUMNS = ("episode", "n_cav", "steps", "return", "avg_speed", "crashed", "merged", "interventions",
-                 "supervisor_ms", "loss", "entropy")
+                 "loss", "entropy")
 EVAL_COLUMNS = ("train_episode", "eval_index", "seed", "n_cav", "return", "avg_speed", "crashed", "steps",
-                "merged", "interventions", "supervisor_ms")
-TEST_COLUMNS = ("seed", "n_cav", "return", "avg_speed", "crashed", "steps", "merged", "interventions",
-                "supervisor_ms")
+                "merged", "interventions")
+TEST_COLUMNS = ("seed", "n_cav", "return", "avg_speed", "crashed", "steps", "merged", "interventions")
 
 
 # --- identity ---------------------------------------------------------------------------------------
@@ -146,6 +153,62 @@ def atomic_torch_save(path, obj) -> Path:
     buf = io.BytesIO()
     torch.save(obj, buf)
     return atomic_write_bytes(path, buf.getvalue())
+
+
+def read_timing(run_dir) -> dict:
+    """The run's timing.json ({} when there is none or it is unreadable: timings are never essential)."""
+    try:
+        return json.loads((Path(run_dir) / TIMING).read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def update_timing(run_dir, **sections) -> Path:
+    """Set top-level sections of the run's timing.json (e.g. ``test={...}``), keeping the others."""
+    timing = read_timing(run_dir)
+    timing.update(sections)
+    return atomic_write_json(Path(run_dir) / TIMING, timing)
+
+
+def wall_clock_means(rows: list[dict]) -> dict:
+    """``{"<metric>_mean": ...}`` of the wall-clock metrics of episode rows (what timing.json records)."""
+    clock = WallClock()
+    for r in rows:
+        clock.add(r)
+    return clock.means()
+
+
+class WallClock:
+    """Running sums of the wall-clock metrics of episodes (kept apart from the deterministic rows)."""
+
+    def __init__(self, sums: dict | None = None, count: int = 0):
+        self.sums = dict(sums) if sums else dict.fromkeys(WALL_CLOCK_METRICS, 0.0)
+        self.count = int(count)
+
+    def add(self, row: dict) -> None:
+        for k in WALL_CLOCK_METRICS:
+            self.sums[k] += float(row[k])
+        self.count += 1
+
+    def means(self) -> dict:
+        return {f"{k}_mean": (v / self.count if self.count else None) for k, v in self.sums.items()}
+
+    def state(self) -> dict:
+        return {"sums": self.sums, "count": self.count}
+
+    @classmethod
+    def restore(cls, states: dict | None, **rows) -> dict:
+        """The clocks of a checkpoint: its ``wall_clock`` entry, or for a checkpoint written before it existed
+        the wall-clock columns its rows held (taken out of them, so the rows are the current columns)."""
+        out = {}
+        for name, columns in rows.items():
+            legacy = {k: columns.pop(k) for k in WALL_CLOCK_METRICS if k in columns}
+            if states and name in states:
+                out[name] = cls(states[name]["sums"], states[name]["count"])
+            else:
+                n = len(next(iter(legacy.values()), []))
+                out[name] = cls({k: float(sum(legacy.get(k, []))) for k in WALL_CLOCK_METRICS}, n)
+        return out
 
 
 # --- provenance ---------------------------------------------------------------------------------------

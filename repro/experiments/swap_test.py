@@ -24,7 +24,7 @@ def swap_test(run_dir: Path | str, tn: int | None) -> dict:
         policy_generator,
         summarize_test,
     )
-    from repro.sim import make_env
+    from repro.algos.ma2c import make_train_env
 
     run_dir = Path(run_dir)
     if not runs.is_trained(run_dir):
@@ -35,7 +35,18 @@ def swap_test(run_dir: Path | str, tn: int | None) -> dict:
         raise ValueError(f"{run_dir}: {config['algo']} has no learned policy to test")
     cfg = mod.TrainConfig(**config)
     policy = mod.load_policy(run_dir / runs.MODEL)
-    env = make_env(cfg.mode, backend=cfg.backend, reward=cfg.reward, w_c=cfg.w_c, supervisor=tn)
+    # the run's own env (lanes, w_l, reward, ...) with only the supervisor horizon swapped
+    env = make_train_env(_with_tn(cfg, tn))
     rows = evaluate_policy(env, policy, policy_generator(cfg.seed, STREAM_TEST), [(s, None) for s in TEST_SEEDS])
     env.close()
     return {"run_id": run_dir.name, "trained_tn": cfg.tn, "tested_tn": tn, **summarize_test(rows)}
+
+
+def _with_tn(cfg, tn: int | None):
+    """A copy of ``cfg`` with supervisor horizon ``tn``, without re-validating it (a benchmark's config does
+    not accept a supervisor for training, but its policy may be tested under one)."""
+    import copy
+
+    out = copy.copy(cfg)
+    out.tn = tn
+    return out

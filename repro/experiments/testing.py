@@ -94,7 +94,7 @@ def write_fake_run(run_dir: Path, spec, parent_dir: Path | None = None, episodes
     speed = 18 + 6 * q * prog + rng.normal(0, 0.5, n_ep)
     pd.DataFrame({"episode": ep, "n_cav": rng.integers(1, 4, n_ep), "steps": 100, "return": 60 * q * prog,
                   "avg_speed": speed, "crashed": rng.random(n_ep) < 0.1 * (1 - q), "merged": True,
-                  "interventions": 0, "supervisor_ms": 0.0, "loss": 0.0, "entropy": 1.0}
+                  "interventions": 0, "loss": 0.0, "entropy": 1.0}
                  ).to_csv(run_dir / "train.csv.gz", index=False)
     rows = []
     if spec.eval_every > 0:
@@ -103,10 +103,9 @@ def write_fake_run(run_dir: Path, spec, parent_dir: Path | None = None, episodes
             for i, s in enumerate((0, 20, 40)[: spec.eval_episodes]):
                 rows.append({"train_episode": te, "eval_index": k, "seed": s, "n_cav": i + 1,
                              "return": 70 * q * p + rng.normal(0, 3), "avg_speed": 18 + 6 * q * p,
-                             "crashed": False, "steps": 100, "merged": True, "interventions": 0,
-                             "supervisor_ms": 0.0})
+                             "crashed": False, "steps": 100, "merged": True, "interventions": 0})
     pd.DataFrame(rows, columns=["train_episode", "eval_index", "seed", "n_cav", "return", "avg_speed",
-                                "crashed", "steps", "merged", "interventions", "supervisor_ms"]
+                                "crashed", "steps", "merged", "interventions"]
                  ).to_csv(run_dir / "evals.csv", index=False)
     trained = n_ep >= spec.episodes
     real = ids.train_config(spec, run_dir.parent.parent, light_only=True)
@@ -135,16 +134,18 @@ def write_fake_test(run_dir: Path, spec) -> None:
     df = pd.DataFrame({"seed": np.arange(n) * 20, "n_cav": rng.integers(1, 4, n),
                        "return": 60 * q + rng.normal(0, 5, n), "avg_speed": 19 + 6 * q + rng.normal(0, 1, n),
                        "crashed": crashed, "steps": np.where(crashed, 50, 100), "merged": ~crashed,
-                       "interventions": 0,
-                       "supervisor_ms": (3.0 * spec.tn if spec.tn else 0.0) + rng.random(n)})
+                       "interventions": 0})
     df.to_csv(Path(run_dir) / "test.csv", index=False)
+    if spec.tn:  # what the decision-time pass records (repro.experiments.decision_time)
+        ms = 0.01 * spec.tn + 0.01 * rng.random()
+        (Path(run_dir) / "timing.json").write_text(json.dumps(
+            {"decision_time": {"supervisor_ms_median": ms, "sim_step_ms_median": 0.1, "ratio": ms / 0.1}}))
 
     def ci(x):
         return {"mean": float(np.mean(x)), "ci_low": float(np.min(x)), "ci_high": float(np.max(x))}
 
     summary = {"episodes": n, "collision_rate": ci(df.crashed.astype(float)), "avg_speed": ci(df.avg_speed),
-               "return": ci(df["return"]), "merge_rate": float(df.merged.mean()),
-               "supervisor_ms_mean": float(df.supervisor_ms.mean())}
+               "return": ci(df["return"]), "merge_rate": float(df.merged.mean())}
     (Path(run_dir) / "test.json").write_text(json.dumps(summary, indent=1))
 
 

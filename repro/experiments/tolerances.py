@@ -101,7 +101,7 @@ def check(data_dir: Path | str | None = None, path: Path | str = DEFAULT_PATH, b
     out = []
     for b in bounds:
         if b.series is None:
-            row = tables.get((b.artifact, b.mode, b.method, b.metric))
+            row, _ = tables.get((b.artifact, b.mode, b.method, b.metric), (None, 0))
             value = None if row is None or row.n_seeds == 0 or math.isnan(row.mean) else float(row.mean)
         else:
             f = finals.get((b.artifact, b.mode, b.series))
@@ -119,16 +119,17 @@ def check(data_dir: Path | str | None = None, path: Path | str = DEFAULT_PATH, b
 def suggest(artifact_id: str, data_dir: Path | str | None = None, budget: str = "full") -> list[Bound]:
     """Bands around every complete cell (all seeds cached) of a table in the cache, per :data:`HALF_WIDTH`."""
     from repro.experiments.compare import table_results
-    from repro.experiments.specs import SEEDS
 
     art = registry.get(artifact_id, "table")
     if art.kind != "table":
         raise ValueError(f"{art.id} is a figure; bands are suggested for tables")
     data_dir = Path(data_dir) if data_dir is not None else default_data_dir(budget)
     out = []
-    for (tid, mode, method, metric), row in table_results(data_dir, budget).items():
-        if tid != art.id or row.n_seeds < len(SEEDS) or math.isnan(row.mean):
+    for (tid, mode, method, metric), (row, declared) in table_results(data_dir, budget).items():
+        if tid != art.id or row.n_seeds < declared or math.isnan(row.mean):
             continue
+        if metric == "decision_time_per_sim_step":
+            continue  # a ratio of two timings: reported, not bounded
         if metric == "decision_time_ms":
             out.append(Bound(tid, mode, method, metric, max=DECISION_TIME_MAX_MS))
         else:

@@ -5,8 +5,12 @@ epoch per seed, a trailing mean over the current and up to 9 previous epochs, th
 over seeds. Training speed is first averaged over each 200-episode epoch of train.csv.gz (one point per
 evaluation epoch, on the same x axis), then smoothed the same way.
 
-Table cells pool the 30 test episodes of each of the 3 seeds (90 episodes) and report the mean with a 95 %
-bootstrap CI that resamples episodes within each seed.
+Table cells pool the 30 test episodes of each seed (DECISIONS.md §2): the mean with a 95 % hierarchical
+bootstrap CI (seeds resampled, then episodes within each drawn seed), the per-seed means, and how many seeds
+played distinct test episodes: seeds whose episodes are identical are one sample (counted and resampled
+once). A collision rate with no collision also reports its exact one-sided 95 % upper bound. Table II's
+decision time comes from the dedicated timing pass (``repro.experiments.decision_time``; timing.json), never
+from the test episodes.
 """
 
 from __future__ import annotations
@@ -21,9 +25,14 @@ from repro.experiments.specs import RunSpec, default_data_dir, get_budget
 
 SMOOTH_WINDOW = 10
 CURVE_COLUMNS = ["panel", "series", "epoch", "mean", "std", "n_seeds"]
-TABLE_COLUMNS = ["mode", "method", "metric", "mean", "ci_low", "ci_high", "n_seeds", "n_episodes"]
-# metric -> (test.csv column, scale)
-TEST_METRICS = {"collision_rate": "crashed", "avg_speed": "avg_speed", "decision_time_ms": "supervisor_ms"}
+TABLE_COLUMNS = ["mode", "method", "metric", "mean", "ci_low", "ci_high", "upper_bound_0_events", "n_seeds",
+                 "n_distinct_seed_outcomes", "n_episodes", "seed_means"]
+# metric -> test.csv column
+TEST_METRICS = {"collision_rate": "crashed", "avg_speed": "avg_speed"}
+RATE_METRICS = ("collision_rate",)
+# metric -> the decision_time entry of timing.json it reports (median over the runs of a cell)
+TIMING_METRICS = {"decision_time_ms": "supervisor_ms_median", "decision_time_per_sim_step": "ratio"}
+SEED_MEAN_FORMAT = "%.6f"
 
 
 @dataclass
@@ -122,33 +131,60 @@ def curve_frame(art: registry.Artifact, found: Found):
 
 # --- tables -------------------------------------------------------------------------------------
 def table_metrics(art: registry.Artifact) -> tuple[str, ...]:
-    return ("collision_rate", "avg_speed", "decision_time_ms") if art.id == "table2" \
-        else ("collision_rate", "avg_speed")
+    return ("collision_rate", "avg_speed", "decision_time_ms", "decision_time_per_sim_step") \
+        if art.id == "table2" else ("collision_rate", "avg_speed")
+
+
+def distinct_seed_tests(tests) -> list:
+    """The test frames of the seeds that played distinct test episodes (first of each identical set)."""
+    import pandas as pd
+
+    from repro.algos.runs import TEST_COLUMNS
+    from repro.experiments.stats import distinct_outcomes
+
+    keys = [pd.util.hash_pandas_object(t[[c for c in TEST_COLUMNS if c in t.columns]], index=False)
+            .to_numpy().tobytes() for t in tests]
+    return [tests[i] for i in distinct_outcomes(keys)]
 
 
 def table_frame(art: registry.Artifact, found: Found, n_boot: int = 10_000):
-    """Long frame mode/method/metric/mean/ci_low/ci_high/n_seeds/n_episodes in declaration order."""
+    """Long frame of :data:`TABLE_COLUMNS` in declaration order."""
     import numpy as np
     import pandas as pd
 
-    from repro.experiments.stats import stratified_bootstrap_ci
+    from repro.algos.runs import read_timing
+    from repro.experiments.stats import hierarchical_bootstrap_ci, zero_event_upper_bound
 
     rows = []
     for g in art.groups:
         recs = found.records.get((g.mode, g.label), [])
         tests = [r.test_episodes() for r in recs]
+        distinct = distinct_seed_tests(tests)
         for metric in table_metrics(art):
-            col = TEST_METRICS[metric]
-            if metric == "decision_time_ms" and g.specs[0].tn is None:
-                continue  # no supervisor, no decision time ("-" in the paper)
-            groups = [t[col].to_numpy(dtype=float) for t in tests if col in t.columns]
-            if not groups and metric == "decision_time_ms":  # older test.csv: per-run mean only
-                vals = [(r.test_summary() or {}).get("supervisor_ms_mean") for r in recs]
-                groups = [np.array([v]) for v in vals if v is not None]
-            mean, lo, hi = stratified_bootstrap_ci(groups, n_boot=n_boot) if groups else (np.nan,) * 3
-            rows.append({"mode": g.mode, "method": g.label, "metric": metric, "mean": mean, "ci_low": lo,
-                         "ci_high": hi, "n_seeds": len(groups),
-                         "n_episodes": int(sum(len(x) for x in groups))})
+            row = {"mode": g.mode, "method": g.label, "metric": metric, "mean": np.nan, "ci_low": np.nan,
+                   "ci_high": np.nan, "upper_bound_0_events": np.nan, "n_seeds": len(recs),
+                   "n_distinct_seed_outcomes": len(distinct), "n_episodes": 0, "seed_means": ""}
+            if metric in TIMING_METRICS:
+                if g.specs[0].tn is None:
+                    continue  # no supervisor, no decision time ("-" in the paper)
+                vals = [(read_timing(r.path).get("decision_time") or {}).get(TIMING_METRICS[metric])
+                        for r in recs]
+                vals = [v for v in vals if v is not None]
+                row.update(n_seeds=len(vals), n_distinct_seed_outcomes=len(vals),
+                           seed_means=";".join(SEED_MEAN_FORMAT % v for v in vals))
+                if vals:  # a machine-dependent median: no interval
+                    row["mean"] = float(np.median(vals))
+            else:
+                col = TEST_METRICS[metric]
+                groups = [t[col].to_numpy(dtype=float) for t in distinct]
+                row.update(seed_means=";".join(SEED_MEAN_FORMAT % t[col].to_numpy(dtype=float).mean()
+                                               for t in tests),
+                           n_episodes=int(sum(x.size for x in groups)))
+                if groups:
+                    row["mean"], row["ci_low"], row["ci_high"] = hierarchical_bootstrap_ci(groups, n_boot=n_boot)
+                    if metric in RATE_METRICS and row["mean"] == 0.0:
+                        row["upper_bound_0_events"] = zero_event_upper_bound(row["n_episodes"])
+            rows.append(row)
     return pd.DataFrame(rows, columns=TABLE_COLUMNS)
 
 

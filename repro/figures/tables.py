@@ -6,7 +6,12 @@ import math
 from pathlib import Path
 
 METRIC_NAMES = {"collision_rate": "collision rate", "avg_speed": "avg. speed (m/s)",
-                "decision_time_ms": "decision time (ms)"}
+                "decision_time_ms": "decision time (ms)", "decision_time_per_sim_step": "decision / sim step"}
+LEGEND = ("Mean over seeds x 30 test episodes, [95 % hierarchical bootstrap CI] (seeds resampled, then episodes "
+          "within each drawn seed). (≤ u): no collision in the cell's n episodes, u = 1 - 0.05^(1/n) its exact "
+          "one-sided 95 % upper bound. Seeds that played identical test episodes count once ('k of n seeds "
+          "distinct'). Decision time: median of the runs' medians per supervisor call in a dedicated timing "
+          "pass, and its ratio to one simulator step timed in the same pass.")
 MODE_TITLES = {"easy": "Easy", "medium": "Medium", "hard": "Hard"}
 CSV_FLOAT = "%.6f"
 
@@ -32,26 +37,40 @@ def layout(art, df):
     return methods, rows
 
 
-def _cell(row, with_ci=True) -> str:
+def cell_text(row, declared: int | None = None, with_ci: bool = True) -> str:
+    """One table cell: mean [CI] or mean (≤ upper bound), with how many seeds it rests on when that is fewer
+    than ``declared`` or when some seeds played identical episodes."""
     if row is None:
         return "–"
-    if row.n_seeds == 0:
+    mean = row.mean if isinstance(row, tuple) else row["mean"]  # a frame's itertuples() row or iloc row
+    if row.n_seeds == 0 or math.isnan(mean):
         return "missing"
-    if not with_ci or math.isnan(row.ci_low):
-        return _fmt(row["mean"])
-    return f"{_fmt(row['mean'])} [{_fmt(row.ci_low)}, {_fmt(row.ci_high)}]"
+    text = _fmt(mean)
+    if with_ci and not math.isnan(row.upper_bound_0_events):
+        text += f" (≤ {_fmt(row.upper_bound_0_events)})"
+    elif with_ci and not math.isnan(row.ci_low):
+        text += f" [{_fmt(row.ci_low)}, {_fmt(row.ci_high)}]"
+    if declared is not None and row.n_seeds < declared:
+        text += f" ({row.n_seeds}/{declared} seeds)"
+    if row.n_distinct_seed_outcomes < row.n_seeds:
+        text += f" ({row.n_distinct_seed_outcomes} of {row.n_seeds} seeds distinct)"
+    return text
+
+
+def declared_seeds(art) -> dict:
+    """(mode, method) -> number of runs declared for the cell."""
+    return {(g.mode, g.label): len(g.specs) for g in art.groups}
 
 
 def markdown(art, df, missing=()) -> str:
     methods, rows = layout(art, df)
-    lines = [f"# {art.paper.split(',')[0]}: {art.title}", "",
-             "Mean over 3 seeds x 30 test episodes, [95 % bootstrap CI] (episodes resampled within seeds).",
-             "",
+    n = declared_seeds(art)
+    lines = [f"# {art.paper.split(',')[0]}: {art.title}", "", LEGEND, "",
              "| Mode | Metric | " + " | ".join(methods) + " |",
              "|---|---|" + "---|" * len(methods)]
     for mode, metric, cells in rows:
         lines.append(f"| {MODE_TITLES.get(mode, mode)} | {METRIC_NAMES[metric]} | "
-                     + " | ".join(_cell(cells[m]) for m in methods) + " |")
+                     + " | ".join(cell_text(cells[m], n.get((mode, m))) for m in methods) + " |")
     if missing:
         lines += ["", f"Missing runs ({len(missing)}): " + ", ".join(missing)]
     return "\n".join(lines) + "\n"
@@ -74,6 +93,8 @@ def latex(art, df) -> str:
             r = cells[m]
             if r is None or r.n_seeds == 0 or math.isnan(r["mean"]):
                 vals.append("-")
+            elif not math.isnan(r.upper_bound_0_events):
+                vals.append(f"{_fmt(r['mean'])} {{\\scriptsize ($\\leq$ {_fmt(r.upper_bound_0_events)})}}")
             elif math.isnan(r.ci_low):
                 vals.append(_fmt(r["mean"]))
             else:
@@ -88,9 +109,11 @@ def rich_table(art, df):
     from rich.table import Table
 
     methods, rows = layout(art, df)
+    n = declared_seeds(art)
     t = Table("Mode", "Metric", *methods, title=f"{art.id}: {art.title}")
     for mode, metric, cells in rows:
-        t.add_row(MODE_TITLES.get(mode, mode), METRIC_NAMES[metric], *(_cell(cells[m]) for m in methods))
+        t.add_row(MODE_TITLES.get(mode, mode), METRIC_NAMES[metric],
+                  *(cell_text(cells[m], n.get((mode, m))) for m in methods))
     return t
 
 

@@ -47,3 +47,43 @@ def test_stratified_bootstrap():
 
 def test_outside():
     assert stats.outside(0.1, 0.0, 0.05) and not stats.outside(0.05, 0.0, 0.05)
+
+
+# --- DECISIONS.md §2 (revised): seed-to-seed variance inside the interval --------------------------------
+def test_hierarchical_ci_contains_the_seed_spread_the_stratified_one_ignores():
+    a, b = np.zeros(30), np.ones(30)  # two seeds that disagree completely, no noise within either
+    mean, lo, hi = stats.stratified_bootstrap_ci([a, b])
+    assert (mean, lo, hi) == (0.5, 0.5, 0.5)  # within-seed resampling sees no variance at all
+    mean, lo, hi = stats.hierarchical_bootstrap_ci([a, b])
+    # half the resamples draw the same seed twice: the interval reaches both seeds' values
+    assert (mean, lo, hi) == (0.5, 0.0, 1.0)
+
+
+def test_hierarchical_ci_is_repeatable_and_degenerate_on_constants():
+    rng = np.random.default_rng(3)
+    groups = [rng.normal(size=30), rng.normal(1, size=30), rng.normal(2, size=25)]
+    assert stats.hierarchical_bootstrap_ci(groups) == stats.hierarchical_bootstrap_ci(groups)
+    assert stats.hierarchical_bootstrap_ci(groups, seed=1) != stats.hierarchical_bootstrap_ci(groups)
+    assert stats.hierarchical_bootstrap_ci([np.full(30, 2.0)] * 3) == (2.0, 2.0, 2.0)
+    assert all(np.isnan(stats.hierarchical_bootstrap_ci([])))
+
+
+def test_hierarchical_ci_of_unequal_seeds_uses_only_each_seeds_own_episodes():
+    # padding must never be drawn: a seed of 2 episodes (value 5) beside one of 40 (value 1)
+    _, lo, hi = stats.hierarchical_bootstrap_ci([np.full(2, 5.0), np.ones(40)], n_boot=2000)
+    assert lo == 1.0 and hi == 5.0
+
+
+def test_zero_event_upper_bound_is_the_exact_one_sided_bound():
+    assert stats.zero_event_upper_bound(90) == pytest.approx(0.03273, abs=1e-5)
+    assert stats.zero_event_upper_bound(30) == pytest.approx(0.09503, abs=1e-5)
+    assert stats.zero_event_upper_bound(1) == pytest.approx(0.95)
+    # the bound is where 0 events in n trials has probability 0.05
+    assert (1 - stats.zero_event_upper_bound(90)) ** 90 == pytest.approx(0.05)
+    assert np.isnan(stats.zero_event_upper_bound(0))
+
+
+def test_distinct_outcomes_keep_the_first_of_identical_seeds():
+    assert stats.distinct_outcomes([b"x", b"y", b"x"]) == [0, 1]
+    assert stats.distinct_outcomes([b"x"] * 3) == [0]
+    assert stats.distinct_outcomes([]) == []

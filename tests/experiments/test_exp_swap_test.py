@@ -10,29 +10,33 @@ from repro.experiments.swap_test import swap_test
 DATA = Path(__file__).resolve().parents[2] / "data"
 
 
-def _cached(name_prefix: str) -> Path | None:
+def _cached(name_prefix: str) -> Path:
     found = sorted(p for p in (DATA / "runs").glob(f"{name_prefix}-*") if (p / "test.json").is_file())
-    return found[0] if found else None
+    assert found, f"committed run {name_prefix} missing from {DATA / 'runs'}"
+    return found[0]
+
+
+def _same_test(run: Path, tn):
+    cached = json.loads((run / "test.json").read_text())
+    ours = swap_test(run, tn=tn)
+    assert (ours["trained_tn"], ours["tested_tn"]) == (tn, tn)
+    for key in ("collision_rate", "avg_speed", "return", "merge_rate", "interventions_mean"):
+        assert ours[key] == cached[key], key
 
 
 def test_own_horizon_reproduces_the_cached_test():
-    run = _cached("ma2c-easy-local-wc200-tn3-s0")
-    if run is None:
-        pytest.skip("cached Easy T_n=3 run not in data/ yet")
-    cached = json.loads((run / "test.json").read_text())
-    ours = swap_test(run, tn=3)
-    assert (ours["trained_tn"], ours["tested_tn"]) == (3, 3)
-    for key in ("collision_rate", "avg_speed", "return"):
-        assert ours[key] == cached[key]
-    assert ours["interventions_mean"] == cached["interventions_mean"]
+    _same_test(_cached("ma2c-easy-local-wc200-tn3-s0"), 3)
+
+
+def test_own_horizon_reproduces_a_two_lane_runs_test():
+    # the swap builds the run's own env: two through lanes, N = 8 observation (a one-lane env cannot even
+    # feed this policy)
+    _same_test(_cached("ma2c-easy-local-wc200-tn8-lanes2-s0"), 8)
 
 
 def test_without_supervisor_nothing_is_replaced():
-    run = _cached("ma2c-easy-local-wc200-tn3-s0")
-    if run is None:
-        pytest.skip("cached Easy T_n=3 run not in data/ yet")
-    ours = swap_test(run, tn=None)
-    assert ours["tested_tn"] is None and ours["interventions_mean"] == 0.0 and ours["supervisor_ms_mean"] == 0.0
+    ours = swap_test(_cached("ma2c-easy-local-wc200-tn3-s0"), tn=None)
+    assert ours["tested_tn"] is None and ours["interventions_mean"] == 0.0
 
 
 def test_untrained_directory_is_refused(tmp_path):
