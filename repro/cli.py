@@ -2,18 +2,25 @@
 
 Every command reads its options from config dataclasses or plain arguments and calls into the package;
 heavy imports (torch, numba kernels) happen inside the commands so ``repro figure`` stays fast.
-Bad input ends with a one-line ``error: ...`` and exit code 2.
+
+Exit codes: 0 success; 1 a check that failed (a band violated, a run of a sweep failed, a re-test that
+differs from the cache); 2 bad input or a damaged file (one line ``error: ...`` naming it and the fix);
+130 interrupted (one line saying what was saved).  The run cache is found as ``repro.paths`` says
+(``--data-dir``, ``$REPRO_DATA_DIR``, the checkout's ``data/``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import typer
 from rich.console import Console
 
+from repro import __version__, paths
 from repro.algos.config import CONFIGS
 from repro.config import union_options
 
@@ -35,131 +42,279 @@ class InputError(Exception):
     """Bad user input: reported on one line, exit code 2."""
 
 
+class Interrupted(Exception):
+    """Ctrl-C, with what was saved: reported on one line, exit code 130."""
+
+
+@contextlib.contextmanager
+def _on_interrupt(saved: Callable[[], str]):
+    """Turn Ctrl-C inside the block into :class:`Interrupted` with the message ``saved()``."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        raise Interrupted(saved()) from None
+
+
+NOTHING_HALF_WRITTEN = "nothing is half-written (every file is written atomically)"
+DATA_DIR_HELP = "Run cache (default: $REPRO_DATA_DIR, else the checkout's data/)."
+
+
+def _out(text: str, to: Console | None = None) -> None:
+    """One line of output as is (no wrapping, markup or highlighting: paths and numbers stay copyable)."""
+    (to or console).print(text, highlight=False, markup=False, soft_wrap=True)
+
+
 def _print_json(obj) -> None:
     sys.stdout.write(json.dumps(obj, indent=None) + "\n")
 
 
-# help of a train option whose meaning differs between the algorithms' configs
-TRAIN_HELP = {"lr": "Learning rate: RMSprop's (ma2c, maa2c; mappo's actor) or K-FAC's (maacktr)."}
+def _version(value: bool) -> None:
+    if value:
+        _out(f"repro {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="Print the version and exit.")):
+    pass  # the app's help says what repro is; this callback only adds --version
+
+
+def _artifacts(kind: str | None = None) -> str:
+    """The declared artifact ids (of one kind), for the help texts."""
+    from repro.experiments import registry
+
+    return ", ".join(a.id for a in registry.ARTIFACTS.values() if kind in (None, a.kind))
+
+
+# help of a train option whose meaning differs between the algorithms' configs, or whose values the CLI spells
+TRAIN_HELP = {"lr": "Learning rate: RMSprop's (ma2c, maa2c; mappo's actor) or K-FAC's (maacktr).",
+              "tn": "Safety-supervisor horizon T_n in policy steps: an integer >= 1 (omit it for no supervisor; "
+                    "ma2c only).",
+              "w_c": "Collision penalty weight w_c of the reward: a number >= 0.",
+              "w_l": "Lane-change cost weight w_l of the reward, >= 0 (r_l = -1 per executed valid lane change); "
+                     "omit it for the scenario's: 0 with 1 through lane, 2 with 2.",
+              "init_from": "Curriculum: run directory of a finished parent run (same algorithm) whose final weights "
+                           "initialise this one (omit it to start from scratch)."}
 
 
 @app.command()
 @union_options(CONFIGS, aliases={"w_c": ["--wc", "--w-c"], "tn": ["--tn"]}, helps=TRAIN_HELP,
                key_help="Learning algorithm: ma2c (the paper's baseline) or one of the paper's MARL benchmarks "
                         "maa2c, mappo, maacktr (global reward, no masking, no supervisor).")
-def train(cfg, run_dir: Path = typer.Option(None, "--run-dir", help="Run directory (default: runs/<run id>).")):
+def train(cfg, run_dir: Path = typer.Option(None, "--run-dir", help="Run directory (default: runs/<run id> in "
+                                                                    "the checkout).")):
     """Train MA2C (the paper's baseline, optionally with the safety supervisor) or a MARL benchmark (MAA2C,
-    MAPPO, MAACKTR); resumes an interrupted run."""
+    MAPPO, MAACKTR); resumes an interrupted run from its last checkpoint (every --eval-every episodes)."""
+    from repro.algos import runs
     from repro.algos.evaluate import algo_module
-    from repro.algos.runs import run_id
 
-    run_dir = run_dir or Path("runs") / run_id(cfg)
-    out = algo_module(cfg.algo).train(cfg, run_dir, progress=True)
-    console.print(f"trained: {out}")
+    if cfg.w_c < 0:
+        raise InputError(f"--wc must be >= 0 (the collision penalty weight), got {cfg.w_c:g}")
+    run_dir = _out_path(run_dir, "--run-dir", is_dir=True) or paths.local("runs") / runs.run_id(cfg)
+    if runs.read_own_manifest(run_dir, cfg) is not None and runs.is_trained(run_dir):
+        _out(f"already complete: {run_dir} ({cfg.episodes} episodes); nothing to train")
+        return
+    with _on_interrupt(lambda: _train_saved(run_dir, cfg)):
+        out = algo_module(cfg.algo).train(cfg, run_dir, progress=True)
+    _out(f"trained: {out}")
+
+
+def _train_saved(run_dir: Path, cfg) -> str:
+    from repro.algos import runs
+    from repro.errors import DamagedFileError
+
+    try:  # the checkpoint itself: the manifest is written just after it
+        done = runs.torch_load(run_dir / runs.CHECKPOINT, "")["episodes_done"]
+    except (FileNotFoundError, KeyError, TypeError, DamagedFileError):
+        done = 0
+    if done:
+        return (f"{run_dir} keeps its checkpoint at episode {done} of {cfg.episodes}; the same command resumes "
+                "from there")
+    return (f"nothing saved before the first checkpoint (episode {cfg.eval_every}) of {run_dir}; the same command "
+            "starts it over")
 
 
 @app.command("eval")
 def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."),
           progress: bool = typer.Option(True, help="Show a progress bar."),
-          tn: str = typer.Option(None, "--tn", help="Test under this supervisor horizon instead of the run's own "
-                                                    "('none' = off); prints the summary, writes nothing.")):
-    """Final test of a trained run: 30 episodes (seeds 0..580 step 20); writes test.csv and test.json."""
+          force: bool = typer.Option(False, "--force", help="Re-test a run that has a test.json already (rewrites "
+                                                            "test.csv and test.json)."),
+          tn: str = typer.Option(None, "--tn", help="Test under this supervisor horizon instead of the run's own: "
+                                                    "an integer >= 1 or 'none' (off); prints the summary, writes "
+                                                    "nothing.")):
+    """Final test of a trained run: 30 episodes (seeds 0..580 step 20); writes test.csv and test.json.  A run
+    tested already returns its cached test.json (says so; --force re-tests)."""
     from repro.algos import evaluate, runs
 
-    if runs.read_manifest(run) is None:
-        raise InputError(f"{run} is not a run directory (no manifest.json)")
+    manifest = _run_manifest(run)
+    if not runs.is_trained(run):
+        raise InputError(f"{run}: training unfinished (manifest status {manifest.get('status')!r}, episode "
+                         f"{manifest.get('episodes_done', 0)}): the same repro train command resumes it")
+    runs.check_model(run)
     if tn is not None:
         from repro.experiments.swap_test import swap_test
 
         horizon = None if tn.strip().lower() == "none" else int(tn) if tn.strip().isdigit() else 0
         if horizon is not None and horizon < 1:
             raise InputError(f"--tn takes a horizon >= 1 or 'none', got {tn!r}")
-        summary = swap_test(run, horizon)
+        with _on_interrupt(lambda: "nothing written (--tn writes nothing)"):
+            summary = swap_test(run, horizon)
+    elif runs.is_complete(run) and not force:
+        summary = runs.read_test_summary(run)
+        _out(f"cached result: {run / runs.TEST_JSON} (--force re-tests)", err)
     else:
-        summary = evaluate.test_run(run, progress=progress)
+        with _on_interrupt(lambda: f"nothing written to {run} (test.csv and test.json are written after the last "
+                                   "episode)"):
+            summary = evaluate.test_run(run, progress=progress, force=force)
     _print_json(summary)
 
 
+def _run_manifest(run: Path) -> dict:
+    from repro.algos import runs
+
+    if not run.exists():
+        raise InputError(f"{run} is not a run directory (no such directory)")
+    if not run.is_dir():
+        raise InputError(f"{run} is not a run directory (a file)")
+    manifest = runs.read_manifest(run)
+    if manifest is None:
+        raise InputError(f"{run} is not a run directory (no manifest.json)")
+    return manifest
+
+
 @app.command()
-def sweep(artifact: str = typer.Argument(..., help="Artifact id (fig8, table1, ...), a comma list, or all."),
+def sweep(artifact: str = typer.Argument(..., help=f"Artifact id, a comma list of them, or all: {_artifacts()}."),
           budget: str = typer.Option("full", help="full (20,000 episodes) or smoke (a few hundred)."),
-          jobs: int = typer.Option(2, help="Runs trained in parallel (one core each)."),
+          jobs: int = typer.Option(2, min=1, help="Runs trained in parallel (one core each): an integer >= 1."),
           executor: str = typer.Option("local", help="local (process pool) or ray."),
           dry_run: bool = typer.Option(False, "--dry-run", help="List the runs and their status only."),
-          data_dir: Path = typer.Option(None, help="Run cache (default: data/ for full, runs/smoke/ for smoke)."),
-          algo: str = typer.Option(None, help="Only these algorithms' runs (comma list, e.g. mpc or maa2c,mappo).")):
-    """Train and test every missing run of an artifact, parents first; complete runs are skipped."""
-    from repro.experiments.sweep import sweep as run_sweep
+          data_dir: Path = typer.Option(None, help="Run cache (default: $REPRO_DATA_DIR or the checkout's data/ "
+                                                   "for full, the checkout's runs/<budget>/ otherwise)."),
+          algo: str = typer.Option(None, help="Only these algorithms' runs: a comma list of ma2c, maa2c, mappo, "
+                                              "maacktr, mpc.")):
+    """Train and test every missing run of an artifact, parents first; complete runs are skipped (exit 1 if a
+    run failed)."""
+    from repro.experiments import sweep as sweeps
 
     ids = "all" if artifact == "all" else [a.strip() for a in artifact.split(",") if a.strip()]
-    result = run_sweep(ids, budget=budget, jobs=jobs, executor=executor, dry_run=dry_run, data_dir=data_dir,
-                       algos=None if algo is None else _csv(algo, str))
+    data_dir = _out_path(data_dir, "--data-dir", is_dir=True)
+    algos = None if algo is None else _csv(algo, str)
+    with _on_interrupt(lambda: _sweep_saved(ids, budget, data_dir, algos)):
+        result = sweeps.sweep(ids, budget=budget, jobs=jobs, executor=executor, dry_run=dry_run, data_dir=data_dir,
+                              algos=algos)
     if not result.ok:
         raise typer.Exit(1)
 
 
+def _sweep_saved(ids, budget: str, data_dir: Path | None, algos) -> str:
+    from repro.experiments import sweep as sweeps
+
+    planned, _ = sweeps.plan(ids, budget, data_dir, algos=algos)
+    done = sum(p.status == "complete" for p in planned)
+    where = data_dir if data_dir is not None else sweeps.default_data_dir(budget)
+    return (f"{done} of {len(planned)} runs complete in {where} (INDEX.csv rewritten); the same command resumes "
+            "the others from their last checkpoints")
+
+
 @app.command()
-def figure(n: str = typer.Argument(..., help="Figure number of the paper (or an id such as figS1), or 'list'."),
+def figure(n: str = typer.Argument(..., help=f"Figure: {_artifacts('figure')} (or its number: 9 = fig9), or "
+                                              "'list' (every artifact and its cache status)."),
            budget: str = typer.Option("full", help="full or smoke."),
-           out: Path = typer.Option(None, help="Output directory (default: paper_figures/, smoke: runs/smoke/)."),
+           out: Path = typer.Option(None, help="Output directory (default: the checkout's paper_figures/; smoke: "
+                                               "runs/smoke/paper_figures/)."),
            allow_partial: bool = typer.Option(False, "--allow-partial", help="Draw what is cached."),
-           data_dir: Path = typer.Option(None, help="Run cache (default by budget).")):
+           data_dir: Path = typer.Option(None, help=DATA_DIR_HELP)):
     """Draw a figure of the paper's Section V from cached runs (paper_figures/figNN.png/.pdf/.csv)."""
     from repro import figures
 
     if n == "list":
         figures.print_figure_list(budget=budget, data_dir=data_dir)
         return
-    paths = figures.figure(_number(n), budget=budget, out=out, allow_partial=allow_partial, data_dir=data_dir)
-    for p in paths:
-        console.print(str(p))
+    written = figures.figure(_number(n), budget=budget, out=_out_path(out, "--out", is_dir=True),
+                             allow_partial=allow_partial, data_dir=data_dir)
+    for p in written:
+        _out(str(p))
 
 
 @app.command()
-def table(n: str = typer.Argument(..., help="Table number of the paper (1, 2, 3) or an id such as tableS1."),
+def table(n: str = typer.Argument(..., help=f"Table: {_artifacts('table')} (or its number: 1 = table1)."),
           budget: str = typer.Option("full", help="full or smoke."),
-          out: Path = typer.Option(None, help="Output directory (default: paper_figures/, smoke: runs/smoke/)."),
+          out: Path = typer.Option(None, help="Output directory (default: the checkout's paper_figures/; smoke: "
+                                              "runs/smoke/paper_figures/)."),
           allow_partial: bool = typer.Option(False, "--allow-partial", help="Fill what is cached."),
-          data_dir: Path = typer.Option(None, help="Run cache (default by budget).")):
+          data_dir: Path = typer.Option(None, help=DATA_DIR_HELP)):
     """Build a table of the paper from cached runs (paper_figures/tableN.md/.csv/.tex)."""
     from repro import figures
 
-    paths = figures.table(_number(n), budget=budget, out=out, allow_partial=allow_partial, data_dir=data_dir)
-    for p in paths:
-        console.print(str(p))
+    written = figures.table(_number(n), budget=budget, out=_out_path(out, "--out", is_dir=True),
+                            allow_partial=allow_partial, data_dir=data_dir)
+    for p in written:
+        _out(str(p))
 
 
 @app.command()
-def compare(data_dir: Path = typer.Option(Path("data"), help="Run cache."),
-            out: Path = typer.Option(Path("docs/reproduction.md"), help="Scorecard to write.")):
+def compare(data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
+            out: Path = typer.Option(None, help="Scorecard to write (default: the checkout's docs/reproduction.md).")):
     """Write the scorecard: every number of the paper beside ours, flagged outside the paper's noise."""
     from repro.experiments.compare import compare as write_compare
 
-    console.print(str(write_compare(data_dir, out=out)))
+    _out(str(write_compare(data_dir, out=_out_path(out, "--out", is_dir=False))))
 
 
 @app.command()
-def check(data_dir: Path = typer.Option(Path("data"), help="Run cache."),
-          bounds: Path = typer.Option(Path("data/tolerances.toml"), help="Tolerance bands."),
-          suggest: str = typer.Option(None, help="Print bands around the cached cells of this table "
-                                                 "(e.g. table2) as TOML to append to the bounds file."),
-          write: bool = typer.Option(False, help="With --suggest: replace that table's bands in the bounds file.")):
-    """Check every headline number of the cache against its band in data/tolerances.toml (exit 1 if any leaves)."""
+def check(data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
+          bounds: Path = typer.Option(None, help="Tolerance bands (default: tolerances.toml of the data directory)."),
+          suggest: str = typer.Option(None, help=f"Print bands around the cached cells of this table "
+                                                 f"({_artifacts('table')}) as TOML to append to the bounds file."),
+          write: bool = typer.Option(False, help="With --suggest: replace that table's bands in the bounds file."),
+          rerun: bool = typer.Option(False, "--rerun", help="First re-test every cached model with the current code "
+                                                            "(a shadow cache; the cache is not touched): every "
+                                                            "test.csv must equal the cached one (timings aside) and "
+                                                            "the bands judge the fresh numbers. Heavy: the MPC's "
+                                                            "runs take most of an hour."),
+          jobs: int = typer.Option(1, min=1, help="With --rerun: runs re-tested in parallel (one core each): an "
+                                                  "integer >= 1.")):
+    """Check every headline number of the cache against its band in tolerances.toml (exit 1 if one leaves its
+    band or, with --rerun, if a re-test differs from the cache)."""
     from repro.experiments import tolerances
 
+    data_dir = paths.cached_data_dir(data_dir)
+    bounds = bounds if bounds is not None else tolerances.default_path(data_dir)
     if suggest is not None:
         if write:
-            console.print(f"{len(tolerances.rewrite(suggest, data_dir, bounds))} bands for {suggest} in {bounds}")
+            _out(f"{len(tolerances.rewrite(suggest, data_dir, bounds))} bands for {suggest} in {bounds}")
         else:
             console.print(tolerances.to_toml(tolerances.suggest(suggest, data_dir)), end="", highlight=False,
                           markup=False, soft_wrap=True)
         return
-    violations = tolerances.check(data_dir, path=bounds)
-    for v in violations:
-        err.print(f"outside: {v}", highlight=False, markup=False, soft_wrap=True)
-    console.print(f"{len(tolerances.load(bounds)) - len(violations)} bounds hold, {len(violations)} violated")
-    if violations:
+    loaded = tolerances.load(bounds)
+    if not rerun:
+        failed = _report_bands(tolerances.check(data_dir, bounds=loaded), len(loaded))
+    else:
+        import tempfile
+
+        from repro.experiments import retest
+
+        with tempfile.TemporaryDirectory(prefix="repro-rerun-") as shadow, \
+                _on_interrupt(lambda: f"nothing written (the re-tests ran in a temporary directory; {data_dir} is "
+                                      "untouched)"):
+            results = retest.retest_cache(data_dir, shadow, jobs=jobs)
+            differ = [r for r in results if not r.equal]
+            for r in differ:
+                _out(f"differs: {r}", err)
+            _out(f"re-tested {len(results)} runs with the current code: {len(results) - len(differ)} equal to the "
+                 f"cache, {len(differ)} differ")
+            failed = _report_bands(tolerances.check(shadow, bounds=loaded), len(loaded)) or bool(differ)
+    if failed:
         raise typer.Exit(1)
+
+
+def _report_bands(violations, n_bounds: int) -> bool:
+    for v in violations:
+        _out(f"outside: {v}", err)
+    _out(f"{n_bounds - len(violations)} bounds hold, {len(violations)} violated")
+    return bool(violations)
 
 
 @app.command()
@@ -174,12 +329,13 @@ def rollout(backend: str = typer.Option("highway", help="fast or highway."),
 
     if policy not in ("idle", "random"):
         raise InputError(f"unknown policy {policy!r}; choose idle or random")
+    out = _out_path(out, "--out", is_dir=False)
     console.print(str(run_rollout(backend, mode, seed, policy, out, lanes=lanes)))
 
 
 @bench_app.command("sim")
 def bench_sim(mode: str = typer.Option("hard", help="easy, medium or hard."),
-              episodes: int = typer.Option(3, help="Seeded episodes for the highway backend."),
+              episodes: int = typer.Option(3, min=1, help="Seeded episodes for the highway backend."),
               as_json: bool = typer.Option(False, "--json", help="Print one JSON object.")):
     """Policy steps/s of both backends on the same seeded episodes, their ratio, resets/s, compile time."""
     from repro.sim.bench import bench_sim as run
@@ -192,8 +348,8 @@ def bench_sim(mode: str = typer.Option("hard", help="easy, medium or hard."),
 @bench_app.command("supervisor")
 def bench_supervisor(modes: str = typer.Option("easy,medium,hard", help="Comma-separated modes."),
                      tns: str = typer.Option("3,6,7,8,9,10,12,14", help="Comma-separated horizons T_n."),
-                     states: int = typer.Option(1000, help="States per (mode, T_n) for the timing."),
-                     episodes: int = typer.Option(100, help="Episodes per collision-rate cell."),
+                     states: int = typer.Option(1000, min=1, help="States per (mode, T_n) for the timing."),
+                     episodes: int = typer.Option(100, min=1, help="Episodes per collision-rate cell."),
                      as_json: bool = typer.Option(False, "--json", help="Print JSON lists.")):
     """Supervisor decision time (mean, p99) per mode x T_n, and the collision rate it leaves to a random
     masked policy (off, T_n = 3, T_n = 8)."""
@@ -232,29 +388,42 @@ def _csv(text: str, kind):
         raise InputError(f"cannot parse {text!r} as a comma-separated list") from None
 
 
+def _out_path(path: Path | None, option: str, is_dir: bool) -> Path | None:
+    """An output path given on the command line: a directory (``is_dir``) or a file, in a directory that
+    exists (no parent directory is invented)."""
+    if path is None or (is_dir and path.is_dir()):
+        return path
+    if path.exists() and path.is_dir() != is_dir:
+        raise InputError(f"{option} {path} is a " + ("file, not a directory" if is_dir else "directory; give a file"))
+    if not path.parent.is_dir():
+        raise InputError(f"{option} {path}: directory {path.parent} does not exist")
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Console entry point: one-line errors with exit code 2 for bad input."""
-    from repro.errors import USER_ERRORS
+    """Console entry point: the exit codes of the module docstring, every error on one line."""
+    from repro.errors import USER_ERRORS, first_line
 
     try:
-        app(args=argv, standalone_mode=False)
-    except typer.Exit as e:
-        return e.exit_code
-    except typer.Abort:
-        err.print("aborted")
+        code = app(args=argv, standalone_mode=False)  # without standalone mode typer returns the exit code
+    except Interrupted as e:
+        _out(f"interrupted: {e}", err)
+        return 130
+    except typer.Abort:  # end of input at a prompt
+        _out("aborted", err)
         return 130
     except UsageError as e:
         if type(e).__name__ == "NoArgsIsHelpError" and e.ctx is not None:  # bare `repro`: show the help
             console.print(e.ctx.get_help(), highlight=False, markup=False)
             return 0
-        msg = e.format_message().splitlines()[0] if e.format_message() else str(e)
-        err.print(f"error: {msg}", highlight=False, markup=False, soft_wrap=True)
+        _out(f"error: {first_line(e.format_message() or e)}", err)
         return 2
     except (InputError, *USER_ERRORS) as e:
-        err.print(f"error: {str(e).splitlines()[0] if str(e) else type(e).__name__}", highlight=False, markup=False,
-                  soft_wrap=True)
+        _out(f"error: {first_line(e, 400)}", err)
         return 2
-    return 0
+    if code == 130:  # typer turned a Ctrl-C outside the commands' own handlers into exit code 130
+        _out(f"interrupted: {NOTHING_HALF_WRITTEN}", err)
+    return code if isinstance(code, int) else 0
 
 
 if __name__ == "__main__":

@@ -15,7 +15,6 @@ Actions are always sampled (never argmax) from uniforms drawn from a ``torch.Gen
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -154,27 +153,45 @@ def test_run(run_dir, progress: bool = True, force: bool = False) -> dict:
     Writes ``test.csv`` and ``test.json`` and returns the summary; an already tested run returns its
     ``test.json`` unless ``force``.
     """
-    from repro.algos.ma2c import make_train_env
-
     run_dir = Path(run_dir)
     if not runs.is_trained(run_dir):
         raise ValueError(f"{run_dir}: not a trained run (needs a finished manifest.json and model.pt)")
     if runs.is_complete(run_dir) and not force:
-        return json.loads((run_dir / runs.TEST_JSON).read_text())
+        return runs.read_test_summary(run_dir)
     manifest = runs.read_manifest(run_dir)
     mod = algo_module(manifest["config"]["algo"])
     own = getattr(mod, "test_run", test_run)
     if own is not test_run:  # an algorithm with its own episode loop (the MPC)
         return own(run_dir, progress=progress, force=force)
-    cfg = mod.TrainConfig(**manifest["config"])
+    return write_test(run_dir, manifest, test_rows(run_dir, progress=progress))
+
+
+def test_rows(run_dir, seeds=None, progress: bool = False) -> list[dict]:
+    """The final test's episode rows of a trained run, written nowhere: all of them, or those of the test
+    ``seeds`` (a learned policy's episodes share one generator stream, so its ``seeds`` must be the first
+    ones of :data:`TEST_SEEDS`; an algorithm with its own episode loop, the MPC's ``play``, reseeds every
+    episode and takes any of them)."""
+    from repro.algos.ma2c import make_train_env
+
+    run_dir = Path(run_dir)
+    manifest = runs.read_manifest(run_dir)
+    mod = algo_module(manifest["config"]["algo"])
+    cfg = runs.config_from_manifest(manifest, mod.TrainConfig)
+    seeds = TEST_SEEDS if seeds is None else tuple(int(s) for s in seeds)
+    episodes = [(s, None) for s in seeds]
+    if hasattr(mod, "play"):
+        return mod.play(cfg, episodes, progress, f"test {run_dir.name}")
+    if seeds != TEST_SEEDS[: len(seeds)]:
+        raise ValueError(f"a learned policy's test episodes share one generator stream: seeds must be the first "
+                         f"of {TEST_SEEDS[:3]}..., got {seeds[:3]}...")
+    runs.check_model(run_dir)
     policy = mod.load_policy(run_dir / runs.MODEL)
     env = make_train_env(cfg)
     generator = policy_generator(cfg.seed, STREAM_TEST)
-    episodes = [(s, None) for s in TEST_SEEDS]
     with _progress(progress, f"test {run_dir.name}", len(episodes)) as advance:
         rows = evaluate_policy(env, policy, generator, episodes, on_episode=lambda row: advance())
     env.close()
-    return write_test(run_dir, manifest, rows)
+    return rows
 
 
 def write_test(run_dir: Path, manifest: dict, rows: list[dict]) -> dict:

@@ -310,7 +310,8 @@ def init_network(cfg, network_class: type[nn.Module] = ActorCritic) -> nn.Module
 def parent_weights(cfg) -> dict:
     """The final weights (model.pt) of the curriculum parent ``cfg.init_from``, a finished run of the same
     algorithm family (MA2C for ma2c, else the algorithm itself)."""
-    return torch.load(_check_parent(cfg) / runs.MODEL, weights_only=True)
+    parent = _check_parent(cfg)
+    return runs.torch_load(parent / runs.MODEL, f"restore it or train the parent run {parent.name} again")
 
 
 def _check_parent(cfg) -> Path:
@@ -346,25 +347,30 @@ def train_run(cfg, run_dir, learner_cls, progress: bool = True, stop_after: int 
     ``stop_after``: return, as if interrupted, once that many episodes are done (for tests).
     """
     run_dir = Path(run_dir)
-    manifest = runs.read_own_manifest(run_dir, cfg)
+    runs.read_own_manifest(run_dir, cfg)
     if runs.is_trained(run_dir):
         return run_dir
     if cfg.init_from is not None:
         _check_parent(cfg)
     run_dir.mkdir(parents=True, exist_ok=True)
-    if manifest is None:
-        manifest = runs.new_manifest(cfg)
-        runs.atomic_write_json(run_dir / runs.MANIFEST, manifest)
+    with runs.training_lock(run_dir):
+        manifest = runs.read_own_manifest(run_dir, cfg)  # again under the lock: another process may have trained
+        if runs.is_trained(run_dir):
+            return run_dir
+        fresh = manifest is None
+        if fresh:
+            manifest = runs.new_manifest(cfg)  # with the first segment's provenance
+            runs.atomic_write_json(run_dir / runs.MANIFEST, manifest)
 
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        return _train(cfg, run_dir, manifest, learner_cls, progress, stop_after)
-    finally:
-        torch.set_num_threads(threads)
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            return _train(cfg, run_dir, manifest, learner_cls, progress, stop_after, fresh)
+        finally:
+            torch.set_num_threads(threads)
 
 
-def _train(cfg, run_dir, manifest, learner_cls, progress, stop_after) -> Path:
+def _train(cfg, run_dir, manifest, learner_cls, progress, stop_after, fresh=True) -> Path:
     learner = learner_cls(cfg)
     generator = policy_generator(cfg.seed, STREAM_TRAIN)
     train_rows = {c: [] for c in runs.TRAIN_COLUMNS}
@@ -373,11 +379,15 @@ def _train(cfg, run_dir, manifest, learner_cls, progress, stop_after) -> Path:
 
     ckpt_path = run_dir / runs.CHECKPOINT
     if ckpt_path.is_file():
-        ckpt = torch.load(ckpt_path, weights_only=True)
+        ckpt = runs.torch_load(ckpt_path, "delete it to restart the run from episode 0")
         learner.load_state_dict(ckpt)
         generator.set_state(ckpt["generator"])
         train_rows, eval_rows = ckpt["train_rows"], ckpt["eval_rows"]
         done, steps_done, wall = ckpt["episodes_done"], ckpt["steps_done"], ckpt["wall_time_s"]
+    if not fresh:  # a resume (or a restart before the first checkpoint): record the code that goes on
+        runs.atomic_write_json(run_dir / runs.MANIFEST, runs.begin_segment(manifest, done))
+        if progress:
+            _say(f"resuming {run_dir} from episode {done} ({'checkpoint.pt' if done else 'no checkpoint yet'})")
 
     env, eval_env = make_train_env(cfg), make_train_env(cfg)
     lanes = run_lanes(cfg)
@@ -435,6 +445,12 @@ def _train(cfg, run_dir, manifest, learner_cls, progress, stop_after) -> Path:
     env.close()
     eval_env.close()
     return run_dir
+
+
+def _say(text: str) -> None:
+    from rich.console import Console
+
+    Console(stderr=True).print(text, highlight=False, markup=False, soft_wrap=True)
 
 
 class _TrainProgress:

@@ -3,7 +3,10 @@
 This is the contract with the artifact pipeline (``repro.experiments``); the names are fixed:
 
 - ``manifest.json``  who/what/where: run id, config, config hash, status "running" | "complete",
-  versions, git sha, machine, episodes done, wall time, steps/s, created/finished timestamps;
+  versions, git sha, machine, episodes done, wall time, steps/s, created/finished timestamps, and
+  ``segments``: one entry per training start or resume (the episode it started from, its git sha, whether
+  the package source differed from that commit, package versions), so a run trained partly by later code
+  says so;
 - ``train.csv.gz``   one row per training episode (:data:`TRAIN_COLUMNS`; floats to 8 significant digits,
   which keeps a 20,000-episode log near 0.5 MB; the checkpoint keeps them exact); written when training
   finishes (a running run's rows so far are in checkpoint.pt);
@@ -14,6 +17,9 @@ This is the contract with the artifact pipeline (``repro.experiments``); the nam
 - ``checkpoint.pt``  model, optimiser, generator state, episodes done and the rows so far (for resuming);
 - ``test.csv`` / ``test.json``  the final test (:data:`TEST_COLUMNS`; written by ``repro.algos.evaluate``).
 
+While a process trains in a run directory it holds an exclusive lock on its ``.lock`` file (removed when
+training stops); a second process training the same run stops with an error instead of interleaving.
+
 A run is identified by ``run_id(cfg) = f"{run_name(cfg)}-{config_hash(cfg)}"``: a readable name plus
 8 hex digits of the SHA-256 of the canonical JSON of every config field, where ``init_from`` (the
 curriculum parent's directory) is replaced by the parent's run id (its directory name), so the hash
@@ -22,6 +28,7 @@ does not depend on where the data lives.  Every file is written atomically (temp
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime as _dt
 import gzip
@@ -34,6 +41,8 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+from repro.errors import DamagedFileError, ReproUsageError, first_line
+
 MANIFEST = "manifest.json"
 TRAIN_CSV = "train.csv.gz"
 EVALS_CSV = "evals.csv"
@@ -41,6 +50,7 @@ MODEL = "model.pt"
 CHECKPOINT = "checkpoint.pt"
 TEST_CSV = "test.csv"
 TEST_JSON = "test.json"
+LOCK = ".lock"
 
 EPISODE_METRICS = ("return", "avg_speed", "crashed", "steps", "merged", "interventions", "supervisor_ms")
 TRAIN_FLOAT_FORMAT = "%.8g"
@@ -174,15 +184,43 @@ def versions() -> dict:
             "numba": numba_v, "highway_env": _dist_version("highway-env"), "repro": repro.__version__}
 
 
-def git_sha() -> str | None:
-    """``git rev-parse HEAD`` of the source tree holding this package, or None."""
+def _git(*args: str) -> str | None:
+    """stdout of a git command run in the package's source directory, or None (no git, not a checkout)."""
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
-                             capture_output=True, text=True, timeout=10)
+        out = subprocess.run(["git", *args], cwd=_PACKAGE_DIR, capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
         return None
-    sha = out.stdout.strip()
-    return sha if out.returncode == 0 and sha else None
+    return out.stdout if out.returncode == 0 else None
+
+
+_PACKAGE_DIR = Path(__file__).resolve().parents[1]  # repro/
+
+
+def git_sha() -> str | None:
+    """``git rev-parse HEAD`` of the source tree holding this package, or None."""
+    sha = (_git("rev-parse", "HEAD") or "").strip()
+    return sha or None
+
+
+def git_dirty() -> bool | None:
+    """Whether the package source (``repro/``, untracked files included) differs from the commit ``git_sha``
+    names; None outside a git checkout.  The run cache and docs do not count: they change while a sweep
+    runs, the code that trains does not."""
+    status = _git("--no-optional-locks", "status", "--porcelain", "--untracked-files=normal", "--", ".")
+    return None if status is None else bool(status.strip())
+
+
+def segment(from_episode: int) -> dict:
+    """Provenance of one training segment (a start or a resume): the code and environment that trained
+    the episodes from ``from_episode`` on (until the next segment's ``from_episode``)."""
+    return {"from_episode": int(from_episode), "started": utc_now(), "git_sha": git_sha(), "git_dirty": git_dirty(),
+            "versions": versions()}
+
+
+def begin_segment(manifest: dict, from_episode: int) -> dict:
+    """Append a resume's :func:`segment` to the manifest (a manifest from before segments gets its list now)."""
+    manifest.setdefault("segments", []).append(segment(from_episode))
+    return manifest
 
 
 def machine() -> dict:
@@ -210,17 +248,110 @@ def new_manifest(cfg) -> dict:
         "steps_per_s": None,
         "created": utc_now(),
         "finished": None,
+        "segments": [segment(0)],
     }
 
 
 # --- reading ------------------------------------------------------------------------------------------
+_RESTORE = "restore it (git checkout) or delete the run directory to start the run over"
+
+
 def read_manifest(run_dir) -> dict | None:
-    """The run's manifest, or None when there is none."""
+    """The run's manifest, or None when there is none (``DamagedFileError`` naming it when it is unreadable)."""
     p = Path(run_dir) / MANIFEST
     if not p.is_file():
         return None
-    with open(p) as f:
-        return json.load(f)
+    try:
+        manifest = json.loads(p.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise DamagedFileError(p, f"not valid JSON: {first_line(e)}", _RESTORE) from None
+    if not isinstance(manifest, dict) or not isinstance(manifest.get("config", {}), dict):
+        raise DamagedFileError(p, "not a JSON object with a config object", _RESTORE)
+    return manifest
+
+
+def torch_load(path, fix: str):
+    """``torch.load`` (weights only) of a run file; ``DamagedFileError`` saying ``fix`` when it is unreadable."""
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing: {fix}")
+    try:
+        return torch.load(path, weights_only=True)
+    except Exception:  # noqa: BLE001 - a truncated zip, garbage, a foreign pickle: torch's words mislead
+        raise DamagedFileError(path, "truncated, or not a PyTorch weights file", fix) from None
+
+
+def check_model(run_dir) -> None:
+    """Raise ``DamagedFileError`` unless a trained run's model.pt loads (an eval-only run has none)."""
+    manifest = read_manifest(run_dir)
+    if manifest is not None and manifest.get("eval_only") is not True:
+        weights = torch_load(Path(run_dir) / MODEL, "restore it (git checkout) or delete the run directory and "
+                                                    "train the run again")
+        if not isinstance(weights, dict):
+            raise DamagedFileError(Path(run_dir) / MODEL, "not a state_dict", "restore it or train the run again")
+
+
+def read_test_summary(run_dir) -> dict:
+    """test.json of a tested run (``DamagedFileError`` when unreadable)."""
+    p = Path(run_dir) / TEST_JSON
+    try:
+        summary = json.loads(p.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise DamagedFileError(p, f"not valid JSON: {first_line(e)}", "re-test the run: repro eval RUN --force") \
+            from None
+    if not isinstance(summary, dict):
+        raise DamagedFileError(p, "not a JSON object", "re-test the run: repro eval RUN --force")
+    return summary
+
+
+class RunLockedError(ReproUsageError):
+    """Another process is training in the run directory."""
+
+
+@contextlib.contextmanager
+def training_lock(run_dir):
+    """Hold the run directory's exclusive lock (``.lock``, with the holder's pid) while training in it.
+
+    ``flock`` dies with its process, so a killed training leaves no stale lock; the file is removed on exit.
+    A lock file unlinked by its holder between our open and our lock is retried on the new file."""
+    import fcntl
+
+    path = Path(run_dir) / LOCK
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(fd, 32).decode(errors="replace").strip() or "?"
+            os.close(fd)
+            raise RunLockedError(f"{run_dir} is being trained by another process (pid {holder}): wait for it "
+                                 "to finish or stop it") from None
+        try:
+            same = os.fstat(fd).st_ino == os.stat(path).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        yield
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+        os.close(fd)
+
+
+def config_from_manifest(manifest: dict, cls):
+    """The config a manifest records, as ``cls`` reads it: a field added after the run was made takes the value
+    the run implicitly had (``LATER_FIELDS``), not today's default."""
+    from repro.algos.config import LATER_FIELDS
+
+    own = {f.name for f in dataclasses.fields(cls)}
+    return cls(**({k: v for k, v in LATER_FIELDS.items() if k in own} | manifest["config"]))
 
 
 def read_own_manifest(run_dir, cfg) -> dict | None:

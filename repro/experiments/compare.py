@@ -135,13 +135,14 @@ def scorecard(data_dir: Path, budget: str = "full") -> str:
     return "\n".join(lines)
 
 
-def compare(data_dir: Path | str | None = None, out: Path | str = Path("docs/reproduction.md"),
-            budget: str = "full") -> Path:
-    """Write the scorecard to ``out`` and return its path."""
+def compare(data_dir: Path | str | None = None, out: Path | str | None = None, budget: str = "full") -> Path:
+    """Write the scorecard to ``out`` (default: the checkout's docs/reproduction.md) and return its path; the
+    data directory must hold a run cache."""
+    from repro import paths
     from repro.experiments.cache import atomic_write_text
 
-    data_dir = Path(data_dir) if data_dir is not None else default_data_dir(budget)
-    out = Path(out)
+    data_dir = paths.cached_data_dir(data_dir if data_dir is not None else default_data_dir(budget))
+    out = Path(out) if out is not None else paths.local("docs/reproduction.md")
     atomic_write_text(out, scorecard(data_dir, budget) + kept_discussion(out))
     return out
 

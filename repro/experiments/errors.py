@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
+from repro.errors import ReproUsageError
 
-class ReproUsageError(Exception):
-    """Something the user can fix with another command (the CLI maps it to exit code 2)."""
-
-    exit_code = 2
+__all__ = ["AlgorithmNotImplementedError", "MissingRunsError", "NotBuildableError", "ReproUsageError",
+           "UnknownArtifactError"]
 
 
 class UnknownArtifactError(ReproUsageError, KeyError):

@@ -44,9 +44,12 @@ def get_budget(budget: str | Budget) -> Budget:
 
 
 def default_data_dir(budget: str | Budget) -> Path:
-    """Full runs live in the committed cache ``data/``; anything else in the git-ignored ``runs/<budget>``."""
+    """Full runs live in the committed cache (the checkout's ``data/``, or ``$REPRO_DATA_DIR``: see
+    ``repro.paths``); anything else in the git-ignored ``runs/<budget>`` of the checkout."""
+    from repro import paths
+
     name = get_budget(budget).name
-    return Path("data") if name == "full" else Path("runs") / name
+    return paths.data_dir() if name == "full" else paths.local("runs") / name
 
 
 # The TrainConfig fields a spec pins (everything else stays at the TrainConfig default).

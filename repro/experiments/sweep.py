@@ -44,6 +44,25 @@ def limit_threads() -> None:
         pass
 
 
+def worker_init() -> None:
+    """A pool worker: one thread, and Ctrl-C left to the parent, which stops the workers (one message, not a
+    traceback from each; their runs resume from their checkpoints)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    limit_threads()
+
+
+def stop_pool(pool) -> None:
+    """Stop a process pool now: drop the queued work and terminate the workers (a run's lock dies with them)."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        p.terminate()
+    for p in procs:
+        p.join(10)
+
+
 # --- the training API (repro.algos) -------------------------------------------------------------
 class Trainer:
     """Turns specs into complete run directories through repro.algos (train, then test_run)."""
@@ -125,6 +144,9 @@ class InlineLauncher:
         done, self._done = self._done, []
         return done
 
+    def abort(self):
+        pass
+
     def close(self):
         pass
 
@@ -139,7 +161,7 @@ class LocalLauncher:
 
         self.trainer, self.data_dir, self.capacity = trainer, data_dir, jobs
         self._new_pool = lambda: ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"),
-                                                     initializer=limit_threads)
+                                                     initializer=worker_init)
         self.pool = self._new_pool()
         self.futures = {}
         self.retries: dict[RunSpec, int] = {}
@@ -180,6 +202,9 @@ class LocalLauncher:
                     self.submit(spec)
         return out
 
+    def abort(self):
+        stop_pool(self.pool)
+
     def close(self):
         self.pool.shutdown(wait=True, cancel_futures=True)
 
@@ -219,6 +244,10 @@ class RayLauncher:
             except Exception as e:  # noqa: BLE001
                 out.append((spec, None, e))
         return out
+
+    def abort(self):
+        for ref in self.refs:
+            self.ray.cancel(ref, force=True)
 
     def close(self):
         pass
@@ -305,6 +334,9 @@ def sweep(artifact_ids: Iterable[str] | str = "all", budget: str = "full", jobs:
         raise ValueError(f"unknown executor {executor!r}; choose 'local' or 'ray'")
     try:
         _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s)
+    except KeyboardInterrupt:
+        launcher.abort()  # the runs in flight keep their last checkpoints
+        raise
     finally:
         launcher.close()
         write_index(data_dir)

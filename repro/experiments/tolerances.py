@@ -25,10 +25,11 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from repro.errors import first_line
 from repro.experiments import registry
 from repro.experiments.specs import default_data_dir
 
-DEFAULT_PATH = Path("data/tolerances.toml")
+BOUNDS_FILE = "tolerances.toml"  # in the data directory
 # Band half-widths that `suggest` puts around a cached table cell: the test's sampling noise at 3 x 30
 # episodes is about this size.  Decision times get only an upper bound (they depend on the machine).
 HALF_WIDTH = {"collision_rate": 0.05, "avg_speed": 0.75}
@@ -61,10 +62,20 @@ class Violation:
         return f"{self.bound.label}: {self.reason}"
 
 
-def load(path: Path | str = DEFAULT_PATH) -> list[Bound]:
+def default_path(data_dir: Path | str | None = None, budget: str = "full") -> Path:
+    """The bounds file of a data directory (default: the budget's, see ``repro.paths``)."""
+    return (Path(data_dir) if data_dir is not None else default_data_dir(budget)) / BOUNDS_FILE
+
+
+def load(path: Path | str | None = None) -> list[Bound]:
     """Parse and validate the bounds file (``ValueError`` with a one-line message on a bad entry)."""
-    with open(path, "rb") as f:
-        data = tomllib.load(f)
+    path = Path(path) if path is not None else default_path()
+    if not path.is_file():
+        raise FileNotFoundError(f"no bounds file {path}: write one with `repro check --suggest TABLE --write`")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path} is not valid TOML: {first_line(e)}") from None
     known = set(Bound.__dataclass_fields__)
     bounds = []
     for i, entry in enumerate(data.get("bound", [])):
@@ -89,13 +100,14 @@ def load(path: Path | str = DEFAULT_PATH) -> list[Bound]:
     return bounds
 
 
-def check(data_dir: Path | str | None = None, path: Path | str = DEFAULT_PATH, budget: str = "full",
-          missing_ok: bool = False) -> list[Violation]:
-    """Every bound the cache violates (a value outside [min, max]; a missing run unless ``missing_ok``)."""
+def check(data_dir: Path | str | None = None, path: Path | str | None = None, budget: str = "full",
+          missing_ok: bool = False, bounds: list[Bound] | None = None) -> list[Violation]:
+    """Every bound (of the file ``path``, default: the data directory's; or the parsed ``bounds``) the cache
+    violates: a value outside [min, max], or a missing run unless ``missing_ok``."""
     from repro.experiments.compare import curve_finals_for, table_results
 
     data_dir = Path(data_dir) if data_dir is not None else default_data_dir(budget)
-    bounds = load(path)
+    bounds = bounds if bounds is not None else load(path if path is not None else default_path(data_dir))
     tables = table_results(data_dir, budget) if any(b.series is None for b in bounds) else {}
     finals = curve_finals_for({b.artifact for b in bounds if b.series is not None}, data_dir, budget)
     out = []
@@ -152,11 +164,11 @@ def to_toml(bounds: list[Bound]) -> str:
     return "\n\n".join(blocks) + "\n"
 
 
-def rewrite(artifact_id: str, data_dir: Path | str | None = None, path: Path | str = DEFAULT_PATH,
+def rewrite(artifact_id: str, data_dir: Path | str | None = None, path: Path | str | None = None,
             budget: str = "full") -> list[Bound]:
-    """Replace the bands of one table in the bounds file by :func:`suggest`'s (the file's leading comment and
-    every other artifact's bands are kept); returns the new bands."""
-    path = Path(path)
+    """Replace the bands of one table in the bounds file (default: the data directory's) by :func:`suggest`'s
+    (the file's leading comment and every other artifact's bands are kept); returns the new bands."""
+    path = Path(path) if path is not None else default_path(data_dir, budget)
     art = registry.get(artifact_id, "table")
     new = suggest(art.id, data_dir, budget)
     text = path.read_text() if path.is_file() else ""

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from repro.experiments import registry
-from repro.experiments.errors import MissingRunsError, NotBuildableError, UnknownArtifactError
+from repro.experiments.errors import MissingRunsError, NotBuildableError, ReproUsageError, UnknownArtifactError
 from repro.experiments.specs import default_data_dir
 
 __all__ = ["Built", "MissingRunsError", "NotBuildableError", "build", "figure", "figure_list",
@@ -32,8 +32,11 @@ class Built(list):
 
 def default_out(budget: str) -> Path:
     """Full-budget outputs go to the committed ``paper_figures/``; others next to their git-ignored runs."""
-    d = default_data_dir(budget)
-    return Path("paper_figures") if d == Path("data") else d / "paper_figures"
+    from repro import paths
+    from repro.experiments.specs import get_budget
+
+    return paths.local("paper_figures") if get_budget(budget).name == "full" else default_data_dir(budget) / \
+        "paper_figures"
 
 
 def stem(art: registry.Artifact) -> str:
@@ -42,9 +45,22 @@ def stem(art: registry.Artifact) -> str:
     return art.id
 
 
-def _paths(budget, out, data_dir):
-    return (Path(out) if out is not None else default_out(budget),
-            Path(data_dir) if data_dir is not None else default_data_dir(budget))
+def cache_dir(budget: str, data_dir=None) -> Path:
+    """The run cache to draw from (default: the budget's); the full budget's (the committed cache) must exist:
+    without it, "these runs are missing, sweep them" would be the wrong advice."""
+    from repro import paths
+    from repro.experiments.specs import get_budget
+
+    data_dir = Path(data_dir) if data_dir is not None else default_data_dir(budget)
+    return paths.cached_data_dir(data_dir) if get_budget(budget).name == "full" else data_dir
+
+
+def _paths(budget, out, data_dir, need_data: bool = True):
+    """(output directory, run cache or None when the artifact needs none)."""
+    out = Path(out) if out is not None else default_out(budget)
+    if out.exists() and not out.is_dir():
+        raise ReproUsageError(f"--out {out} is a file, not a directory")
+    return out, cache_dir(budget, data_dir) if need_data else None
 
 
 def figure(n, budget: str = "full", out: Path | None = None, allow_partial: bool = False,
@@ -57,7 +73,7 @@ def figure(n, budget: str = "full", out: Path | None = None, allow_partial: bool
     art = registry.get(n, "figure")
     if art.kind != "figure":
         raise UnknownArtifactError(f"{art.id} is a table; use table()")
-    out, data_dir = _paths(budget, out, data_dir)
+    out, data_dir = _paths(budget, out, data_dir, need_data=art.source != "analytic")
     missing: list[str] = []
     if art.source == "not_buildable":
         raise NotBuildableError(f"{art.id} is not buildable yet: {art.reason}")
@@ -93,7 +109,8 @@ def _policy_episode(art, budget, data_dir, allow_partial):
     rec = next(iter(found.records.values()))[0]
     f = rec.path / "policy_episode.csv"
     if not f.exists():
-        raise MissingRunsError(art.id, [f"{rec.run_id}/{f.name}"], 1, sweep_command(art.id, budget), data_dir)
+        raise MissingRunsError(art.id, [f"{rec.run_id}/{f.name}"], 1, sweep_command(art.id, budget, data_dir),
+                               data_dir)
     return pd.read_csv(f), []
 
 
@@ -182,6 +199,6 @@ def print_figure_list(budget: str = "full", data_dir: Path | None = None,
     """Print every artifact with its cache status (``repro figure list``); returns the statuses."""
     from rich.console import Console
 
-    statuses = figure_list(budget, data_dir)
+    statuses = figure_list(budget, cache_dir(budget, data_dir))
     (console or Console()).print(figure_list_table(statuses))
     return statuses

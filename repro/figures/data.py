@@ -35,8 +35,22 @@ class Found:
     total: int = 0
 
 
-def sweep_command(artifact_id: str, budget: str) -> str:
-    return f"repro sweep {artifact_id}" + ("" if get_budget(budget).name == "full" else f" --budget {budget}")
+def sweep_command(artifact_id: str, budget: str, data_dir=None) -> str:
+    """The command that makes an artifact's runs, repeating the budget and the data directory it was given
+    (when not the default)."""
+    cmd = f"repro sweep {artifact_id}" + ("" if get_budget(budget).name == "full" else f" --budget {budget}")
+    if data_dir is not None and Path(data_dir).resolve() != _default_or_none(budget):
+        cmd += f" --data-dir {data_dir}"
+    return cmd
+
+
+def _default_or_none(budget: str) -> Path | None:
+    from repro.paths import NoDataError
+
+    try:
+        return default_data_dir(budget).resolve()
+    except NoDataError:  # an installed copy without a checkout: every data directory was given
+        return None
 
 
 def find_runs(art: registry.Artifact, budget="full", data_dir=None, allow_partial=False,
@@ -69,7 +83,7 @@ def find_runs(art: registry.Artifact, budget="full", data_dir=None, allow_partia
         if art.source == "not_buildable" or unbuilt:
             why = art.reason or f"algorithm(s) not implemented yet: {', '.join(unbuilt)}"
             raise NotBuildableError(f"{art.id}: {len(out.missing)} of {out.total} runs missing and {why}")
-        raise MissingRunsError(art.id, out.missing, out.total, sweep_command(art.id, budget), data_dir)
+        raise MissingRunsError(art.id, out.missing, out.total, sweep_command(art.id, budget, data_dir), data_dir)
     return out
 
 

@@ -3,11 +3,13 @@
 import dataclasses
 import gzip
 import json
+import os
 
 import pytest
 
 from repro.algos import runs
 from repro.algos.config import TrainConfig
+from repro.errors import DamagedFileError
 
 
 def test_run_name_is_readable():
@@ -79,3 +81,69 @@ def test_status_helpers(tmp_path):
     assert runs.is_trained(d) and not runs.is_complete(d)
     (d / runs.TEST_JSON).write_text("{}")
     assert runs.is_complete(d)
+
+
+# --- damaged files, provenance, the training lock ----------------------------------------------------------
+@pytest.mark.parametrize(("text", "problem"), [("{\"a\": ", "not valid JSON"), ("[1, 2]", "not a JSON object"),
+                                               ('{"config": 3}', "not a JSON object"), ("\xff", "not valid JSON")])
+def test_a_damaged_manifest_names_its_file_and_the_fix(tmp_path, text, problem):
+    (tmp_path / runs.MANIFEST).write_text(text, encoding="latin-1")
+    with pytest.raises(DamagedFileError) as e:
+        runs.read_manifest(tmp_path)
+    msg = str(e.value)
+    assert msg.startswith(f"{tmp_path / runs.MANIFEST} is unreadable ({problem}") and "delete the run directory" in msg
+
+
+@pytest.mark.parametrize("data", [b"", b"garbage", b"PK\x03\x04truncated"])
+def test_unreadable_weights_name_the_file_and_the_fix(tmp_path, data):
+    (tmp_path / runs.MODEL).write_bytes(data)
+    with pytest.raises(DamagedFileError, match=r"model\.pt is unreadable \(truncated, or not a PyTorch weights "
+                                                    r"file\): do this"):
+        runs.torch_load(tmp_path / runs.MODEL, "do this")
+    with pytest.raises(FileNotFoundError, match="missing: do this"):
+        runs.torch_load(tmp_path / "absent.pt", "do this")
+
+
+def test_each_training_segment_records_its_provenance(tmp_path):
+    from repro.algos.ma2c import train
+
+    cfg = TrainConfig(mode="easy", episodes=4, eval_every=2)
+    assert [s["from_episode"] for s in runs.new_manifest(cfg)["segments"]] == [0]
+    d = train(cfg, tmp_path / "run", progress=False, stop_after=2)
+    train(cfg, d, progress=False)
+    m = runs.read_manifest(d)
+    assert [s["from_episode"] for s in m["segments"]] == [0, 2] and m["episodes_done"] == 4
+    for s in m["segments"]:
+        assert set(s) == {"from_episode", "started", "git_sha", "git_dirty", "versions"}
+        assert (s["git_sha"], s["git_dirty"], s["versions"]) == (runs.git_sha(), runs.git_dirty(), runs.versions())
+    assert m["git_sha"] == m["segments"][0]["git_sha"]  # the creation record stays as it was
+    old = {k: v for k, v in m.items() if k != "segments"}  # a manifest from before segments: the list starts
+    assert runs.begin_segment(old, 7)["segments"][0]["from_episode"] == 7
+
+
+def test_git_dirty_tells_the_package_source_from_its_commit():
+    import subprocess
+
+    status = subprocess.run(["git", "status", "--porcelain", "--", "."], cwd=runs._PACKAGE_DIR, capture_output=True,
+                            text=True)
+    assert status.returncode == 0, "the tests run from a git checkout"
+    assert runs.git_dirty() is bool(status.stdout.strip())
+
+
+def test_a_run_directory_is_locked_while_training(tmp_path):
+    from repro.algos.ma2c import train
+
+    d = tmp_path / "run"
+    d.mkdir()
+    with runs.training_lock(d):
+        assert (d / runs.LOCK).read_text().strip() == str(os.getpid())
+        with pytest.raises(runs.RunLockedError, match=f"{d} is being trained by another process \\(pid "
+                                                      f"{os.getpid()}\\)"):
+            train(TrainConfig(mode="easy", episodes=2, eval_every=2), d, progress=False)
+        with pytest.raises(runs.RunLockedError):  # a second lock (another open file) is refused too
+            with runs.training_lock(d):
+                pass
+    assert not (d / runs.LOCK).exists()
+    with runs.training_lock(d):  # free again
+        pass
+    assert runs.read_manifest(d) is None  # the refused training wrote nothing

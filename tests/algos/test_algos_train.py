@@ -12,7 +12,8 @@ from repro.algos import evaluate, runs
 from repro.algos.ma2c import TrainConfig, init_network, train
 
 EPISODES, EVAL_EVERY = 300, 100
-TIMING = {"created", "finished", "wall_time_s", "steps_per_s"}
+# timing fields, and the provenance of the training segments (a resumed run has one segment more)
+TIMING = {"created", "finished", "wall_time_s", "steps_per_s", "segments"}
 
 
 def cfg_(**kw):

@@ -1,46 +1,33 @@
-"""Proof that the committed cache came from this code: re-train a cached run's first 400 episodes from its
-manifest and reproduce its first two evaluation points (within 1e-6)."""
+"""Proof that the committed cache came from this code (heavy: ``pytest -m slow``): re-train a cached run's first
+400 episodes from its manifest and reproduce its first two evaluation points (within 1e-6), for MA2C (from
+scratch, curriculum, with the supervisor, two through lanes) and MAA2C; re-play the MPC's whole test.
+(The default suite re-derives 10 training episodes and re-tests a model of every algorithm:
+test_exp_retest.py.)"""
 
 from __future__ import annotations
-
-import json
-from pathlib import Path
 
 import pandas as pd
 import pytest
 
-DATA = Path(__file__).resolve().parents[2] / "data"
 METRICS = ["return", "avg_speed", "crashed", "steps", "merged", "n_cav"]
-
-
-def _cached_runs() -> list[Path]:
-    runs = []
-    for manifest in sorted((DATA / "runs").glob("*/manifest.json")):
-        m = json.loads(manifest.read_text())
-        if m.get("status") == "complete" and m["config"].get("algo") == "ma2c" and m["config"]["episodes"] >= 400:
-            runs.append(manifest.parent)
-    return runs
+PREFIX = {
+    "scratch": "ma2c-hard-local-wc200-s0-afe4d68f",
+    "curriculum": "ma2c-hard-local-wc200-s0-cur-95ab96df",
+    # executed-action runs of tableS1 (they stay, as its supplement, while the supervised studies move on)
+    "supervised": "ma2c-medium-local-wc200-tn8-s0-b9614887",
+    "two-lanes": "ma2c-medium-local-wc200-lanes2-s0-45e65cab",
+    "maa2c": "maa2c-medium-global-wc200-s2021-182a076f",
+}
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("pick", ["scratch", "curriculum", "supervised"])
-def test_cached_run_rederives(pick, tmp_path):
-    from repro.algos.config import TrainConfig
-    from repro.algos.ma2c import train
+@pytest.mark.parametrize("pick", list(PREFIX))
+def test_cached_run_rederives(pick, tmp_path, committed_run, committed_config):
+    from repro.algos.evaluate import algo_module
 
-    configs = {r: json.loads((r / "manifest.json").read_text())["config"] for r in _cached_runs()}
-    wanted = {"scratch": lambda c: c["init_from"] is None and c["tn"] is None,
-              "curriculum": lambda c: c["init_from"] is not None and c["tn"] is None,
-              "supervised": lambda c: c["init_from"] is None and c["tn"] is not None}[pick]
-    runs = [r for r, c in configs.items() if wanted(c)]
-    if not runs:
-        pytest.skip(f"no complete cached {pick} run in data/runs yet")
-    run = runs[0]
-    config = json.loads((run / "manifest.json").read_text())["config"]
-    if config["init_from"] is not None:  # the parent lives in this checkout's cache, wherever it was trained
-        config["init_from"] = str(DATA / "runs" / Path(config["init_from"]).name)
-    config["episodes"] = 400
-    out = train(TrainConfig(**config), tmp_path / run.name, progress=False)
+    run = committed_run(PREFIX[pick])
+    cfg = committed_config(run, episodes=400)
+    out = algo_module(cfg.algo).train(cfg, tmp_path / run.name, progress=False)
 
     cached = pd.read_csv(run / "evals.csv")
     fresh = pd.read_csv(out / "evals.csv")
@@ -50,3 +37,11 @@ def test_cached_run_rederives(pick, tmp_path):
     for col in METRICS:
         diff = (fresh[col].astype(float) - cached[col].astype(float)).abs().max()
         assert diff <= 1e-6, f"{run.name}: {col} differs by {diff}"
+
+
+@pytest.mark.slow
+def test_the_mpcs_whole_test_replays(committed_run):
+    from repro.experiments import retest
+
+    result = retest.retest(committed_run("mpc-medium-global-wc200-s0-3a2bbec9"))
+    assert result.episodes == 30 and result.equal, str(result)

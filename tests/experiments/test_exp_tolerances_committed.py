@@ -2,8 +2,6 @@
 
 from pathlib import Path
 
-import pytest
-
 from repro.experiments import tolerances
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -11,8 +9,7 @@ BOUNDS = ROOT / "data" / "tolerances.toml"
 
 
 def test_committed_cache_within_tolerances():
-    if not BOUNDS.exists():
-        pytest.skip("no data/tolerances.toml committed yet")
+    assert BOUNDS.is_file(), f"committed {BOUNDS} is missing"
     assert tolerances.load(BOUNDS), "the tolerance file bounds nothing"
     violations = tolerances.check(ROOT / "data", path=BOUNDS)
     assert not violations, "; ".join(str(v) for v in violations)

@@ -1,7 +1,8 @@
 """Committed outputs equal what the committed cache regenerates (numbers, not image bytes).
 
 Iterates over whatever figNN.csv / tableN.csv (and supplementary figSN / tableSN) exist in paper_figures/;
-an artifact whose cache in data/ is not complete is skipped with the reason.
+a committed output whose runs are not all in data/ fails (it cannot be regenerated), as does an empty
+paper_figures/.
 """
 
 import re
@@ -29,12 +30,10 @@ def artifact_id(f: Path) -> str:
 
 @pytest.mark.parametrize("path", committed() or [None], ids=lambda p: p.name if p else "none")
 def test_committed_output_matches_the_cache(path, tmp_path):
-    if path is None:
-        pytest.skip("no committed figure or table data in paper_figures/ yet")
+    assert path is not None, f"no committed figure or table data in {OUT}"
     aid = artifact_id(path)
     status = {s.id: s.status for s in figures.figure_list("full", DATA)}[aid]
-    if status not in ("complete", "analytic"):
-        pytest.skip(f"{aid}: cache in data/ is {status}")
+    assert status in ("complete", "analytic"), f"committed {path.name}: its runs in data/ are {status}"
     figures.build(aid, data_dir=DATA, out=tmp_path, **({"show": False} if aid.startswith("table") else {}))
     ours, theirs = pd.read_csv(tmp_path / path.name), pd.read_csv(path)
     assert list(ours.columns) == list(theirs.columns)

@@ -1,0 +1,95 @@
+"""Regression checks that re-execute: cached models re-tested, cached training prefixes re-derived, with the
+current code, on a fixed stratified set of cached runs (every algorithm; with and without the supervisor; one
+and two through lanes; the MPC).  A change of the simulator, the reward, the supervisor or an algorithm moves
+their numbers and fails here; ``repro check --rerun`` re-tests the whole cache.
+
+The runs are fixed by id: a committed run that goes missing is a failure, not a skip.
+"""
+
+from __future__ import annotations
+
+import gzip
+import io
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from repro.algos import evaluate
+from repro.experiments import retest
+
+# One run per stratum.  Supervised MA2C: an executed-action run of tableS1 (kept as its supplement while the
+# supervised studies are retrained with the proposed action).
+STRATIFIED = {
+    "ma2c": "ma2c-medium-local-wc200-s2000-42d62c9d",
+    "ma2c-supervised": "ma2c-hard-local-wc200-tn8-s0-cur-87c8af5d",
+    "ma2c-two-lanes": "ma2c-easy-local-wc200-lanes2-s2021-80ed0956",
+    "maa2c": "maa2c-easy-global-wc200-s0-b9f0149e",
+    "mappo": "mappo-medium-global-wc200-s2000-dafa03b1",
+    "maacktr": "maacktr-hard-global-wc200-s2021-1b405180",
+    "mpc": "mpc-easy-global-wc200-s2000-b1408155",
+}
+# The MPC solves an NLP per CAV and step (~10 s per Easy episode): one episode (seed 40, 2 CAVs) here; its
+# episodes reseed the controller each, so any of them replays alone.  Every episode: repro check --rerun.
+MPC_SEEDS = (40,)
+PREFIX_EPISODES = 10  # training episodes re-derived per run (the whole 400-episode prefix: test_exp_rederive)
+
+
+@pytest.mark.parametrize("key", list(STRATIFIED))
+def test_cached_model_retests_equal(key, committed_run):
+    run = committed_run(STRATIFIED[key])
+    result = retest.retest(run, MPC_SEEDS if key == "mpc" else None)
+    assert result.episodes == (len(MPC_SEEDS) if key == "mpc" else len(evaluate.TEST_SEEDS))
+    assert result.equal, str(result)
+
+
+def train_log(text_or_path) -> pd.DataFrame:
+    data = text_or_path.read_bytes() if isinstance(text_or_path, Path) else text_or_path
+    return pd.read_csv(io.BytesIO(gzip.decompress(data)), dtype=str, keep_default_na=False)
+
+
+@pytest.mark.parametrize("key", [k for k in STRATIFIED if k != "mpc"])
+def test_cached_training_prefix_rederives(key, tmp_path, committed_run, committed_config):
+    """The first training episodes of a cached run, re-trained from its manifest, give the same log rows as
+    written (8 significant digits: return, speed, loss, entropy, ...), timings aside."""
+    run = committed_run(STRATIFIED[key])
+    cfg = committed_config(run, episodes=PREFIX_EPISODES)
+    out = evaluate.algo_module(cfg.algo).train(cfg, tmp_path / run.name, progress=False)
+    ours = train_log(out / "train.csv.gz")
+    theirs = train_log(run / "train.csv.gz").iloc[:PREFIX_EPISODES]
+    assert list(ours.columns) == list(theirs.columns) and len(ours) == PREFIX_EPISODES
+    for c in ours.columns:
+        if c not in retest.TIMING_COLUMNS:
+            assert ours[c].tolist() == theirs[c].tolist(), f"{run.name}: column {c} differs"
+
+
+def test_differences_name_the_cell_and_ignore_timings():
+    cached_csv = "seed,n_cav,return,supervisor_ms\n0,2,1.5,0.1\n20,3,2.5,0.2\n"
+    assert retest.differences(cached_csv, "seed,n_cav,return,supervisor_ms\n0,2,1.5,9.9\n20,3,2.5,0.3\n") == []
+    assert retest.differences(cached_csv, "seed,n_cav,return,supervisor_ms\n20,3,2.5,0.2\n") == []
+    assert retest.differences(cached_csv, "seed,n_cav,return,supervisor_ms\n0,2,1.5000001,0.1\n") == \
+        ["seed 0 return: 1.5000001 != cached 1.5"]
+    assert retest.differences(cached_csv, "seed,n_cav,return\n0,2,1.5\n") == []  # timings moved elsewhere
+    assert retest.differences(cached_csv, "seed,n_cav\n0,2\n")[0].startswith("columns")
+    assert retest.differences(cached_csv, "seed,n_cav,return\n40,2,1.5\n") == ["seeds ['40'] not in the cached "
+                                                                               "test.csv"]
+
+
+def test_retest_cache_writes_a_shadow_and_leaves_the_cache(tmp_path, committed_run):
+    """repro check --rerun's shadow cache: fresh test files, links to the rest, the cache itself untouched."""
+    import shutil
+
+    data = tmp_path / "data"
+    tested, untested = committed_run(STRATIFIED["ma2c"]), committed_run(STRATIFIED["maa2c"])
+    shutil.copytree(tested, data / "runs" / tested.name)
+    shutil.copytree(untested, data / "runs" / untested.name, ignore=shutil.ignore_patterns("test.*"))
+    before = {p: p.read_bytes() for p in data.rglob("*") if p.is_file()}
+    results = retest.retest_cache(data, tmp_path / "shadow", jobs=1, progress=False)
+    assert [r.run_id for r in results] == [tested.name] and results[0].equal, str(results[0])
+    assert {p: p.read_bytes() for p in data.rglob("*") if p.is_file()} == before
+    shadow = tmp_path / "shadow" / "runs"
+    assert (shadow / tested.name / "model.pt").is_symlink() and not (shadow / tested.name / "test.csv").is_symlink()
+    assert json.loads((shadow / tested.name / "test.json").read_text())["episodes"] == len(evaluate.TEST_SEEDS)
+    assert sorted(p.name for p in (shadow / untested.name).iterdir()) == sorted(
+        p.name for p in (data / "runs" / untested.name).iterdir())
