@@ -26,6 +26,7 @@ def test_paper_numbers_cover_the_three_tables():
 
 
 def test_scorecard_without_runs_says_not_run_yet(tmp_path):
+    (tmp_path / "runs").mkdir()  # an empty run cache (no cache at all is an error: test_cli)
     out = compare.compare(tmp_path, out=tmp_path / "reproduction.md")
     text = out.read_text()
     assert text.count("| not run yet |") == len(TABLE_CELLS) + len(CLAIMS)
@@ -42,6 +43,7 @@ def test_scorecard_with_runs(cache, tmp_path):
 
 
 def test_regenerating_keeps_the_hand_written_discussion(tmp_path):
+    (tmp_path / "runs").mkdir()
     out = tmp_path / "reproduction.md"
     compare.compare(tmp_path, out=out)
     generated = out.read_text()

@@ -37,15 +37,17 @@ def test_fig3_is_the_merging_cost(tmp_path):
 
 
 def test_missing_runs_name_the_runs_and_the_command(tmp_path):
+    data = tmp_path / "data"
+    (data / "runs").mkdir(parents=True)  # an empty run cache
     with pytest.raises(MissingRunsError) as e:
-        figures.figure(8, data_dir=tmp_path / "data", out=tmp_path)
+        figures.figure(8, data_dir=data, out=tmp_path)
     msg = str(e.value)
     assert "\n" not in msg
     assert "18 of 18 runs missing" in msg and "ma2c-easy-local-wc200-s0" in msg
-    assert msg.endswith("make them with: repro sweep fig8")
+    assert msg.endswith(f"make them with: repro sweep fig8 --data-dir {data}")  # the data directory it was given
     assert e.value.exit_code == 2
-    with pytest.raises(MissingRunsError, match=r"repro sweep table1 --budget smoke$"):
-        figures.table(1, budget="smoke", data_dir=tmp_path / "data", out=tmp_path)
+    with pytest.raises(MissingRunsError, match=rf"repro sweep table1 --budget smoke --data-dir {data}$"):
+        figures.table(1, budget="smoke", data_dir=data, out=tmp_path)
     assert not (tmp_path / "fig08.png").exists()
 
 
