@@ -40,7 +40,11 @@ def _print_json(obj) -> None:
 
 
 # help of a train option whose meaning differs between the algorithms' configs
-TRAIN_HELP = {"lr": "Learning rate: RMSprop's (ma2c, maa2c; mappo's actor) or K-FAC's (maacktr)."}
+TRAIN_HELP = {"lr": "Learning rate: RMSprop's (ma2c, maa2c), mappo's actor's (Adam; coded: RMSprop) or K-FAC's "
+                    "(maacktr).",
+              "variant": "Benchmark implementation (mappo, maacktr): standard (the published algorithm: MAPPO of Yu "
+                         "et al. 2022, K-FAC at lr 0.25; the default) or coded (the authors' code, as in the runs "
+                         "cached before the variants existed)."}
 
 
 @app.command()

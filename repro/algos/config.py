@@ -22,10 +22,16 @@ MODES = ("easy", "medium", "hard")
 REWARDS = ("local", "global")
 BACKENDS = ("fast", "highway")
 STORED_ACTIONS = ("executed", "proposed")
+VARIANTS = ("standard", "coded")  # of MAPPO and MAACKTR (DECISIONS.md §5, revised)
+# The fields only standard MAPPO has (Yu et al. 2022), with their defaults; None in a coded config.
+MAPPO_STANDARD_ONLY = {"gae_lambda": 0.95, "epochs": 15, "batch_episodes": 10, "value_clip": 0.2,
+                       "entropy_coef": 0.01, "value_coef": 1.0, "adam_eps": 1e-5, "huber_delta": 10.0}
 # Fields added after the first cached runs, with the value every run made before they existed implicitly had:
 # a field is hashed only when it differs from that value, so those runs keep their ids (this is a frozen
-# hashing rule, independent of the fields' current defaults).
-LATER_FIELDS = {"stored_action": "executed", "lanes": 1, "w_l": None}
+# hashing rule, independent of the fields' current defaults).  The benchmarks' runs made before the variants
+# existed are "coded", and a coded config leaves every standard-only field None.
+LATER_FIELDS = {"stored_action": "executed", "lanes": 1, "w_l": None, "variant": "coded",
+                **dict.fromkeys(MAPPO_STANDARD_ONLY)}
 LANES = (1, 2)  # through lanes of the scenarios built (= repro.sim.road.THROUGH_LANES, a test checks)
 # = repro.sim.scene.MAX_CAV_BY_LANES; evaluation episode i runs i + offset CAVs, the offset being the
 # density's lowest CAV count (a test checks both)
@@ -143,65 +149,128 @@ class MAA2CConfig(A2CConfig):
 
 
 @dataclass
-class MAPPOConfig(RunConfig):
+class VariantConfig(RunConfig):
+    """A benchmark with two implementations (DECISIONS.md §5, revised): ``standard`` (the published algorithm,
+    the default) and ``coded`` (the authors' public code, bit-identical to the runs cached before the variants
+    existed).  A field whose default depends on the variant defaults to None, resolved from
+    :attr:`VARIANT_DEFAULTS`; a field only the other variant uses must stay None (it is not hashed)."""
+
+    VARIANT_DEFAULTS: ClassVar[dict] = {"standard": {}, "coded": {}}
+
+    variant: str = "standard"
+    """Implementation: standard (the published algorithm, the default) or coded (the authors' public code)."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        _check(self.variant in VARIANTS, f"unknown variant {self.variant!r}; choose 'standard' or 'coded'")
+        own = self.VARIANT_DEFAULTS[self.variant]
+        for name in sorted(set().union(*self.VARIANT_DEFAULTS.values()) - set(own)):
+            _check(getattr(self, name) is None,
+                   f"{name} does not apply to the {self.variant} variant of {self.algo} (got {getattr(self, name)!r})")
+        for name, default in own.items():
+            if getattr(self, name) is None:
+                setattr(self, name, default)
+
+
+@dataclass
+class MAPPOConfig(VariantConfig):
     ALGO: ClassVar[str] = "mappo"
     SUPERVISED: ClassVar[bool] = False
+    VARIANT_DEFAULTS: ClassVar[dict] = {
+        "standard": {"grad_clip": 10.0, **MAPPO_STANDARD_ONLY},
+        "coded": {"grad_clip": 5.0, "rms_alpha": 0.99, "rms_eps": 1e-8, "target_update_every": 3},
+    }
 
     algo: str = "mappo"
-    """Learning algorithm: mappo (benchmark: PPO-clip actor, Q(s,a) critic, old policy refreshed every 3 episodes)."""
+    """Learning algorithm: mappo (benchmark: PPO actor shared by the CAVs; standard: centralised V, GAE, several
+    epochs per batch; coded: Q(s,a) critic, old policy refreshed every 3 episodes)."""
+    variant: str = "standard"
+    """Implementation: standard (Yu et al. 2022: V on an agent-specific global state, GAE, clipped value, entropy,
+    Adam, several epochs per batch of episodes; the default) or coded (the authors' code, reference-code.md §7.3)."""
     reward: str = "global"
     """Training reward: global (mean over CAVs, the paper's benchmark setting) or local (regional)."""
     tn: int | None = None
     """Safety-supervisor horizon: must stay None (the benchmarks run without the supervisor)."""
     episodes: int = 20000
-    """Number of training episodes (one update per agent each)."""
+    """Number of training episodes (standard: one update per batch_episodes; coded: one per agent each)."""
     lr: float = 5e-4
-    """RMSprop learning rate of the actor."""
+    """Learning rate of the actor (standard: Adam; coded: RMSprop)."""
     critic_lr: float = 5e-4
-    """RMSprop learning rate of the Q(s,a) critic."""
-    rms_alpha: float = 0.99
-    """RMSprop smoothing constant alpha (actor and critic)."""
-    rms_eps: float = 1e-8
-    """RMSprop epsilon (torch's default: the authors' MAPPO does not pass the ini's 1e-5)."""
-    grad_clip: float = 5.0
-    """Gradient-norm clip (actor and critic)."""
+    """Learning rate of the critic (standard: V, Adam; coded: Q(s,a), RMSprop)."""
+    rms_alpha: float | None = None
+    """Coded only: RMSprop smoothing constant alpha, actor and critic (None = 0.99)."""
+    rms_eps: float | None = None
+    """Coded only: RMSprop epsilon (None = 1e-8, torch's default: the authors' MAPPO does not pass the ini's 1e-5)."""
+    grad_clip: float | None = None
+    """Gradient-norm clip, actor and critic (None = the variant's: standard 10, coded 5)."""
     gamma: float = 0.99
-    """Discount factor of the Monte-Carlo returns."""
+    """Discount factor."""
     reward_scale: float = 20.0
     """Rewards are divided by this before computing returns."""
     clip_eps: float = 0.2
     """PPO clip range epsilon: the ratio is clipped to [1 - eps, 1 + eps]."""
-    target_update_every: int = 3
-    """The old policy and the target critic are hard-copied from the live ones every this many episodes."""
+    target_update_every: int | None = None
+    """Coded only: the old policy and the target critic are hard-copied every this many episodes (None = 3)."""
+    gae_lambda: float | None = None
+    """Standard only: GAE lambda (None = 0.95)."""
+    epochs: int | None = None
+    """Standard only: PPO epochs (full-batch actor and critic steps) per batch (None = 15)."""
+    batch_episodes: int | None = None
+    """Standard only: training episodes per on-policy batch, i.e. per update (None = 10)."""
+    value_clip: float | None = None
+    """Standard only: the new V is clipped to the old V +- this in the clipped value loss (None = 0.2)."""
+    entropy_coef: float | None = None
+    """Standard only: entropy bonus coefficient (None = 0.01)."""
+    value_coef: float | None = None
+    """Standard only: value-loss coefficient (None = 1)."""
+    adam_eps: float | None = None
+    """Standard only: Adam epsilon, actor and critic (None = 1e-5)."""
+    huber_delta: float | None = None
+    """Standard only: delta of the Huber value loss on normalised returns (None = 10)."""
 
     def __post_init__(self):
         super().__post_init__()
-        self.target_update_every = _as_int("target_update_every", self.target_update_every)
-        _coerce_floats(self, "lr", "critic_lr", "rms_alpha", "rms_eps", "grad_clip", "gamma", "reward_scale",
-                       "clip_eps")
-        _check_positive(self, "lr", "critic_lr")
-        _check_open_unit(self, "rms_alpha")
-        _check_positive(self, "rms_eps", "grad_clip")
+        _coerce_floats(self, "lr", "critic_lr", "grad_clip", "gamma", "reward_scale", "clip_eps")
+        _check_positive(self, "lr", "critic_lr", "grad_clip")
         _check_returns(self)
         _check_open_unit(self, "clip_eps")
-        _check(self.target_update_every >= 1, f"target_update_every must be >= 1, got {self.target_update_every}")
+        if self.variant == "coded":
+            self.target_update_every = _as_int("target_update_every", self.target_update_every)
+            _coerce_floats(self, "rms_alpha", "rms_eps")
+            _check_open_unit(self, "rms_alpha")
+            _check_positive(self, "rms_eps")
+            _check(self.target_update_every >= 1, f"target_update_every must be >= 1, got {self.target_update_every}")
+        else:
+            for name in ("epochs", "batch_episodes"):
+                setattr(self, name, _as_int(name, getattr(self, name)))
+            _coerce_floats(self, "gae_lambda", "value_clip", "entropy_coef", "value_coef", "adam_eps", "huber_delta")
+            _check(0 <= self.gae_lambda <= 1, f"gae_lambda must be in [0, 1], got {self.gae_lambda}")
+            _check(self.epochs >= 1, f"epochs must be >= 1, got {self.epochs}")
+            _check(self.batch_episodes >= 1, f"batch_episodes must be >= 1, got {self.batch_episodes}")
+            _check_positive(self, "value_clip", "adam_eps", "huber_delta")
+            _check_nonnegative(self, "entropy_coef", "value_coef")
 
 
 @dataclass
-class MAACKTRConfig(RunConfig):
+class MAACKTRConfig(VariantConfig):
     ALGO: ClassVar[str] = "maacktr"
     SUPERVISED: ClassVar[bool] = False
+    VARIANT_DEFAULTS: ClassVar[dict] = {"standard": {"lr": 0.25}, "coded": {"lr": 5e-4}}
 
     algo: str = "maacktr"
     """Learning algorithm: maacktr (benchmark: A2C on a plain 25-128-128 shared trunk, K-FAC natural gradient)."""
+    variant: str = "standard"
+    """Implementation: standard (K-FAC at its published step size lr 0.25, one step per episode on all agents'
+    transitions; the default) or coded (the authors' code: lr 5e-4, one step per agent, reference-code.md §7.4)."""
     reward: str = "global"
     """Training reward: global (mean over CAVs, the paper's benchmark setting) or local (regional)."""
     tn: int | None = None
     """Safety-supervisor horizon: must stay None (the benchmarks run without the supervisor)."""
     episodes: int = 20000
-    """Number of training episodes (one K-FAC step per agent each)."""
-    lr: float = 5e-4
-    """K-FAC learning rate (the inner SGD steps with lr * (1 - momentum))."""
+    """Number of training episodes (standard: one K-FAC step each; coded: one per agent each)."""
+    lr: float | None = None
+    """K-FAC learning rate (the inner SGD steps with lr * (1 - momentum); None = the variant's: standard 0.25,
+    coded 5e-4)."""
     momentum: float = 0.9
     """Momentum of K-FAC's inner SGD."""
     stat_decay: float = 0.99
@@ -230,7 +299,7 @@ class MAACKTRConfig(RunConfig):
     """Weight of the value term in the Fisher pass (sampled-value loss with N(0,1) noise)."""
 
     def __post_init__(self):
-        super().__post_init__()
+        super().__post_init__()  # resolves lr
         for name in ("stats_every", "eigen_every"):
             setattr(self, name, _as_int(name, getattr(self, name)))
         _coerce_floats(self, "lr", "momentum", "stat_decay", "kl_clip", "damping", "weight_decay", "grad_clip",
@@ -346,6 +415,16 @@ def config_class(algo: str):
     """The config class of ``algo`` (ValueError naming the choices otherwise)."""
     _check(algo in CONFIGS, f"unknown algo {algo!r}; choose one of {', '.join(CONFIGS)}")
     return CONFIGS[algo]
+
+
+def from_manifest(cls, config: dict):
+    """``cls(**config)`` for a run manifest's ``config``: a field the manifest lacks (the run predates it) takes
+    its :data:`LATER_FIELDS` value, the one the run had implicitly (e.g. a benchmark run made before the
+    variants existed is ``coded``), not the field's current default."""
+    import dataclasses
+
+    names = {f.name for f in dataclasses.fields(cls)}
+    return cls(**({k: v for k, v in LATER_FIELDS.items() if k in names} | config))
 
 
 # --- validation shared by the configs --------------------------------------------------------------------

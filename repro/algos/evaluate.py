@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from repro.algos import runs
-from repro.algos.config import EVAL_CAV_OFFSET_BY_LANES
+from repro.algos.config import EVAL_CAV_OFFSET_BY_LANES, from_manifest
 from repro.algos.stats import mean_ci
 
 POLICY_STEPS = 100  # = repro.sim.env.POLICY_STEPS (kept here so this module imports without the env)
@@ -51,10 +51,17 @@ def eval_schedule(mode: str, episodes: int = 3, lanes: int = 1) -> list[tuple[in
     return [(EVAL_SEEDS[i], i + EVAL_CAV_OFFSET_BY_LANES[lanes][mode]) for i in range(episodes)]
 
 
-class EpisodeBuffer:
-    """One episode's transitions of all agents: observation, mask, executed action, training reward."""
+SCENE_FEATURES = 6  # = repro.sim.env.SCENE_FEATURES (a test checks)
 
-    def __init__(self, max_cav: int, steps: int = POLICY_STEPS, obs: tuple[int, int] = OBS_SHAPE):
+
+class EpisodeBuffer:
+    """One episode's transitions of all agents: observation, mask, executed action, training reward; with
+    ``scene_rows`` also the scene's global state before each step (``env.scene_state()``, for a centralised
+    critic)."""
+
+    def __init__(self, max_cav: int, steps: int = POLICY_STEPS, obs: tuple[int, int] = OBS_SHAPE,
+                 scene_rows: int = 0):
+        self.scenes = np.zeros((steps, scene_rows, SCENE_FEATURES), np.float32) if scene_rows else None
         self.obs = np.zeros((steps, max_cav, *obs), np.float32)
         self.mask = np.zeros((steps, max_cav, N_ACTIONS), bool)
         self.actions = np.zeros((steps, max_cav), np.int64)
@@ -83,6 +90,8 @@ def run_episode(env, policy, generator: torch.Generator, seed, n_cav: int | None
         if buffer is not None:
             buffer.obs[t, :n] = obs
             buffer.mask[t, :n] = mask
+            if buffer.scenes is not None:
+                buffer.scenes[t] = env.scene_state()
         obs, reward, terminated, truncated, info = env.step(actions)
         if buffer is not None:
             buffer.actions[t, :n] = info["executed_actions"] if stored_action == "executed" else actions
@@ -166,7 +175,7 @@ def test_run(run_dir, progress: bool = True, force: bool = False) -> dict:
     own = getattr(mod, "test_run", test_run)
     if own is not test_run:  # an algorithm with its own episode loop (the MPC)
         return own(run_dir, progress=progress, force=force)
-    cfg = mod.TrainConfig(**manifest["config"])
+    cfg = from_manifest(mod.TrainConfig, manifest["config"])
     policy = mod.load_policy(run_dir / runs.MODEL)
     env = make_train_env(cfg)
     generator = policy_generator(cfg.seed, STREAM_TEST)

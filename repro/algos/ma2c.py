@@ -381,7 +381,9 @@ def _train(cfg, run_dir, manifest, learner_cls, progress, stop_after) -> Path:
 
     env, eval_env = make_train_env(cfg), make_train_env(cfg)
     lanes = run_lanes(cfg)
-    buf = EpisodeBuffer(MAX_CAV_BY_LANES[lanes][cfg.mode], obs=obs_shape(lanes))
+    # a learner with a centralised critic (standard MAPPO) asks for the scene's global state too
+    buf = EpisodeBuffer(MAX_CAV_BY_LANES[lanes][cfg.mode], obs=obs_shape(lanes),
+                        scene_rows=getattr(learner, "scene_rows", 0))
     schedule = eval_schedule(cfg.mode, cfg.eval_episodes, lanes)
     stored_action = getattr(cfg, "stored_action", "executed")  # the benchmarks: no supervisor, both agree
 

@@ -1,18 +1,20 @@
-"""MAACKTR, the paper's MARL benchmark as the authors' public code does it (reference-code.md §7.4).
+"""MAACKTR, the paper's MARL benchmark, in two variants (``MAACKTRConfig.variant``; DECISIONS.md §5, revised).
 
 CleanRL-style, top to bottom: config -> network -> acting -> loss -> update -> training loop.
 
-- network: MAA2C's plain shared actor-critic (25 -> 128 ReLU -> 128 ReLU -> actor 5 / critic 1), shared
-  by every CAV, softmax over all 5 actions (no masking);
-- per episode, for each agent j in turn, one K-FAC step (:mod:`repro.algos.kfac`; lr 5e-4, momentum 0.9,
-  stat decay 0.99, kl_clip 0.001, damping 0.01, statistics every step, eigendecomposition every 10):
-  1. Fisher pass: backward of mean(log pi(a_j|s_j)) - 1.0 MSE(V, (V + N(0, 1)).detach()) records the
-     Kronecker factors (the noise from the run's own generator, stream 4);
-  2. loss = -mean(log pi(a|s) (G - V).detach()) - 0.01 H + 1.0 MSE(V, G) (MA2C's a2c_loss), gradient-norm
-     clip 5, then the K-FAC step;
-  with G the Monte-Carlo return of reward / 20 per agent (as MAPPO's batches);
-- the global reward (the paper's statement wins over the public ini's regional one), no supervisor
-  (DECISIONS.md §5).
+Both variants: MAA2C's plain shared actor-critic (25 -> 128 ReLU -> 128 ReLU -> actor 5 / critic 1), shared by
+every CAV, softmax over all 5 actions (no masking), MA2C's A2C loss -mean(log pi(a|s) (G - V).detach())
+- 0.01 H + 1.0 MSE(V, G) with G the Monte-Carlo return of reward / 20, gradient-norm clip 5, then a K-FAC
+step (:mod:`repro.algos.kfac`: momentum 0.9, stat decay 0.99, kl_clip 0.001, damping 0.01, statistics
+every step, eigendecomposition every 10) preceded on a statistics step by the Fisher pass: backward of
+mean(log pi(a|s)) - 1.0 MSE(V, (V + N(0, 1)).detach()) records the Kronecker factors (the noise from the
+run's own generator, stream 4); the global reward, no supervisor (DECISIONS.md §5).
+
+- ``standard`` (the default): ACKTR (Wu et al. 2017) at K-FAC's published step size lr 0.25, one K-FAC step
+  per episode on the transitions of all agents (as MAA2C's one A2C update per episode);
+- ``coded``: as the authors' public code does it (reference-code.md §7.4), bit-identical to the runs cached
+  before the variants existed: lr 5e-4 (500 times below the published step size: the policy never leaves
+  uniform) and one K-FAC step per agent per episode, each on that agent's transitions.
 
 The training loop, run directory, evaluation and determinism are MA2C's (:func:`repro.algos.ma2c.train_run`).
 """
@@ -33,7 +35,7 @@ from repro.algos.ma2c import a2c_loss
 from repro.algos.maa2c import ActorCritic, NumpyPolicy, load_policy
 from repro.algos.mappo import agent_batches
 
-__all__ = ["ActorCritic", "TrainConfig", "fisher_loss", "load_policy", "train"]
+__all__ = ["MAACKTR", "ActorCritic", "StandardMAACKTR", "TrainConfig", "fisher_loss", "load_policy", "train"]
 
 STREAM_FISHER = 4  # the Fisher pass's N(0, 1) value noise (streams 0-3: repro.algos.evaluate)
 
@@ -54,7 +56,8 @@ def fisher_loss(logits: torch.Tensor, values: torch.Tensor, actions: torch.Tenso
 
 # --- 5. update and training loop ----------------------------------------------------------------------------
 class MAACKTR:
-    """The learner for :func:`repro.algos.ma2c.train_run`: the network, K-FAC and the Fisher noise stream."""
+    """Coded: the learner for :func:`repro.algos.ma2c.train_run`: the network, K-FAC and the Fisher noise
+    stream; one K-FAC step per agent."""
 
     def __init__(self, cfg: TrainConfig):
         self.cfg = cfg
@@ -68,25 +71,30 @@ class MAACKTR:
 
     def update(self, buf: EpisodeBuffer) -> tuple[float, float]:
         """One Fisher pass and one K-FAC step per agent; returns (mean loss, mean entropy) over agents."""
-        cfg, net, opt = self.cfg, self.net, self.optimizer
         losses, entropies = [], []
-        for obs, actions, returns in agent_batches(buf, cfg):
-            stats = opt.stats_due  # the forward below records the input factors on a statistics step
-            logits, values = net(obs)
-            if stats:
-                noise = torch.randn(values.shape, generator=self.noise, dtype=values.dtype)
-                opt.zero_grad()
-                with opt.fisher_pass():
-                    fisher_loss(logits, values, actions, noise, cfg.vf_fisher_coef).backward(retain_graph=True)
-            loss, pieces = a2c_loss(logits, values, actions, returns, cfg.entropy_coef, cfg.value_coef)
-            opt.zero_grad()
-            loss.backward()
-            nn.utils.clip_grad_norm_(net.parameters(), cfg.grad_clip)
-            opt.step()
-            losses.append(float(loss.detach()))
-            entropies.append(float(pieces["entropy"]))
-        self.policy.sync(net)
+        for obs, actions, returns in agent_batches(buf, self.cfg):
+            loss, entropy = self._kfac_step(obs, actions, returns)
+            losses.append(loss)
+            entropies.append(entropy)
+        self.policy.sync(self.net)
         return float(np.mean(losses)), float(np.mean(entropies))
+
+    def _kfac_step(self, obs: torch.Tensor, actions: torch.Tensor, returns: torch.Tensor) -> tuple[float, float]:
+        """The Fisher pass (on a statistics step) and one K-FAC step of the A2C loss on these transitions."""
+        cfg, net, opt = self.cfg, self.net, self.optimizer
+        stats = opt.stats_due  # the forward below records the input factors on a statistics step
+        logits, values = net(obs)
+        if stats:
+            noise = torch.randn(values.shape, generator=self.noise, dtype=values.dtype)
+            opt.zero_grad()
+            with opt.fisher_pass():
+                fisher_loss(logits, values, actions, noise, cfg.vf_fisher_coef).backward(retain_graph=True)
+        loss, pieces = a2c_loss(logits, values, actions, returns, cfg.entropy_coef, cfg.value_coef)
+        opt.zero_grad()
+        loss.backward()
+        nn.utils.clip_grad_norm_(net.parameters(), cfg.grad_clip)
+        opt.step()
+        return float(loss.detach()), float(pieces["entropy"])
 
     def state_dict(self) -> dict:
         return {"model": self.net.state_dict(), "optimizer": self.optimizer.state_dict(),
@@ -99,6 +107,19 @@ class MAACKTR:
         self.policy.sync(self.net)
 
 
+class StandardMAACKTR(MAACKTR):
+    """Standard: one K-FAC step per episode on all agents' transitions (MAA2C's batch, unmasked)."""
+
+    def update(self, buf: EpisodeBuffer) -> tuple[float, float]:
+        obs, _, actions, returns = ma2c.episode_batch(buf, self.cfg)
+        out = self._kfac_step(obs, actions, returns)
+        self.policy.sync(self.net)
+        return out
+
+
+LEARNERS = {"standard": StandardMAACKTR, "coded": MAACKTR}
+
+
 def train(cfg: TrainConfig, run_dir, progress: bool = True, stop_after: int | None = None) -> Path:
-    """Train MAACKTR ``cfg`` into ``run_dir`` (see :func:`repro.algos.ma2c.train_run`)."""
-    return ma2c.train_run(cfg, run_dir, MAACKTR, progress, stop_after)
+    """Train MAACKTR ``cfg`` (its variant) into ``run_dir`` (see :func:`repro.algos.ma2c.train_run`)."""
+    return ma2c.train_run(cfg, run_dir, LEARNERS[cfg.variant], progress, stop_after)

@@ -76,7 +76,7 @@ def config_hash(cfg) -> str:
 
 def run_name(cfg) -> str:
     """Readable name, e.g. ``ma2c-hard-local-wc200-tn8-s0`` (``-cur`` appended for curriculum runs,
-    ``-lanes2`` for the multiple through-lane scenario)."""
+    ``-lanes2`` for the multiple through-lane scenario, ``-standard`` for a benchmark's standard variant)."""
     parts = [cfg.algo, cfg.mode, cfg.reward, f"wc{cfg.w_c:g}"]
     if cfg.tn is not None:
         parts.append(f"tn{cfg.tn}")
@@ -86,6 +86,8 @@ def run_name(cfg) -> str:
         parts.append(f"wl{cfg.w_l:g}")
     if cfg.tn is not None and getattr(cfg, "stored_action", "executed") != "executed":
         parts.append(f"store-{cfg.stored_action}")
+    if getattr(cfg, "variant", "coded") != "coded":  # the benchmarks' standard variant (DECISIONS.md §5)
+        parts.append(cfg.variant)
     parts.append(f"s{cfg.seed}")
     if cfg.init_from is not None:
         parts.append("cur")

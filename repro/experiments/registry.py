@@ -13,11 +13,15 @@ import importlib.util
 from dataclasses import dataclass, field
 
 from repro.experiments.errors import AlgorithmNotImplementedError, NotBuildableError, UnknownArtifactError
-from repro.experiments.specs import MODES, SEEDS, Budget, RunSpec, topological
+from repro.experiments.specs import EVAL_ONLY_ALGOS, MODES, SEEDS, Budget, RunSpec, topological
 
 W_C = (10.0, 100.0, 200.0, 1000.0, 10000.0)  # Table I
 T_N = (3, 6, 7, 8, 9, 10, 12, 14)  # Table II
 BENCHMARKS = ("maa2c", "maacktr", "mappo")  # the MARL benchmarks of Fig. 13-14 / Table III
+# Table III's methods (and Fig. 13-14's curves) over 10 seeds: the paper's 3, then 7 more (DECISIONS.md §2,
+# "aggregate comparisons over 10 seeds"); the MPC is deterministic: one evaluation per density (seed 0)
+HEADLINE_SEEDS = SEEDS + (1, 2, 3, 4, 5, 6, 7)
+VARIANT_BENCHMARKS = ("mappo", "maacktr")  # two implementations each (DECISIONS.md §5, revised)
 BENCHMARK_LABELS = {"maa2c": "MAA2C", "maacktr": "MAACKTR", "mappo": "MAPPO", "mpc": "MPC"}
 # seaborn palette indices of the authors' plot script (reference-code.md §7.8)
 PALETTE = {"maa2c": 0, "maacktr": 5, "mappo": 2, "ours": 3}
@@ -50,11 +54,12 @@ class Artifact:
     title: str
     paper: str  # where in the paper
     source: str  # "runs" | "analytic" | "not_buildable"
-    metric: str = ""  # eval_return | train_speed | test | policy | merging_cost
+    metric: str = ""  # eval_return | train_speed | test | policy | merging_cost | aggregate
     groups: tuple[Group, ...] = ()
     panels: tuple[str, ...] = MODES
     reason: str = ""  # why it is not buildable
     ylim: dict = field(default_factory=dict)  # mode -> (lo, hi) floor of the y range
+    reference: str = ""  # metric "aggregate": the label whose probability of improvement over the others is given
 
     def specs(self) -> tuple[RunSpec, ...]:
         return tuple(s for g in self.groups for s in g.specs)
@@ -79,13 +84,16 @@ def bs(mode: str, seed: int, *, reward: str = "local", w_c: float = 200.0, tn: i
                    extra=extra)
 
 
-def benchmark(algo: str, mode: str, seed: int) -> RunSpec:
-    # DECISIONS.md §5: global reward, no supervisor, from scratch
-    return RunSpec(algo=algo, mode=mode, seed=seed, reward="global")
+def benchmark(algo: str, mode: str, seed: int, variant: str = "standard") -> RunSpec:
+    """A MARL benchmark run (DECISIONS.md §5: global reward, no supervisor, from scratch); MAPPO's and MAACKTR's
+    variant is pinned as an override, so their run names say which ("standard" is also their configs' default,
+    the run ids are the same either way)."""
+    extra = (("variant", variant),) if algo in VARIANT_BENCHMARKS else ()
+    return RunSpec(algo=algo, mode=mode, seed=seed, reward="global", extra=extra)
 
 
-def seeds(builder, **kw) -> tuple[RunSpec, ...]:
-    return tuple(builder(seed=s, **kw) for s in SEEDS)
+def seeds(builder, seed_list: tuple[int, ...] = SEEDS, **kw) -> tuple[RunSpec, ...]:
+    return tuple(builder(seed=s, **kw) for s in seed_list)
 
 
 def _fig8_groups():
@@ -127,11 +135,22 @@ def _multilane_groups():
 
 
 def _benchmark_groups(algos):
+    # Table III / Fig. 13-14: the standard variants, 10 seeds (the MPC: one evaluation per density)
     for m in MODES:
         for a in algos:
-            yield Group(m, BENCHMARK_LABELS[a], seeds(benchmark, algo=a, mode=m), color=PALETTE.get(a, 7),
+            seed_list = SEEDS[:1] if a in EVAL_ONLY_ALGOS else HEADLINE_SEEDS
+            yield Group(m, BENCHMARK_LABELS[a], seeds(benchmark, seed_list, algo=a, mode=m), color=PALETTE.get(a, 7),
                         dashed=True)
-        yield Group(m, "bs + T_n=8", seeds(bs, mode=m, tn=8, curriculum=True), color=PALETTE["ours"])
+        yield Group(m, "bs + T_n=8", seeds(bs, HEADLINE_SEEDS, mode=m, tn=8, curriculum=True), color=PALETTE["ours"])
+
+
+def _variant_groups():
+    # Supplementary: MAPPO and MAACKTR as the authors code them beside the standard algorithms (3 seeds)
+    for m in MODES:
+        for a in VARIANT_BENCHMARKS:
+            for variant in ("coded", "standard"):
+                yield Group(m, f"{BENCHMARK_LABELS[a]} ({variant})", seeds(benchmark, algo=a, mode=m, variant=variant),
+                            color=PALETTE[a], dashed=variant == "coded")
 
 
 def _declare() -> dict[str, Artifact]:
@@ -173,6 +192,14 @@ def _declare() -> dict[str, Artifact]:
                  "supplementary (Alg. 2 vs the authors' code)", "runs", metric="test", groups=store),
         Artifact("fig16", "figure", "Evaluation reward with the n-step safety supervisor, multiple through lanes",
                  "Fig. 16, §V-G", "runs", metric="eval_return", groups=tuple(_multilane_groups())),
+        Artifact("tableS3", "table", "MAPPO and MAACKTR: the authors' code vs the standard algorithms",
+                 "supplementary (§V-D benchmark variants)", "runs", metric="test", groups=tuple(_variant_groups())),
+        Artifact("tableS4", "table", "bs + T_n=8 vs benchmarks over 10 seeds: IQM and probability of improvement",
+                 "supplementary (§V-D aggregate statistics)", "runs", metric="aggregate", groups=bench,
+                 reference="bs + T_n=8"),
+        Artifact("figS4", "figure", "bs + T_n=8 vs benchmarks over 10 seeds: IQM and probability of improvement",
+                 "supplementary (§V-D aggregate statistics)", "runs", metric="aggregate", groups=bench,
+                 reference="bs + T_n=8"),
     ]
     return {a.id: a for a in arts}
 

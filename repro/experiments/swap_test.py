@@ -12,6 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from repro.algos import runs
+from repro.algos.config import from_manifest
 
 
 def swap_test(run_dir: Path | str, tn: int | None) -> dict:
@@ -33,7 +34,7 @@ def swap_test(run_dir: Path | str, tn: int | None) -> dict:
     mod = algo_module(config["algo"])
     if not hasattr(mod, "load_policy"):
         raise ValueError(f"{run_dir}: {config['algo']} has no learned policy to test")
-    cfg = mod.TrainConfig(**config)
+    cfg = from_manifest(mod.TrainConfig, config)
     policy = mod.load_policy(run_dir / runs.MODEL)
     env = make_env(cfg.mode, backend=cfg.backend, reward=cfg.reward, w_c=cfg.w_c, supervisor=tn)
     rows = evaluate_policy(env, policy, policy_generator(cfg.seed, STREAM_TEST), [(s, None) for s in TEST_SEEDS])

@@ -67,6 +67,15 @@ def figure(n, budget: str = "full", out: Path | None = None, allow_partial: bool
     elif art.metric == "policy":
         df, missing = _policy_episode(art, budget, data_dir, allow_partial)
         render = draw.policy
+    elif art.metric == "aggregate":
+        from repro.figures import aggregate
+
+        found = find_runs(art, budget, data_dir, allow_partial, need="complete")
+        missing = found.missing
+        df = aggregate.aggregate_frame(art, found)
+
+        def render(d, plt):
+            return aggregate.draw(art, d, plt)
     else:
         found = find_runs(art, budget, data_dir, allow_partial, need="trained")
         missing = found.missing
@@ -108,12 +117,17 @@ def table(n, budget: str = "full", out: Path | None = None, allow_partial: bool 
         raise UnknownArtifactError(f"{art.id} is a figure; use figure()")
     out, data_dir = _paths(budget, out, data_dir)
     found = find_runs(art, budget, data_dir, allow_partial, need="complete")
-    df = table_frame(art, found)
-    paths = tables.write(art, df, out, found.missing)
+    if art.metric == "aggregate":  # IQM and probability of improvement over runs (rliable)
+        from repro.figures import aggregate as writer
+
+        df = writer.aggregate_frame(art, found)
+    else:
+        writer, df = tables, table_frame(art, found)
+    paths = writer.write(art, df, out, found.missing)
     if show:
         from rich.console import Console
 
-        Console().print(tables.rich_table(art, df))
+        Console().print(writer.rich_table(art, df))
     _report(art.id, found.missing)
     return Built(paths, found.missing)
 
@@ -151,7 +165,7 @@ def figure_list(budget: str = "full", data_dir: Path | None = None) -> list[Arti
     out = []
     for a in registry.ARTIFACTS.values():
         specs = [s.with_budget(budget) for s in a.specs()]
-        ok = {"complete"} if a.kind == "table" or a.metric == "policy" else {"complete", "trained"}
+        ok = {"complete"} if a.kind == "table" or a.metric in ("policy", "aggregate") else {"complete", "trained"}
         k = sum(1 for s in specs if (r := cache.find(s)) is not None and r.status in ok)
         n = len(specs)
         if a.source == "analytic":

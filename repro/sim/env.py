@@ -24,6 +24,7 @@ SIM_FREQUENCY = 15
 POLICY_FREQUENCY = 5
 SUBSTEPS = SIM_FREQUENCY // POLICY_FREQUENCY
 DT = 1.0 / SIM_FREQUENCY
+SCENE_FEATURES = 6  # rows of MergeEnv.scene_state: presence, is_cav, x, y, vx, vy
 
 
 @dataclass(frozen=True)
@@ -203,6 +204,22 @@ class MergeEnv(ABC):
              "crashed": bool(crashed[i])}
             for i in range(self.n)
         ]
+
+    def scene_state(self) -> np.ndarray:
+        """Every vehicle of the scene, the global state a centralised critic sees: (max_vehicles, 6) float32 rows
+        [presence, is_cav, x, y, vx, vy], CAVs first in spawn order, then HDVs, positions and velocities
+        absolute and normalised as the observation's ego row (x/150, y/12, v/45); zero rows pad the scene to
+        the density's largest vehicle count (:attr:`max_vehicles`)."""
+        x, y, h, v, _, _, is_cav, _ = self.arrays()
+        n = self.n
+        out = np.zeros((self.max_vehicles, SCENE_FEATURES), np.float32)
+        out[:n, 0] = 1.0
+        out[:n, 1] = is_cav[:n]
+        out[:n, 2] = x[:n] / rules.OBS_X_RANGE
+        out[:n, 3] = y[:n] / rules.OBS_Y_RANGE
+        out[:n, 4] = v[:n] * np.cos(h[:n]) / rules.OBS_V_RANGE
+        out[:n, 5] = v[:n] * np.sin(h[:n]) / rules.OBS_V_RANGE
+        return out
 
     def action_mask(self) -> np.ndarray:
         x, y, h, v, lane, crashed, is_cav, sidx = self.arrays()

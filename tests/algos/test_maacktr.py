@@ -1,5 +1,5 @@
-"""MAACKTR: the shared network, the Fisher loss, one K-FAC step per agent with seeded Fisher noise, and short
-runs (determinism, resume with the K-FAC state, test)."""
+"""MAACKTR, both variants: the shared network, the Fisher loss, one K-FAC step per agent (coded) or per episode
+(standard) with seeded Fisher noise, and short runs (determinism, resume with the K-FAC state, test)."""
 
 import math
 
@@ -16,7 +16,8 @@ EPISODES, EVAL_EVERY = 24, 8
 
 
 def cfg_(**kw):
-    return MAACKTRConfig(**{"mode": "easy", "episodes": EPISODES, "eval_every": EVAL_EVERY, **kw})
+    """A coded config (the tests of the authors' implementation), unless ``variant`` says otherwise."""
+    return MAACKTRConfig(**{"mode": "easy", "episodes": EPISODES, "eval_every": EVAL_EVERY, "variant": "coded", **kw})
 
 
 def hand_buffer(n_cav=2, steps=5, seed=0) -> EpisodeBuffer:
@@ -90,12 +91,50 @@ def test_test_run(reference):
 
 
 def test_config_defaults_and_errors():
-    cfg = MAACKTRConfig()
+    cfg = MAACKTRConfig(variant="coded")
     assert (cfg.reward, cfg.tn, cfg.lr, cfg.momentum, cfg.stat_decay, cfg.kl_clip, cfg.damping) == (
         "global", None, 5e-4, 0.9, 0.99, 0.001, 0.01)
     assert (cfg.weight_decay, cfg.stats_every, cfg.eigen_every, cfg.entropy_coef, cfg.value_coef) == (0, 1, 10, 0.01, 1)
+    std = MAACKTRConfig()  # K-FAC's published constants (ikostrikov's / Wu et al.'s)
+    assert (std.variant, std.lr, std.momentum, std.kl_clip, std.damping, std.stat_decay) == (
+        "standard", 0.25, 0.9, 0.001, 0.01, 0.99)
+    assert (std.stats_every, std.eigen_every) == (1, 10)
+    assert MAACKTRConfig(lr=0.1).lr == 0.1 and MAACKTRConfig(variant="coded", lr=0.1).lr == 0.1
     for kwargs, words in [({"tn": 8}, "tn must be None"), ({"momentum": 1.0}, "momentum"),
                           ({"eigen_every": 0}, "eigen_every"), ({"kl_clip": 0}, "kl_clip"),
-                          ({"reward": "x"}, "reward")]:
+                          ({"reward": "x"}, "reward"), ({"variant": "x"}, "unknown variant"), ({"lr": 0}, "lr")]:
         with pytest.raises(ValueError, match=words):
             MAACKTRConfig(**kwargs)
+
+
+# --- standard: one K-FAC step per episode on all agents' transitions --------------------------------------
+def test_standard_takes_one_kfac_step_per_episode_on_the_whole_batch():
+    from repro.algos import ma2c
+
+    learner = maacktr.StandardMAACKTR(cfg_(variant="standard"))
+    assert type(learner.net) is maa2c.ActorCritic and learner.optimizer.lr == 0.25
+    buf = hand_buffer(n_cav=3)
+    obs, _, actions, returns = ma2c.episode_batch(buf, learner.cfg)
+    with torch.no_grad():
+        logits, values = learner.net(obs)
+    expected, _ = ma2c.a2c_loss(logits, values, actions, returns, 0.01, 1.0)
+    loss, entropy = learner.update(buf)
+    assert learner.optimizer.steps == 1 and obs.shape[0] == 3 * 5
+    assert loss == pytest.approx(float(expected), rel=1e-6) and 0 < entropy <= math.log(5)
+    # the K-FAC statistics are those of the 15 transitions: A of the first layer = mean of x x'
+    x = obs.reshape(15, 25)
+    torch.testing.assert_close(learner.optimizer.m_aa[0], x.T @ x / 15)
+
+
+def test_standard_run_deterministic_resumes_and_tests(tmp_path):
+    cfg = cfg_(variant="standard")
+    a = maacktr.train(cfg, tmp_path / "a" / runs.run_id(cfg), progress=False)
+    assert a.name.startswith("maacktr-easy-global-wc200-standard-s0-")
+    b = tmp_path / "b" / a.name
+    maacktr.train(cfg, b, progress=False, stop_after=12)
+    maacktr.train(cfg, b, progress=False)
+    for f in (runs.TRAIN_CSV, runs.EVALS_CSV, runs.MODEL):
+        assert (a / f).read_bytes() == (b / f).read_bytes(), f
+    assert runs.read_manifest(a)["config"]["variant"] == "standard"
+    assert torch.load(a / runs.CHECKPOINT, weights_only=True)["optimizer"]["steps"] == EPISODES
+    assert evaluate.test_run(a, progress=False)["episodes"] == 30

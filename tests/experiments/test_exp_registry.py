@@ -17,7 +17,8 @@ def runs_of(*artifact_ids):
 
 def test_every_paper_artifact_is_declared():
     assert set(registry.ARTIFACTS) == {"fig3", "fig8", "table1", "fig9", "fig10", "fig11", "fig12", "table2",
-                                       "fig13", "fig14", "table3", "fig15", "fig16", "figS1", "tableS1"}
+                                       "fig13", "fig14", "table3", "fig15", "fig16", "figS1", "tableS1", "tableS3",
+                                       "tableS4", "figS4"}
     assert registry.get("fig3").source == "analytic"
     assert registry.get("tables1") is registry.get("tableS1")  # ids are case-insensitive
     assert registry.get("fig16").source == "runs"
@@ -43,10 +44,15 @@ def test_run_counts_and_sharing():
     assert len(runs_of("fig11") - before) == 72  # 8 T_n x 3 modes x 3 seeds; bs is shared
     assert runs_of("fig12") == runs_of("table2") == runs_of("fig11")
     before |= runs_of("fig11")
-    assert len(runs_of("fig13") - before) == 27  # 3 MARL benchmarks x 3 modes x 3 seeds
-    assert len(runs_of("table3") - before) == 36  # + MPC
+    # 3 MARL benchmarks x 3 modes x 10 seeds, and bs + T_n = 8 for the 7 seeds beyond the paper's 3
+    assert len(runs_of("fig13") - before) == 90 + 7 * 3
+    assert len(runs_of("table3") - before) == 90 + 21 + 3  # + MPC: one evaluation per density
     assert runs_of("fig15") <= before
-    assert len(runs_of(*registry.ARTIFACTS)) == 18 + 12 + 3 + 72 + 36 + 9 + 18  # + stored-action supplement, fig16
+    mpc = {s for s in runs_of("table3") if s.algo == "mpc"}
+    assert runs_of("tableS4") == runs_of("figS4") == runs_of("table3") - mpc
+    assert len(runs_of("tableS3") - runs_of("table3")) == 18  # the coded runs; the standard ones are Table III's
+    # + stored-action supplement, fig16, coded benchmarks
+    assert len(runs_of(*registry.ARTIFACTS)) == 18 + 12 + 3 + 72 + 114 + 9 + 18 + 18
 
 
 def test_table1_w_c_200_is_the_fig8_medium_local_run():
@@ -135,9 +141,9 @@ def test_unbuildable_artifacts_fail_with_one_line_naming_the_algorithm(monkeypat
     with pytest.raises(NotBuildableError, match="not built yet"):
         registry.runs_for(["figX"])
     ok, skipped = registry.resolve("all")
-    assert {a.id for a, _ in skipped} == {"fig13", "fig14", "table3", "figX"}
+    assert {a.id for a, _ in skipped} == {"fig13", "fig14", "table3", "tableS4", "figS4", "figX"}
     assert {a.id for a in ok} == {"fig8", "table1", "fig9", "fig10", "fig11", "fig12", "table2", "fig15", "figS1",
-                                  "tableS1", "fig16"}
+                                  "tableS1", "fig16", "tableS3"}
 
 
 def test_policy_episode_only_for_fig15_run():
@@ -147,3 +153,32 @@ def test_policy_episode_only_for_fig15_run():
     assert registry.needs_policy_episode(spec.with_budget(Budget("tiny", 20, 10)))
     assert not registry.needs_policy_episode(spec.parent)
     assert not registry.needs_policy_episode(registry.bs("hard", 0, tn=8))
+
+
+def test_headline_comparison_has_10_seeds_of_the_standard_benchmarks():
+    assert registry.HEADLINE_SEEDS[:3] == SEEDS and len(set(registry.HEADLINE_SEEDS)) == 10
+    for aid in ("table3", "fig13", "fig14", "tableS4", "figS4"):
+        for g in registry.get(aid).groups:
+            want = SEEDS[:1] if g.label == "MPC" else registry.HEADLINE_SEEDS
+            assert tuple(s.seed for s in g.specs) == want, (aid, g.label)
+            assert all(dict(s.extra).get("variant", "standard") == "standard" for s in g.specs)
+    assert registry.get("tableS4").reference == registry.get("figS4").reference == "bs + T_n=8"
+    assert {g.label for g in registry.get("tableS4").groups} == {"bs + T_n=8", "MAA2C", "MAPPO", "MAACKTR"}
+    easy = {g.label: g.specs for g in registry.get("table3").groups if g.mode == "easy"}
+    assert ids.run_id(easy["MAPPO"][0]).startswith("mappo-easy-global-wc200-standard-s0-")
+    assert easy["MAACKTR"][0].name == "maacktr-easy-global-wc200-variantstandard-s0"
+    unpinned = dataclasses.replace(easy["MAPPO"][0], extra=())  # the config's default: the same run
+    assert ids.run_id(unpinned) == ids.run_id(easy["MAPPO"][0])
+
+
+def test_variant_supplement_pins_the_coded_runs_to_their_cached_ids():
+    groups = {(g.mode, g.label): g.specs for g in registry.get("tableS3").groups}
+    assert {label for _, label in groups} == {"MAPPO (coded)", "MAPPO (standard)", "MAACKTR (coded)",
+                                             "MAACKTR (standard)"}
+    for specs in groups.values():
+        assert tuple(s.seed for s in specs) == SEEDS
+    # the run ids of the committed cache (data/INDEX.csv): the coded variant is today's code, same hash
+    assert ids.run_id(groups[("easy", "MAPPO (coded)")][0]) == "mappo-easy-global-wc200-s0-9e007627"
+    assert ids.run_id(groups[("hard", "MAACKTR (coded)")][2]) == "maacktr-hard-global-wc200-s2021-1b405180"
+    table3 = {(g.mode, g.label): g.specs for g in registry.get("table3").groups}
+    assert groups[("medium", "MAPPO (standard)")] == table3[("medium", "MAPPO")][:3]  # shared runs

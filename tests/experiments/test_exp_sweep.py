@@ -118,7 +118,8 @@ def test_unbuildable_artifact_fails_before_training(tmp_path, monkeypatch):
     assert not tmp_path.joinpath("runs").exists()
     res = sweep("all", budget="smoke", data_dir=tmp_path, dry_run=True, progress=False)
     assert any(m.startswith("fig13") for m in res.skipped_artifacts)
-    assert all(p.spec.algo == "ma2c" for p in res.plan)
+    # what remains buildable: the MA2C artifacts and the variant supplement (tableS3: MAPPO and MAACKTR)
+    assert {p.spec.algo for p in res.plan} == {"ma2c", "mappo", "maacktr"}
 
 
 def test_run_one_trains_tests_and_is_idempotent(tmp_path):
@@ -154,7 +155,7 @@ def test_limit_threads(monkeypatch):
 
 def test_only_some_algorithms(tmp_path):
     planned, _ = plan(["table3"], "smoke", tmp_path, FakeTrainer(), algos=["mpc"])
-    assert len(planned) == 9 and {p.spec.algo for p in planned} == {"mpc"}
+    assert len(planned) == 3 and {p.spec.algo for p in planned} == {"mpc"}  # deterministic: one per density
     planned, _ = plan(["fig9"], "smoke", tmp_path, FakeTrainer(), algos=["ma2c"])
     assert len(planned) == 9  # the curriculum parents come along (same algorithm)
     with pytest.raises(ValueError, match="unknown algo"):

@@ -76,17 +76,26 @@ def test_every_artifact_builds_from_a_complete_cache(aid, cache, tmp_path):
     assert built.missing == [] and all(p.exists() for p in built)
     stem = figures.stem(art)
     df = pd.read_csv(tmp_path / f"{stem}.csv")
+    if art.metric == "aggregate":
+        assert set(df.method) == {g.label for g in art.groups} and df.estimate.notna().all()
+        iqm = df[df.statistic == "iqm"]
+        assert (iqm.n_runs == np.where(iqm["mode"] == "all", 30, 10)).all()  # 10 seeds x (1 or 3 densities)
+        assert set(df[df.statistic == "p_improvement"].method) == {g.label for g in art.groups} - {art.reference}
     if art.kind == "table":
         assert {p.suffix for p in built} == {".csv", ".md", ".tex"}
         assert set(df.method) == {g.label for g in art.groups}
-        assert (df.n_seeds == 3).all() and (df.n_episodes == 90).all()
+        if art.metric != "aggregate":
+            seeds = {(g.mode, g.label): len(g.specs) for g in art.groups}
+            assert (df.n_seeds == [seeds[k] for k in zip(df["mode"], df.method, strict=True)]).all()
+            assert (df.n_episodes == 30 * df.n_seeds).all()
         md = (tmp_path / f"{stem}.md").read_text()
         assert all(g.label in md for g in art.groups) and "missing" not in md.lower()
         assert "\\begin{tabular}" in (tmp_path / f"{stem}.tex").read_text()
     elif art.metric in ("eval_return", "train_speed"):
         assert {p.suffix for p in built} == {".png", ".pdf", ".csv"}
         assert set(zip(df.panel, df.series, strict=True)) == {(g.mode, g.label) for g in art.groups}
-        assert (df.n_seeds == 3).all()
+        seeds = {(g.mode, g.label): len(g.specs) for g in art.groups}
+        assert (df.n_seeds == [seeds[k] for k in zip(df.panel, df.series, strict=True)]).all()
 
 
 def test_curve_numbers(cache, tmp_path):
@@ -129,6 +138,36 @@ def test_table_numbers(cache, tmp_path):
     assert row.ci_low <= row["mean"] <= row.ci_high
     speed = df[(df.method == "w_c=10") & (df.metric == "avg_speed")].iloc[0]
     assert speed["mean"] == pytest.approx(tests.avg_speed.mean(), abs=1e-6)
+
+
+def test_aggregate_numbers(cache, tmp_path):
+    """tableS4 (= figS4's csv): the IQM of the runs' test means and P(bs + T_n=8 better), from the cache."""
+    from repro.experiments import aggregate
+
+    figures.table("tableS4", budget="smoke", data_dir=cache, out=tmp_path, show=False)
+    df = pd.read_csv(tmp_path / "tableS4.csv")
+    c = Cache(cache)
+    groups = {(g.mode, g.label): g.specs for g in registry.get("tableS4").groups}
+
+    def scores(mode, label, col):
+        return np.array([c.find(s.with_budget("smoke")).test_episodes()[col].mean() for s in groups[(mode, label)]])
+
+    def row(mode, method, metric, stat):
+        return df[(df["mode"] == mode) & (df.method == method) & (df.metric == metric) & (df.statistic == stat)].iloc[0]
+
+    r = row("hard", "MAPPO", "avg_speed", "iqm")
+    assert r.estimate == pytest.approx(aggregate.iqm([scores("hard", "MAPPO", "avg_speed")]), abs=1e-6)
+    assert r.ci_low <= r.estimate <= r.ci_high and r.n_runs == 10
+    ours, theirs = scores("easy", "bs + T_n=8", "crashed"), scores("easy", "MAA2C", "crashed")
+    p = row("easy", "MAA2C", "collision_rate", "p_improvement")
+    assert p.estimate == pytest.approx(aggregate.probability_of_improvement([-ours], [-theirs]), abs=1e-6)  # lower wins
+    pooled = [scores(m, "MAACKTR", "return") for m in ("easy", "medium", "hard")]
+    assert row("all", "MAACKTR", "return", "iqm").estimate == pytest.approx(aggregate.iqm(pooled), abs=1e-6)
+    md = (tmp_path / "tableS4.md").read_text()
+    assert "| All (stratified) | test return |" in md and "P(bs + T_n=8 better than MAPPO)" in md
+    built = figures.figure("figS4", budget="smoke", data_dir=cache, out=tmp_path / "fig")
+    assert [p.name for p in built] == ["figS4.png", "figS4.pdf", "figS4.csv"]
+    pd.testing.assert_frame_equal(pd.read_csv(built[-1]), df)
 
 
 def test_table2_decision_time_only_with_supervisor(cache, tmp_path):

@@ -1,0 +1,88 @@
+"""Regression guard: the standard MAPPO and MAACKTR learn (the coded variants are degenerate by construction,
+DECISIONS.md §5).  A quick check per algorithm that one update moves the policy toward the rewarded action,
+and (slow) short Easy runs: MAPPO's test-protocol return rises within 1,000 episodes; MAACKTR (K-FAC's small
+trust region: about MAA2C's pace) leaves the uniform policy and its return and speed rise within 2,000."""
+
+import numpy as np
+import pytest
+import torch
+from algo_test_helpers import hand_buffer
+
+from repro.algos import evaluate, maacktr, mappo, runs
+from repro.algos.config import MAACKTRConfig, MAPPOConfig
+from repro.algos.evaluate import STREAM_TEST, TEST_SEEDS, evaluate_policy, policy_generator
+
+FASTER = 3
+
+
+def rewarded_buffer(seed: int, steps: int = 20, n_cav: int = 3):
+    """Random observations and uniformly random actions; the reward is 20 (1 after scaling) on FASTER."""
+    buf = hand_buffer(n_cav, steps, seed)
+    buf.rewards[:steps, :n_cav] = 20.0 * (buf.actions[:steps, :n_cav] == FASTER)
+    buf.scenes = np.random.default_rng(seed + 7).normal(size=(buf.obs.shape[0], 6, 6)).astype(np.float32)
+    return buf
+
+
+def p_faster(policy, buf) -> float:
+    obs = buf.obs[:buf.steps, :buf.n_cav].reshape(-1, 5, 5)
+    logits = policy.logits(obs)
+    p = np.exp(logits - logits.max(1, keepdims=True))
+    return float((p[:, FASTER] / p.sum(1)).mean())
+
+
+def test_standard_mappo_update_favours_the_rewarded_action():
+    learner = mappo.StandardMAPPO(MAPPOConfig(mode="easy", batch_episodes=2))
+    bufs = [rewarded_buffer(0), rewarded_buffer(1)]
+    before = p_faster(learner.policy, bufs[0])
+    for b in bufs:
+        learner.update(b)
+    assert learner.updates == 1 and p_faster(learner.policy, bufs[0]) > before + 0.05
+
+
+def test_standard_maacktr_favours_the_rewarded_action_and_coded_barely_moves():
+    """K-FAC's trust region (kl_clip 0.001) lets the policy move only once the critic has learnt the values
+    (about 25 steps here); at the coded step size (lr 5e-4: the degenerate case the standard variant fixes)
+    the policy stays where it started."""
+    buf = rewarded_buffer(0, steps=40)
+    moved = {}
+    for variant in ("standard", "coded"):
+        learner = maacktr.LEARNERS[variant](MAACKTRConfig(mode="easy", variant=variant))
+        before = p_faster(learner.policy, buf)
+        for _ in range(48):
+            learner.update(buf)
+        moved[variant] = p_faster(learner.policy, buf) - before
+    # measured: standard 0.225 -> 0.421, coded 0.225 -> 0.227
+    assert moved["standard"] > 0.15 and abs(moved["coded"]) < 0.01
+
+
+def _test_return(env, policy, seed=0) -> tuple[float, float]:
+    rows = evaluate_policy(env, policy, policy_generator(seed, STREAM_TEST), [(s, None) for s in TEST_SEEDS])
+    return float(np.mean([r["return"] for r in rows])), float(np.mean([r["crashed"] for r in rows]))
+
+
+@pytest.mark.slow
+def test_standard_mappo_learns_on_easy(tmp_path):
+    from repro.algos.ma2c import make_train_env
+
+    cfg = MAPPOConfig(mode="easy", episodes=1000, eval_every=500)
+    env = make_train_env(cfg)
+    start = _test_return(env, mappo.StandardMAPPO(cfg).policy)
+    run = mappo.train(cfg, tmp_path / runs.run_id(cfg), progress=False)
+    end = _test_return(env, mappo.load_policy(run / runs.MODEL))
+    # measured (seed 0): return -9.3 -> 44.7, collision rate 0.33 -> 0.07
+    assert end[0] > start[0] + 30 and end[1] < start[1] - 0.15
+    assert evaluate.test_run(run, progress=False)["return"]["mean"] == pytest.approx(end[0])
+
+
+@pytest.mark.slow
+def test_standard_maacktr_learns_on_easy(tmp_path):
+    cfg = MAACKTRConfig(mode="easy", episodes=2000, eval_every=500)
+    run = maacktr.train(cfg, tmp_path / runs.run_id(cfg), progress=False)
+    import pandas as pd
+
+    tr = pd.read_csv(run / runs.TRAIN_CSV)
+    first, last = tr[tr.episode < 500], tr[tr.episode >= 1500]
+    # measured (seed 0): return -13.3 -> -0.0, speed 23.1 -> 25.6 m/s, entropy 1.59 -> 1.57 nats
+    assert last["return"].mean() > first["return"].mean() + 8
+    assert last.avg_speed.mean() > first.avg_speed.mean() + 1.5
+    assert last.entropy.mean() < 1.59 and torch.load(run / runs.MODEL, weights_only=True)
