@@ -88,7 +88,11 @@ def _artifacts(kind: str | None = None) -> str:
 
 
 # help of a train option whose meaning differs between the algorithms' configs, or whose values the CLI spells
-TRAIN_HELP = {"lr": "Learning rate: RMSprop's (ma2c, maa2c; mappo's actor) or K-FAC's (maacktr).",
+TRAIN_HELP = {"lr": "Learning rate: RMSprop's (ma2c, maa2c), mappo's actor's (Adam; coded: RMSprop) or K-FAC's "
+                    "(maacktr).",
+              "variant": "Benchmark implementation (mappo, maacktr): standard (the published algorithm: MAPPO of Yu "
+                         "et al. 2022, K-FAC at lr 0.25; the default) or coded (the authors' code, as in the runs "
+                         "cached before the variants existed).",
               "tn": "Safety-supervisor horizon T_n in policy steps: an integer >= 1 (omit it for no supervisor; "
                     "ma2c only).",
               "w_c": "Collision penalty weight w_c of the reward: a number >= 0.",

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import pytest
 
+from repro.algos.config import from_manifest
+
 DATA = Path(__file__).resolve().parents[2] / "data"
 
 
@@ -24,12 +26,12 @@ def committed_run():
 @pytest.fixture
 def committed_config():
     """``committed_config(run, **changes)``: the run's config as its manifest records it
-    (``runs.config_from_manifest``), with ``changes``; a curriculum parent is this checkout's copy."""
+    (``repro.algos.config.from_manifest``), with ``changes``; a curriculum parent is this checkout's copy."""
     from repro.algos import evaluate, runs
 
     def get(run: Path, **changes):
         manifest = runs.read_manifest(run)
-        cfg = runs.config_from_manifest(manifest, evaluate.algo_module(manifest["config"]["algo"]).TrainConfig)
+        cfg = from_manifest(evaluate.algo_module(manifest["config"]["algo"]).TrainConfig, manifest["config"])
         if cfg.init_from is not None:
             parent = DATA / "runs" / Path(cfg.init_from).name
             assert (parent / "model.pt").is_file(), f"committed curriculum parent {parent} is missing"
