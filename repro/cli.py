@@ -166,15 +166,65 @@ def check(data_dir: Path = typer.Option(Path("data"), help="Run cache."),
 def rollout(backend: str = typer.Option("highway", help="fast or highway."),
             mode: str = typer.Option("hard", help="easy, medium or hard."),
             seed: int = typer.Option(0, help="Episode seed."),
-            policy: str = typer.Option("idle", help="idle or random (uniform over valid actions)."),
-            lanes: int = typer.Option(1, help="Through lanes: 1 (the paper's main scenario) or 2 (§V-G)."),
-            out: Path = typer.Option(Path("rollout.csv"), help="CSV of per-step vehicle states and rewards.")):
-    """Run one episode and write every vehicle's state and reward per step (debugging, parity work)."""
+            policy: str = typer.Option("idle", help="idle, random (uniform over valid actions), or a run directory "
+                                                    "(e.g. data/runs/<run>): its trained policy, sampled."),
+            lanes: int = typer.Option(None, help="Through lanes: 1 (the paper's main scenario) or 2 (§V-G); "
+                                                 "default 1, or the policy run's."),
+            tn: str = typer.Option(None, "--tn", help="Safety supervisor horizon T_n ('none' = off); default off, "
+                                                      "or the policy run's own."),
+            out: Path = typer.Option(None, help="CSV of per-step vehicle states and rewards (default rollout.csv "
+                                                "when no --video is asked for)."),
+            video: Path = typer.Option(None, "--video", help="Video of the episode, one frame per 1/15 s sub-step "
+                                                             "(.gif, or .mp4 with imageio-ffmpeg); supervisor "
+                                                             "replacements in orange.")):
+    """Run one episode and write every vehicle's state and reward per step (debugging, parity work) and/or
+    a video of it."""
     from repro.sim.rollout import rollout as run_rollout
 
-    if policy not in ("idle", "random"):
-        raise InputError(f"unknown policy {policy!r}; choose idle or random")
-    console.print(str(run_rollout(backend, mode, seed, policy, out, lanes=lanes)))
+    horizon = "run"
+    if tn is not None:
+        horizon = None if tn.strip().lower() == "none" else int(tn) if tn.strip().isdigit() else 0
+        if horizon is not None and horizon < 1:
+            raise InputError(f"--tn takes a horizon >= 1 or 'none', got {tn!r}")
+    if video is not None and video.suffix.lower() not in (".gif", ".mp4"):
+        raise InputError(f"--video must name a .gif or .mp4 file, got {video.name!r}")
+    make_act, config, title = _rollout_policy(policy, seed, lanes, horizon)
+    if out is None and video is None:
+        out = Path("rollout.csv")
+    if out is not None:
+        console.print(str(run_rollout(backend, mode, seed, make_act(), out, **config)))
+    if video is not None:
+        from rich.progress import Progress
+
+        from repro.sim import make_env
+        from repro.sim.video import episode_video
+
+        env = make_env(mode, backend=backend, **config)
+        with Progress(transient=True) as bar:
+            task = bar.add_task(f"rendering {video.name}", total=None)
+            path, subs = episode_video(env, make_act(), video, seed=seed, title=f"{mode}, seed {seed}, {title}",
+                                       on_frame=lambda: bar.update(task, advance=1, total=env.steps * 3))
+        replaced = sum(int(s.replaced.sum()) for s in subs if s.substep == 1)
+        console.print(f"{path} ({len(subs)} frames, one per sub-step; {env.steps} policy steps, "
+                      f"{replaced} supervisor replacements)")
+
+
+def _rollout_policy(policy: str, seed: int, lanes: int | None, horizon):
+    """(fresh-actor factory, make_env config, label) of ``repro rollout --policy``."""
+    if policy in ("idle", "random"):
+        config = {"lanes": 1 if lanes is None else lanes, "supervisor": None if horizon == "run" else horizon}
+        return (lambda: policy), config, f"{policy} policy"
+    if not Path(policy).is_dir():
+        raise InputError(f"unknown policy {policy!r}; choose idle, random or a run directory")
+    from repro.experiments.replay import load_run, rollout_actor
+
+    run = load_run(policy)
+    if lanes is not None and lanes != run.lanes:
+        raise InputError(f"--lanes {lanes}: the policy of {run.path.name} acts on {run.lanes} through lane(s)")
+    c = run.cfg
+    config = {"lanes": run.lanes, "reward": c.reward, "w_c": c.w_c, "w_l": getattr(c, "w_l", None),
+              "supervisor": c.tn if horizon == "run" else horizon}
+    return (lambda: rollout_actor(run, seed)), config, f"policy {run.path.name}"
 
 
 @bench_app.command("sim")

@@ -20,6 +20,7 @@ global random state is touched (highway-env's ``next_lane`` takes but never uses
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 from highway_env import utils
@@ -360,8 +361,10 @@ class _FixedCamera:
 
 class MergeViewer:
     """highway-env's ``EnvViewer``, offscreen, on a fixed view of the merge area: 600 x 120 px at 3 px/m
-    like the authors' videos, centred on the merge section.  Needs no display (do not set
-    ``SDL_VIDEODRIVER=dummy``: 1.12.1's viewer then draws nothing)."""
+    like the authors' videos, centred on the merge section.  Needs no display: SDL's video driver is
+    ``dummy`` unless one is set (the viewer draws on offscreen surfaces only; without a driver set, SDL
+    probes for a display and complains on stderr), and the viewer is kept enabled under it (1.12.1's
+    disables itself there, although offscreen drawing works)."""
 
     CONFIG = {
         "offscreen_rendering": True,
@@ -378,8 +381,10 @@ class MergeViewer:
     def __init__(self):
         from highway_env.envs.common.graphics import EnvViewer
 
+        os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # read by pygame.display.init()
         self._host = _ViewerHost(dict(self.CONFIG))
         self._viewer = EnvViewer(self._host, self._host.config)
+        self._viewer.enabled = True  # offscreen surfaces need no video driver
         self._viewer.observer_vehicle = _FixedCamera(self.CENTRE)
 
     def frame(self, road: Road) -> np.ndarray:
@@ -398,7 +403,8 @@ _RENDER_NETWORK: dict[int, MergeRoadNetwork] = {}
 
 def render_state(viewer: MergeViewer | None, states: list[dict], lanes: int = 1) -> tuple[MergeViewer, np.ndarray]:
     """Draw vehicle states (``MergeEnv.vehicle_states()`` dicts, any backend) on the road with ``lanes``
-    through lanes with highway-env's viewer; returns the viewer to reuse and the frame."""
+    through lanes with highway-env's viewer; returns the viewer to reuse and the frame.  A state's optional
+    ``"color"`` (RGB tuple) overrides the viewer's colour for that vehicle."""
     if viewer is None:
         viewer = MergeViewer()
     if lanes not in _RENDER_NETWORK:
@@ -409,6 +415,8 @@ def render_state(viewer: MergeViewer | None, states: list[dict], lanes: int = 1)
         cls = MergeCAV if st["kind"] == "cav" else MergeHDV
         v = cls(road, [st["x"], st["y"]], st["heading"], st["speed"])
         v.crashed = bool(st["crashed"])
+        if st.get("color"):
+            v.color = tuple(st["color"])
         road.vehicles.append(v)
     return viewer, viewer.frame(road)
 

@@ -1,4 +1,4 @@
-"""One scripted episode written as a CSV of per-step vehicle states: the common currency for comparing
+"""One episode (scripted, or a trained policy's) written as a CSV of per-step vehicle states: the common currency for comparing
 backends and for looking at what the dynamics do.
 
 Columns: ``step, vehicle, kind, x, y, heading, speed, lane, crashed, action, reward``.  Step 0 is the
@@ -33,30 +33,41 @@ def _rows(step: int, env, actions=None, rewards=None):
                repr(float(rewards[i])) if cav and rewards is not None else "")
 
 
-def rollout(backend: str, mode: str, seed: int, policy: str, out: Path, **config) -> Path:
-    """Run one episode of ``mode`` (scene drawn with ``seed``) under ``policy`` and write it to ``out``.
-
-    ``policy``: ``"idle"`` (every CAV always IDLE) or ``"random"`` (each CAV uniform over its valid
-    actions under the mask, drawn from ``np.random.default_rng(seed)``).  ``config`` goes to
-    :func:`repro.sim.env.make_env`.  The file is written atomically (temporary file + ``os.replace``).
-    """
+def actor(policy, seed: int):
+    """``act(obs, info) -> actions`` of a policy: ``"idle"`` (every CAV always IDLE), ``"random"`` (each
+    CAV uniform over its valid actions under the mask, drawn from ``np.random.default_rng(seed)``), or a
+    callable ``act(obs, info)`` returned as it is (e.g. a trained run's, ``repro.experiments.replay``)."""
+    if callable(policy):
+        return policy
     if policy not in POLICIES:
         raise ValueError(f"unknown policy {policy!r}; choose one of {', '.join(POLICIES)}")
+    if policy == "idle":
+        return lambda obs, info: np.full(obs.shape[0], rules.IDLE, np.int64)
+    rng = np.random.default_rng(seed)
+
+    def random_valid(obs, info):
+        actions = np.empty(obs.shape[0], np.int64)
+        for i, mask in enumerate(info["action_mask"]):
+            valid = np.flatnonzero(mask)
+            actions[i] = valid[rng.integers(valid.size)]
+        return actions
+
+    return random_valid
+
+
+def rollout(backend: str, mode: str, seed: int, policy, out: Path, **config) -> Path:
+    """Run one episode of ``mode`` (scene drawn with ``seed``) under ``policy`` (see :func:`actor`) and
+    write it to ``out``.  ``config`` goes to :func:`repro.sim.env.make_env`.  The file is written
+    atomically (temporary file + ``os.replace``).
+    """
+    act = actor(policy, seed)
     out = Path(out)
     env = make_env(mode, backend=backend, **config)
-    rng = np.random.default_rng(seed)
-    _, info = env.reset(seed=seed)
+    obs, info = env.reset(seed=seed)
     rows = list(_rows(0, env))
     done = False
     while not done:
-        if policy == "idle":
-            actions = np.full(env.n_cav, rules.IDLE, np.int64)
-        else:
-            actions = np.empty(env.n_cav, np.int64)
-            for i, mask in enumerate(info["action_mask"]):
-                valid = np.flatnonzero(mask)
-                actions[i] = valid[rng.integers(valid.size)]
-        _, _, done, _, info = env.step(actions)
+        obs, _, done, _, info = env.step(act(obs, info))
         rows.extend(_rows(env.steps, env, info["executed_actions"], info["agent_rewards"]))
     env.close()
 

@@ -1,0 +1,98 @@
+"""A cached run's policy driving an episode again: for ``repro rollout --policy``, the scene figures
+(Fig. 1, Fig. 5) and the notebooks.
+
+:class:`PolicyActor` is the ``act(obs, info)`` callable of :func:`repro.sim.video.record_episode` and
+:func:`repro.sim.rollout.rollout`: actions sampled from the run's policy with one block of
+``(POLICY_STEPS, n_cav)`` uniforms per episode, drawn at its first step, exactly as
+:func:`repro.algos.evaluate.run_episode` does.  So with the test stream positioned at a test episode
+(:func:`test_episode`), the replay is that episode of the run's ``test.csv``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+STREAM_ROLLOUT = 4  # policy stream of `repro rollout --policy` episodes (evaluate's streams are 0-3)
+
+
+@dataclass
+class CachedRun:
+    """A trained run: its directory, config and acting policy (``act(obs, mask, u)``)."""
+
+    path: Path
+    cfg: object
+    policy: object
+
+    @property
+    def lanes(self) -> int:
+        from repro.algos.config import run_lanes
+
+        return run_lanes(self.cfg)
+
+    def make_env(self, mode: str | None = None, tn: int | None | str = "run", backend: str | None = None):
+        """The run's training environment (reward, w_c, lanes, supervisor), optionally with another traffic
+        ``mode``, supervisor horizon ``tn`` (None = off, "run" = the run's own) or ``backend``."""
+        from repro.sim import make_env
+
+        c = self.cfg
+        return make_env(mode or c.mode, backend=backend or c.backend, lanes=self.lanes, reward=c.reward, w_c=c.w_c,
+                        supervisor=c.tn if tn == "run" else tn, w_l=getattr(c, "w_l", None))
+
+
+def load_run(run_dir: Path | str) -> CachedRun:
+    """The run in ``run_dir`` (ValueError if it is not a trained run of a policy-based algorithm)."""
+    from repro.algos import evaluate, runs
+
+    run_dir = Path(run_dir)
+    manifest = runs.read_manifest(run_dir)
+    if manifest is None or not runs.is_trained(run_dir):
+        raise ValueError(f"{run_dir} is not a trained run directory (needs manifest.json and model.pt)")
+    mod = evaluate.algo_module(manifest["config"]["algo"])
+    if not hasattr(mod, "load_policy"):
+        raise ValueError(f"{run_dir}: a {manifest['config']['algo']} run has no policy network to act with")
+    return CachedRun(run_dir, mod.TrainConfig(**manifest["config"]), mod.load_policy(run_dir / runs.MODEL))
+
+
+class PolicyActor:
+    """``act(obs, info) -> actions``: the policy sampled with uniforms from ``generator`` (a fresh block of
+    ``(POLICY_STEPS, n_cav)`` float64 at each episode's first step, row ``info["step"]`` at each step)."""
+
+    def __init__(self, policy, generator):
+        self.policy, self.generator = policy, generator
+        self.u = None
+
+    def __call__(self, obs, info):
+        import torch
+
+        from repro.algos.evaluate import POLICY_STEPS
+
+        if info["step"] == 0:
+            self.u = torch.rand((POLICY_STEPS, obs.shape[0]), generator=self.generator,
+                                dtype=torch.float64).numpy()
+        return self.policy.act(obs, info["action_mask"], self.u[info["step"]])
+
+
+def rollout_actor(run: CachedRun, seed: int) -> PolicyActor:
+    """The actor of ``repro rollout --policy``: uniforms from ``SeedSequence([run seed, STREAM_ROLLOUT,
+    episode seed])``, so the same (run, seed) gives the same episode."""
+    from repro.algos.evaluate import policy_generator
+
+    return PolicyActor(run.policy, policy_generator(run.cfg.seed, STREAM_ROLLOUT, seed))
+
+
+def test_episode(run: CachedRun, index: int) -> tuple[int, PolicyActor]:
+    """(env seed, actor) of the run's ``index``-th final-test episode: the test stream advanced past the
+    uniform blocks of the episodes before it (their CAV counts from test.csv)."""
+    import pandas as pd
+    import torch
+
+    from repro.algos import evaluate, runs
+
+    test = pd.read_csv(run.path / runs.TEST_CSV)
+    if not 0 <= index < len(test):
+        raise ValueError(f"{run.path.name}: no test episode {index} (test.csv has {len(test)})")
+    generator = evaluate.policy_generator(run.cfg.seed, evaluate.STREAM_TEST)
+    for n_cav in test["n_cav"].iloc[:index]:
+        torch.rand((evaluate.POLICY_STEPS, int(n_cav)), generator=generator, dtype=torch.float64)
+    return int(test["seed"].iloc[index]), PolicyActor(run.policy, generator)
