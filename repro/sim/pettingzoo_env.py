@@ -26,8 +26,6 @@ Multi-agent libraries (BenchMARL, TorchRL, SuperSuit / Stable-Baselines3, RLlib)
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
@@ -65,14 +63,18 @@ class MergeParallelEnv(ParallelEnv):
         self._max_vehicles = MAX_VEHICLES_BY_LANES[self.env.lanes][mode]
         self.state_space = spaces.Box(-np.inf, np.inf, (self._max_vehicles, STATE_FEATURES), np.float32)
 
-    # the same space object for every agent and call (PettingZoo's requirement; spaces are homogeneous)
-    @functools.lru_cache(maxsize=None)  # noqa: B019 - one entry per agent name, kept for the env's life
+    # one space object for every agent and call (PettingZoo's requirement; the agents are homogeneous)
     def observation_space(self, agent: str) -> spaces.Box:
+        self._check_agent(agent)
         return self._obs_space
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019
     def action_space(self, agent: str) -> spaces.Discrete:
+        self._check_agent(agent)
         return self._act_space
+
+    def _check_agent(self, agent: str) -> None:
+        if agent not in self.possible_agents:
+            raise KeyError(f"unknown agent {agent!r}; agents are {', '.join(self.possible_agents)}")
 
     @property
     def mode(self) -> str:

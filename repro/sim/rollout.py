@@ -1,5 +1,5 @@
-"""One episode (scripted, or a trained policy's) written as a CSV of per-step vehicle states: the common currency for comparing
-backends and for looking at what the dynamics do.
+"""One episode (scripted, or a trained policy's) written as a CSV of per-step vehicle states: the common
+currency for comparing backends and for looking at what the dynamics do.
 
 Columns: ``step, vehicle, kind, x, y, heading, speed, lane, crashed, action, reward``.  Step 0 is the
 initial scene (no action, no reward); row ``t >= 1`` is the state after policy step ``t`` with the
