@@ -7,7 +7,7 @@ is caught. Each ``[[bound]]`` names one cell of a generated table, or the final 
     artifact = "table1"           # table1 | table2 | table3
     mode = "medium"
     method = "w_c=200"            # a column of the table
-    metric = "collision_rate"     # collision_rate | avg_speed | decision_time_ms
+    metric = "collision_rate"     # collision_rate | avg_speed | decision_time_per_sim_step
     min = 0.0                     # either bound may be omitted
     max = 0.05
 
@@ -33,7 +33,9 @@ BOUNDS_FILE = "tolerances.toml"  # in the data directory
 # Band half-widths that `suggest` puts around a cached table cell: the test's sampling noise at 3 x 30
 # episodes is about this size.  Decision times get only an upper bound (they depend on the machine).
 HALF_WIDTH = {"collision_rate": 0.05, "avg_speed": 0.75}
-DECISION_TIME_MAX_MS = 0.5  # 10-100x below the paper's 5-50 ms; catches a supervisor that got 5x slower
+# Decision times in ms depend on the machine and its load: bounded only through their ratio to a simulator step
+# timed in the same pass (1.2-3.0 measured); this catches a supervisor that got ~4x slower relative to the sim.
+DECISION_RATIO_MAX = 10.0
 
 
 @dataclass(frozen=True)
@@ -140,10 +142,10 @@ def suggest(artifact_id: str, data_dir: Path | str | None = None, budget: str = 
     for (tid, mode, method, metric), (row, declared) in table_results(data_dir, budget).items():
         if tid != art.id or row.n_seeds < declared or math.isnan(row.mean):
             continue
-        if metric == "decision_time_per_sim_step":
-            continue  # a ratio of two timings: reported, not bounded
         if metric == "decision_time_ms":
-            out.append(Bound(tid, mode, method, metric, max=DECISION_TIME_MAX_MS))
+            continue  # machine- and load-dependent: reported, not bounded
+        if metric == "decision_time_per_sim_step":
+            out.append(Bound(tid, mode, method, metric, max=DECISION_RATIO_MAX))
         else:
             hi = 1.0 if metric == "collision_rate" else math.inf
             w = HALF_WIDTH[metric]
