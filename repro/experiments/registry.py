@@ -141,6 +141,15 @@ def _declare() -> dict[str, Artifact]:
     bench = tuple(_benchmark_groups(BENCHMARKS))
     store = tuple(_stored_action_groups())
     arts = [
+        # the scene figures (repro.figures.scenes): a real Hard scene, a real supervisor decision, the settings
+        Artifact("fig1", "figure", "The on-ramp merge scenario: a Hard scene of a test episode (bs + curriculum)",
+                 "Fig. 1, §I", "runs", metric="scene", panels=("hard",),
+                 groups=(Group("hard", "bs + curriculum", (bs("hard", SEEDS[0], curriculum=True),)),)),
+        Artifact("fig5", "figure", "Trajectory conflict: a supervisor replacement of a test episode (Hard, T_n=8)",
+                 "Fig. 5, §IV-B", "runs", metric="conflict", panels=("hard",),
+                 groups=(Group("hard", "bs + T_n=8", (bs("hard", SEEDS[0], tn=8, curriculum=True),)),)),
+        Artifact("fig7", "figure", "Scenario settings: spawn points, segments and vehicle counts", "Fig. 7, §V",
+                 "analytic", metric="scenario_settings", panels=()),
         Artifact("fig3", "figure", "Merging cost r_m over the merge section", "Fig. 3, §III-A", "analytic",
                  metric="merging_cost", panels=()),
         Artifact("fig8", "figure", "Evaluation reward: local vs global reward", "Fig. 8, §V-A", "runs",

@@ -51,7 +51,25 @@ def load_run(run_dir: Path | str) -> CachedRun:
     mod = evaluate.algo_module(manifest["config"]["algo"])
     if not hasattr(mod, "load_policy"):
         raise ValueError(f"{run_dir}: a {manifest['config']['algo']} run has no policy network to act with")
-    return CachedRun(run_dir, mod.TrainConfig(**manifest["config"]), mod.load_policy(run_dir / runs.MODEL))
+    if manifest["config"]["algo"] == "ma2c":  # the acting weights straight from the state dict (see _Weights)
+        import torch
+
+        policy = mod.NumpyPolicy(_Weights(torch.load(run_dir / runs.MODEL, weights_only=True)))
+    else:
+        policy = mod.load_policy(run_dir / runs.MODEL)
+    return CachedRun(run_dir, mod.TrainConfig(**manifest["config"]), policy)
+
+
+class _Weights:
+    """What ``NumpyPolicy.sync`` reads of a network: its state dict.  Loading MA2C's policy this way skips
+    building the torch module (``skip_init`` costs seconds of torch's meta-tensor set-up on a cold start,
+    most of a scene figure's time); the acting arrays are the same."""
+
+    def __init__(self, state: dict):
+        self._state = state
+
+    def state_dict(self) -> dict:
+        return self._state
 
 
 class PolicyActor:
@@ -96,3 +114,59 @@ def test_episode(run: CachedRun, index: int) -> tuple[int, PolicyActor]:
     for n_cav in test["n_cav"].iloc[:index]:
         torch.rand((evaluate.POLICY_STEPS, int(n_cav)), generator=generator, dtype=torch.float64)
     return int(test["seed"].iloc[index]), PolicyActor(run.policy, generator)
+
+
+@dataclass
+class PreStep:
+    """What a policy step starts from: the traffic state, the previous executed actions and the
+    environment generator's state (the supervisor's random draws come from it)."""
+
+    state: object  # repro.sim.fast.TrafficState (a copy)
+    last_executed: object
+    rng_state: dict
+
+
+def replay_test_episode(run: CachedRun, index: int, on_step) -> dict:
+    """Play the run's ``index``-th final-test episode again, calling ``on_step(env, pre, info)`` after the
+    reset (``pre`` None) and after every step (``pre``: the :class:`PreStep` it started from, ``info`` its
+    info).  Returns test.csv's row of the episode after checking that the replay scored the same return
+    (RuntimeError otherwise)."""
+    import copy
+
+    import numpy as np
+    import pandas as pd
+
+    from repro.algos import runs
+
+    seed, act = test_episode(run, index)
+    env = run.make_env()
+    obs, info = env.reset(seed=seed)
+    on_step(env, None, info)
+    total, done = 0.0, False
+    while not done:
+        pre = PreStep(env.traffic_state().clone(), np.asarray(env.last_executed).copy(),
+                      copy.deepcopy(env.rng.bit_generator.state))
+        obs, _, terminated, truncated, info = env.step(act(obs, info))
+        total += info["global_reward"]
+        on_step(env, pre, info)
+        done = terminated or truncated
+    env.close()
+    row = pd.read_csv(run.path / runs.TEST_CSV).iloc[index]
+    if abs(float(row["return"]) - total) > 1e-9:
+        raise RuntimeError(f"{run.path.name}: the replay of test episode {index} (seed {seed}) returned {total!r}, "
+                           f"test.csv says {float(row['return'])!r}")
+    return row.to_dict()
+
+
+def supervisor_report(pre: PreStep, proposed, tn: int):
+    """The :class:`~repro.safety.SupervisorReport` of the decision taken at a replayed step: the same
+    random draws (from the saved generator state), every candidate predicted over the whole horizon."""
+    import numpy as np
+
+    from repro.safety import decide, draw_noise
+
+    rng = np.random.Generator(getattr(np.random, pre.rng_state["bit_generator"])())
+    rng.bit_generator.state = pre.rng_state
+    st = pre.state
+    sigma, gain = draw_noise(rng, st.n_cav, st.n, st.f.shape[1])
+    return decide(st.clone(), proposed, pre.last_executed, tn, sigma, gain, report=True)[1]

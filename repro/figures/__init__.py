@@ -4,7 +4,8 @@
 ``paper_figures/table2.{csv,md,tex}``; the CSVs hold the plotted/tabulated numbers, which is what CI
 compares. A missing run raises ``MissingRunsError`` (message: the missing runs and the ``repro sweep``
 command that makes them); ``allow_partial=True`` draws what exists and lists the rest in ``.missing``.
-Imports stay lazy and torch-free so a figure takes a second or two from a fresh clone.
+Imports stay lazy and torch-free so a figure takes a second or two from a fresh clone; the scene figures that
+replay a cached policy (Fig. 1, Fig. 5: :mod:`repro.figures.scenes`) import torch.
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ def _paths(budget, out, data_dir):
 def figure(n, budget: str = "full", out: Path | None = None, allow_partial: bool = False,
            data_dir: Path | None = None) -> Built:
     """Draw figure ``n`` (int or "fig8") into ``out``; returns [png, pdf, csv]."""
-    from repro.figures import draw
+    from repro.figures import draw, scenes
     from repro.figures.data import curve_frame, find_runs
     from repro.figures.style import paper_style, save
 
@@ -61,7 +62,9 @@ def figure(n, budget: str = "full", out: Path | None = None, allow_partial: bool
     missing: list[str] = []
     if art.source == "not_buildable":
         raise NotBuildableError(f"{art.id} is not buildable yet: {art.reason}")
-    if art.source == "analytic":
+    if art.metric in scenes.SCENE_METRICS:
+        df, render = scenes.build(art, budget, data_dir)
+    elif art.source == "analytic":
         df = draw.merging_cost_frame()
         render = draw.merging_cost
     elif art.metric == "policy":
@@ -131,6 +134,10 @@ def _report(artifact_id: str, missing) -> None:
                                    + ", ".join(missing), soft_wrap=True)
 
 
+# figures drawn from a run's final test (its test episodes replayed or recorded), not from its training
+TESTED_METRICS = ("policy", "scene", "conflict")
+
+
 @dataclass(frozen=True)
 class ArtifactStatus:
     id: str
@@ -151,7 +158,7 @@ def figure_list(budget: str = "full", data_dir: Path | None = None) -> list[Arti
     out = []
     for a in registry.ARTIFACTS.values():
         specs = [s.with_budget(budget) for s in a.specs()]
-        ok = {"complete"} if a.kind == "table" or a.metric == "policy" else {"complete", "trained"}
+        ok = {"complete"} if a.kind == "table" or a.metric in TESTED_METRICS else {"complete", "trained"}
         k = sum(1 for s in specs if (r := cache.find(s)) is not None and r.status in ok)
         n = len(specs)
         if a.source == "analytic":

@@ -1,4 +1,5 @@
-"""Drawing: training-curve panels (Fig. 8-14), the merging cost (Fig. 3), the policy snapshots (Fig. 15)."""
+"""Drawing: training-curve panels (Fig. 8-14), the merging cost (Fig. 3), the policy snapshots (Fig. 15), the road
+(also for the scene figures of :mod:`repro.figures.scenes`)."""
 
 from __future__ import annotations
 
@@ -79,19 +80,25 @@ def merging_cost(df, plt):
 SNAPSHOT_STEPS = (25, 37, 50)
 
 
-def _road(ax):
-    """Every lane of the network as a grey 4 m band (sine for the ramp's converging section)."""
+def draw_road(ax, lanes: int = 1, lines: bool = False, color: str = "0.9"):
+    """Every lane of the road with ``lanes`` through lanes as a 4 m band (sine for the ramp's converging
+    section); with ``lines`` also its markings (continuous / striped edges, as highway-env draws them)."""
     import numpy as np
 
-    from repro.sim.road import LANE_WIDTH, LANES, SINE
+    from repro.sim.road import LANE_WIDTH, SINE, road_spec
 
-    for lane in LANES:
-        x = np.linspace(lane.start[0], lane.end[0], 60)
+    for lane in road_spec(lanes).lanes:
+        x = np.linspace(lane.start[0], lane.end[0], 120)
         if lane.kind == SINE:
             y = lane.start[1] + lane.amplitude * np.sin(lane.pulsation * (x - lane.start[0]) + lane.phase)
         else:
-            y = np.linspace(lane.start[1], lane.end[1], 60)
-        ax.fill_between(x, y - LANE_WIDTH / 2, y + LANE_WIDTH / 2, color="0.9", lw=0)
+            y = np.linspace(lane.start[1], lane.end[1], 120)
+        ax.fill_between(x, y - LANE_WIDTH / 2, y + LANE_WIDTH / 2, color=color, lw=0)
+        if lines:
+            for side, kind in zip((-1, 1), lane.line_types, strict=True):
+                if kind != "none":
+                    ax.plot(x, y + side * LANE_WIDTH / 2, color="0.35", lw=1.0,
+                            ls="-" if kind == "continuous" else (0, (3, 3)))
 
 
 def policy(df, plt):
@@ -105,14 +112,14 @@ def policy(df, plt):
     for k, step in enumerate(SNAPSHOT_STEPS):
         ax = fig.add_subplot(gs[k])
         s = df[df.step == step]
-        _road(ax)
+        draw_road(ax)
         for row in s.itertuples():
             c = colors[0] if row.is_cav else colors[2]
             ax.add_patch(plt.Rectangle((row.x - 2.5, row.y - 1.0), 5.0, 2.0, color=c))
             if row.is_cav:
                 ax.annotate(str(int(row.vehicle) + 1), (row.x, row.y), ha="center", va="center", fontsize=9,
                             color="white")
-        ax.set_xlim(min(df.x.min() - 10, 0.0), max(df.x.max() + 10, ROAD_END))
+        ax.set_xlim(0.0, ROAD_END)  # the road; vehicles past its end are not displayed (paper §V)
         ax.set_ylim(RAMP_Y + 3, -3)  # y grows downwards, as in highway-env's frames
         ax.set_yticks([])
         ax.grid(False)

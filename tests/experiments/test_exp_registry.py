@@ -16,8 +16,9 @@ def runs_of(*artifact_ids):
 
 
 def test_every_paper_artifact_is_declared():
-    assert set(registry.ARTIFACTS) == {"fig3", "fig8", "table1", "fig9", "fig10", "fig11", "fig12", "table2",
-                                       "fig13", "fig14", "table3", "fig15", "fig16", "figS1", "tableS1"}
+    assert set(registry.ARTIFACTS) == {"fig1", "fig3", "fig5", "fig7", "fig8", "table1", "fig9", "fig10", "fig11",
+                                       "fig12", "table2", "fig13", "fig14", "table3", "fig15", "fig16", "figS1",
+                                       "tableS1"}
     assert registry.get("fig3").source == "analytic"
     assert registry.get("tables1") is registry.get("tableS1")  # ids are case-insensitive
     assert registry.get("fig16").source == "runs"
@@ -136,8 +137,8 @@ def test_unbuildable_artifacts_fail_with_one_line_naming_the_algorithm(monkeypat
         registry.runs_for(["figX"])
     ok, skipped = registry.resolve("all")
     assert {a.id for a, _ in skipped} == {"fig13", "fig14", "table3", "figX"}
-    assert {a.id for a in ok} == {"fig8", "table1", "fig9", "fig10", "fig11", "fig12", "table2", "fig15", "figS1",
-                                  "tableS1", "fig16"}
+    assert {a.id for a in ok} == {"fig1", "fig5", "fig8", "table1", "fig9", "fig10", "fig11", "fig12", "table2",
+                                  "fig15", "figS1", "tableS1", "fig16"}
 
 
 def test_policy_episode_only_for_fig15_run():

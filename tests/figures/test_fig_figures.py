@@ -15,6 +15,8 @@ from repro.experiments.stats import trailing_mean
 from repro.experiments.testing import fake_cache
 
 RUN_ARTIFACTS = [a for a, art in registry.ARTIFACTS.items() if art.source == "runs"]
+# the scene figures replay a trained policy (model.pt), which a fake run has not: tests/figures/test_fig_scenes.py
+FAKE_BUILDABLE = [a for a in RUN_ARTIFACTS if registry.get(a).metric not in ("scene", "conflict")]
 
 
 @pytest.fixture(scope="module")
@@ -69,7 +71,7 @@ def test_unbuildable_figures(tmp_path, cache):
             figures.figure(13, data_dir=tmp_path / "empty", out=tmp_path)
 
 
-@pytest.mark.parametrize("aid", [a for a in RUN_ARTIFACTS])
+@pytest.mark.parametrize("aid", FAKE_BUILDABLE)
 def test_every_artifact_builds_from_a_complete_cache(aid, cache, tmp_path):
     art = registry.get(aid)
     built = figures.build(aid, budget="smoke", data_dir=cache, out=tmp_path)

@@ -1,0 +1,144 @@
+"""The scene figures (Fig. 1, 5, 7): drawn from the simulator, and for Fig. 1 / Fig. 5 from the committed run
+cache (a test episode replayed with its own generator stream; skipped when the run is not cached)."""
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from repro import figures
+from repro.experiments import registry
+from repro.experiments.cache import Cache
+from repro.figures import scenes
+from repro.sim import road, rules, scene
+
+DATA = Path(__file__).resolve().parents[2] / "data"
+
+
+def cached_run(aid: str) -> Path:
+    rec = Cache(DATA).find(registry.get(aid).specs()[-1])
+    if rec is None or rec.status != "complete":
+        pytest.skip(f"{aid}: its run is not complete in data/")
+    return rec.path
+
+
+def test_scene_figures_are_declared():
+    for aid, metric in (("fig1", "scene"), ("fig5", "conflict"), ("fig7", "scenario_settings")):
+        assert registry.get(aid).metric == metric and registry.get(aid).kind == "figure"
+    assert registry.get("fig7").source == "analytic"
+    assert registry.get("fig5").specs()[-1].tn == 8 and registry.get("fig1").specs()[-1].tn is None
+    # no new runs: the scene figures draw runs other artifacts already need
+    others = {s for a in registry.ARTIFACTS if a not in ("fig1", "fig5") for s in registry.get(a).specs()}
+    assert set(registry.get("fig1").specs()) | set(registry.get("fig5").specs()) <= others
+    status = {s.id: s.status for s in figures.figure_list("full", DATA)}
+    assert status["fig7"] == "analytic"
+
+
+def test_settings_are_the_scenarios():
+    df = scenes.settings_frame()
+    for lanes in road.THROUGH_LANES:
+        d = df[df.lanes == lanes]
+        spawn = d[d.kind == "spawn"]
+        assert len(spawn) == sum(len(pts) for _, pts in scene.SPAWN_BY_LANES[lanes])
+        assert set(spawn.lane) == {"-".join(map(str, lane)) for lane, _ in scene.SPAWN_BY_LANES[lanes]}
+        ramp = spawn[spawn.lane == "j-k-0"]
+        assert ramp.x.tolist() == scene.RAMP_SPAWN.tolist()
+        assert set(ramp.y) == {road.RAMP_Y + road.LANE_WIDTH * (lanes - 1)}
+        seg = d[d.kind == "segment"]
+        assert seg.length_m.tolist() == list(road.ENDS) and seg.length_m.sum() == road.ROAD_END
+        dens = d[d.kind == "density"].set_index("mode")
+        for mode in scene.MODES:
+            (c0, c1), (h0, h1) = scene.density(mode, lanes)
+            assert dens.loc[mode, ["cav_min", "cav_max", "hdv_min", "hdv_max"]].tolist() == [c0, c1, h0, h1]
+
+
+def test_fig7_files(tmp_path):
+    built = figures.figure(7, out=tmp_path)
+    assert [p.name for p in built] == ["fig07.png", "fig07.pdf", "fig07.csv"] and built.missing == []
+
+
+def test_nearest_other():
+    traj = np.zeros((4, 3, 2))
+    traj[2] = [[100.0, 0.0], [104.0, 0.0], [130.0, 0.0]]
+    assert scenes.nearest_other(traj, 0, 2, obstacle=(420.0, 4.0)) == 1
+    assert scenes.nearest_other(traj, 2, 2, obstacle=(132.0, 0.0)) == -1  # the obstacle is nearer
+    assert scenes.nearest_other(traj, 2, 2, obstacle=(420.0, 4.0)) == 1
+
+
+def test_fig1_is_a_state_of_the_first_test_episode(tmp_path):
+    run = cached_run("fig1")
+    figures.figure(1, out=tmp_path, data_dir=DATA)
+    df = pd.read_csv(tmp_path / "fig01.csv")
+    test = pd.read_csv(run / "test.csv")
+    assert list(df.columns) == scenes.SCENE_COLUMNS and (df.run == run.name).all()
+    assert (df.test_seed == test.seed[0]).all() and (df.kind == "cav").sum() == test.n_cav[0]
+    assert df.step.nunique() == 1 and 0 <= df.step[0] <= test.steps[0]
+    assert list(df.vehicle) == list(range(len(df))) and (df.kind.iloc[: test.n_cav[0]] == "cav").all()
+    in_view = ((df.x >= scenes.VIEW[0]) & (df.x <= scenes.VIEW[1])).sum()
+    assert in_view >= 3  # the busiest moment of the merge area
+
+
+def test_fig5_is_a_real_supervisor_decision(tmp_path):
+    run = cached_run("fig5")
+    figures.figure(5, out=tmp_path, data_dir=DATA)
+    df = pd.read_csv(tmp_path / "fig05.csv")
+    assert list(df.columns) == scenes.CONFLICT_COLUMNS
+    meta = df.iloc[0]
+    ego, other = int(meta.ego), int(meta.other)
+    assert int(meta.proposed) != int(meta.executed) and other != ego
+    test = pd.read_csv(run / "test.csv").set_index("seed")
+    assert test.loc[int(meta.test_seed), "interventions"] > 0
+    # the candidates: the proposal's prediction crashes, the executed action is the best candidate
+    cand = df[df.kind == "candidate"].set_index("action")
+    k = int(cand.crash_substep[int(meta.proposed)])
+    assert 1 <= k <= 3 * int(meta.tn) and cand.valid[int(meta.executed)] == 1
+    best = cand[cand.valid == 1].assign(key=lambda c: np.where(c.crash_substep < 0, 10**6, c.crash_substep))
+    assert cand.crash_substep[int(meta.executed)] == -1 or best.key.max() == best.key[int(meta.executed)]
+    # the trajectories: row 0 is the scene, and at the collision sub-step the other vehicle is the ego's nearest
+    scene_now = df[df.kind == "scene"].set_index("vehicle")
+    prop = df[df.kind == "proposal"]
+    for v in (ego, other):
+        first = prop[(prop.vehicle == v) & (prop.substep == 0)].iloc[0]
+        assert (first.x, first.y) == pytest.approx((scene_now.x[v], scene_now.y[v]), abs=1e-6)
+        assert prop[prop.vehicle == v].substep.tolist() == list(range(3 * int(meta.tn) + 1))
+    at = prop[prop.substep == k].set_index("vehicle")
+    gap = np.hypot(at.x[ego] - at.x[other], at.y[ego] - at.y[other])
+    assert gap < 2 * rules.LENGTH
+    repl = df[(df.kind == "replacement") & (df.vehicle == ego)]
+    assert (repl.action == int(meta.executed)).all() and len(repl) == 3 * int(meta.tn) + 1
+
+
+def test_replays_must_reproduce_the_test_episode(tmp_path):
+    """A replay that scores another return than test.csv is refused (the stream or the env differ)."""
+    import shutil
+
+    from repro.experiments import replay
+
+    run = cached_run("fig5")
+    copy = tmp_path / run.name
+    shutil.copytree(run, copy)
+    test = pd.read_csv(copy / "test.csv")
+    rows = []
+    assert replay.replay_test_episode(replay.load_run(copy), 1, lambda env, pre, info: rows.append(info["step"]))
+    assert rows == list(range(int(test.steps[1]) + 1))
+    test.loc[1, "return"] += 1e-6
+    test.to_csv(copy / "test.csv", index=False)
+    with pytest.raises(RuntimeError, match="test episode 1"):
+        replay.replay_test_episode(replay.load_run(copy), 1, lambda env, pre, info: None)
+
+
+def test_the_report_reproduces_the_env_decisions():
+    from repro.experiments import replay
+
+    run = replay.load_run(cached_run("fig5"))
+    seen = []
+
+    def check(env, pre, info):
+        if pre is not None and info["interventions"].any():
+            rep = replay.supervisor_report(pre, info["proposed_actions"], env.supervisor_tn)
+            assert rep.executed.tolist() == info["executed_actions"].tolist()
+            seen.append(info["step"])
+
+    replay.replay_test_episode(run, 1, check)
+    assert len(seen) > 0
