@@ -106,8 +106,8 @@ def test_version(capsys):
     (["sweep"], ["full (20,000 episodes) or smoke", "local (process pool) or ray", "ma2c, maa2c, mappo, maacktr, mpc",
                  "an integer >= 1", "or all: fig3, fig8, table1, fig9"]),
     (["figure"], ["full or smoke", "'list'", "fig3, fig8, fig9, fig10"]),
-    (["table"], ["full or smoke", "table1, table2, table3, tableS1"]),
-    (["check"], ["(table1, table2, table3, tableS1)", "an integer >= 1"]),
+    (["table"], ["full or smoke", "table1, table2, table3, tableS1, tableS3, tableS4"]),
+    (["check"], ["(table1, table2, table3, tableS1, tableS3, tableS4)", "an integer >= 1"]),
     (["eval"], ["an integer >= 1 or 'none'"]),
     (["rollout"], ["fast or highway", "easy, medium or hard", "idle or random", "1 (the paper's main scenario) or 2"]),
 ])

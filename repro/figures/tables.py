@@ -42,17 +42,18 @@ def cell_text(row, declared: int | None = None, with_ci: bool = True) -> str:
     than ``declared`` or when some seeds played identical episodes."""
     if row is None:
         return "–"
-    mean = row.mean if isinstance(row, tuple) else row["mean"]  # a frame's itertuples() row or iloc row
+    mean = row["mean"] if hasattr(row, "iloc") else row.mean  # a frame's iloc row (Series.mean is a method)
     if row.n_seeds == 0 or math.isnan(mean):
         return "missing"
     text = _fmt(mean)
-    if with_ci and not math.isnan(row.upper_bound_0_events):
-        text += f" (≤ {_fmt(row.upper_bound_0_events)})"
+    upper = getattr(row, "upper_bound_0_events", math.nan)
+    if with_ci and not math.isnan(upper):
+        text += f" (≤ {_fmt(upper)})"
     elif with_ci and not math.isnan(row.ci_low):
         text += f" [{_fmt(row.ci_low)}, {_fmt(row.ci_high)}]"
     if declared is not None and row.n_seeds < declared:
         text += f" ({row.n_seeds}/{declared} seeds)"
-    if row.n_distinct_seed_outcomes < row.n_seeds:
+    if getattr(row, "n_distinct_seed_outcomes", row.n_seeds) < row.n_seeds:
         text += f" ({row.n_distinct_seed_outcomes} of {row.n_seeds} seeds distinct)"
     return text
 

@@ -82,7 +82,7 @@ def test_multi_lane_fields():
     assert "lanes" not in runs.semantic_config(TrainConfig()) and "w_l" not in runs.semantic_config(TrainConfig())
     two = TrainConfig(lanes=2)
     assert runs.semantic_config(two)["lanes"] == 2 and runs.config_hash(two) != runs.config_hash(TrainConfig())
-    assert runs.run_name(TrainConfig(lanes=2, tn=8, w_l=1)) == "ma2c-hard-local-wc200-tn8-lanes2-wl1-s0"
+    assert runs.run_name(TrainConfig(lanes=2, tn=8, w_l=1)) == "ma2c-hard-local-wc200-tn8-lanes2-wl1-store-proposed-s0"
     assert TrainConfig(lanes="2", w_l=2).w_l == 2.0 and TrainConfig(eval_episodes=3, lanes=2).lanes == 2
 
 

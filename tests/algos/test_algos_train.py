@@ -57,7 +57,7 @@ def test_run_directory_contents(reference):
     assert list(tr.columns) == list(runs.TRAIN_COLUMNS) and list(tr["episode"]) == list(range(EPISODES))
     assert tr["n_cav"].between(1, 3).all() and tr["steps"].between(1, 100).all()
     assert np.isfinite(tr[["return", "avg_speed", "loss", "entropy"]].to_numpy()).all()
-    assert (tr["interventions"] == 0).all() and (tr["supervisor_ms"] == 0).all()
+    assert (tr["interventions"] == 0).all() and runs.read_timing(reference)["train"]["supervisor_ms_mean"] == 0
     ev = pd.read_csv(reference / runs.EVALS_CSV)
     assert list(ev.columns) == list(runs.EVAL_COLUMNS)
     assert list(ev["train_episode"]) == [100] * 3 + [200] * 3 + [300] * 3
@@ -108,7 +108,7 @@ def test_test_run(reference):
     cr = summary["collision_rate"]
     assert cr["mean"] == t["crashed"].mean() and cr["ci_low"] <= cr["mean"] <= cr["ci_high"]
     assert summary["avg_speed"]["mean"] == pytest.approx(t["avg_speed"].mean())
-    assert summary["merge_rate"] == t["merged"].mean() and summary["supervisor_ms_mean"] == 0.0
+    assert summary["merge_rate"] == t["merged"].mean() and "supervisor_ms_mean" not in summary
     assert runs.is_complete(reference)
     csv = (reference / runs.TEST_CSV).read_bytes()
     assert evaluate.test_run(reference, progress=False) == summary  # cached

@@ -233,7 +233,8 @@ def test_eval_only_run_directory(tmp_path, monkeypatch):
 
     df = pd.read_csv(run_dir / runs.TEST_CSV)
     assert tuple(df.columns) == runs.TEST_COLUMNS and df.seed.tolist() == [0, 20]
-    assert (df.interventions == 0).all() and (df.supervisor_ms > 0).all() and (df.steps <= 100).all()
+    assert (df.interventions == 0).all() and "supervisor_ms" not in df.columns
+    assert (df.steps <= 100).all() and runs.read_timing(run_dir)["test"]["supervisor_ms_mean"] > 0  # MPC time
     on_disk = json.loads((run_dir / runs.TEST_JSON).read_text())
     assert on_disk == summary and summary["run_id"] == run_dir.name and summary["episodes"] == 2
     assert set(summary) == {"run_id", *evaluate.summarize_test(df.to_dict("records"))}

@@ -33,8 +33,11 @@ def test_committed_output_matches_the_cache(path, tmp_path):
     assert path is not None, f"no committed figure or table data in {OUT}"
     aid = artifact_id(path)
     status = {s.id: s.status for s in figures.figure_list("full", DATA)}[aid]
-    assert status in ("complete", "analytic"), f"committed {path.name}: its runs in data/ are {status}"
-    figures.build(aid, data_dir=DATA, out=tmp_path, **({"show": False} if aid.startswith("table") else {}))
+    # a sweep in progress commits what is cached (drawn with --allow-partial); nothing cached is an error
+    assert status in ("complete", "analytic") or status.startswith("partial"), \
+        f"committed {path.name}: its runs in data/ are {status}"
+    figures.build(aid, data_dir=DATA, out=tmp_path, allow_partial=status.startswith("partial"),
+                  **({"show": False} if aid.startswith("table") else {}))
     ours, theirs = pd.read_csv(tmp_path / path.name), pd.read_csv(path)
     assert list(ours.columns) == list(theirs.columns)
     assert len(ours) == len(theirs)

@@ -91,7 +91,8 @@ def test_every_artifact_builds_from_a_complete_cache(aid, cache, tmp_path):
         if art.metric != "aggregate":
             seeds = {(g.mode, g.label): len(g.specs) for g in art.groups}
             assert (df.n_seeds == [seeds[k] for k in zip(df["mode"], df.method, strict=True)]).all()
-            assert (df.n_episodes == 30 * df.n_seeds).all()
+            tested = ~df.metric.str.startswith("decision_time")  # timing cells come from timing.json
+            assert (df.n_episodes[tested] == 30 * df.n_seeds[tested]).all()
         md = (tmp_path / f"{stem}.md").read_text()
         assert all(g.label in md for g in art.groups) and "missing" not in md.lower()
         assert "\\begin{tabular}" in (tmp_path / f"{stem}.tex").read_text()
