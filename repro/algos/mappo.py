@@ -238,11 +238,24 @@ def _step(optimizer: torch.optim.Optimizer, loss: torch.Tensor, module: nn.Modul
 
 
 # --- 5. updates and training loop ---------------------------------------------------------------------------
+def _check_parent_variant(cfg: TrainConfig) -> None:
+    """A curriculum parent must be of the same variant: the two variants' critics differ."""
+    from repro.algos import runs
+
+    if cfg.init_from is None:
+        return
+    parent = (runs.read_manifest(cfg.init_from) or {}).get("config", {})
+    if parent.get("variant", "coded") != cfg.variant:
+        raise ValueError(f"init_from {cfg.init_from}: a {parent.get('variant', 'coded')} MAPPO run, this run is "
+                         f"{cfg.variant}")
+
+
 class MAPPO:
     """Coded: the learner for :func:`repro.algos.ma2c.train_run`: live and target networks, two RMSprops."""
 
     def __init__(self, cfg: TrainConfig):
         self.cfg = cfg
+        _check_parent_variant(cfg)
         self.net = ma2c.init_network(cfg, MAPPONet)
         self.target = copy.deepcopy(self.net)  # old policy and target critic
         self.target.requires_grad_(False)
@@ -304,6 +317,7 @@ class StandardMAPPO:
 
         self.cfg = cfg
         self.scene_rows = MAX_VEHICLES[cfg.mode]  # ma2c.train_run records env.scene_state() for it
+        _check_parent_variant(cfg)
         self.net = ma2c.init_network(cfg, functools.partial(StandardMAPPONet, scene_rows=self.scene_rows))
         self.actor_optimizer = torch.optim.Adam(self.net.policy.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
         self.critic_optimizer = torch.optim.Adam(self.net.v.parameters(), lr=cfg.critic_lr, eps=cfg.adam_eps)

@@ -13,7 +13,8 @@ import math
 from pathlib import Path
 
 from repro.experiments import aggregate
-from repro.figures.tables import CSV_FLOAT, MODE_TITLES
+from repro.figures import tables
+from repro.figures.tables import MODE_TITLES
 
 METRICS = ("collision_rate", "avg_speed", "return")
 COLUMN = {"collision_rate": "crashed", "avg_speed": "avg_speed", "return": "return"}  # test.csv column
@@ -140,12 +141,7 @@ def rich_table(art, df):
 
 
 def write(art, df, out: Path, missing=()) -> list[Path]:
-    out.mkdir(parents=True, exist_ok=True)
-    csv, md, tex = (out / f"{art.id}.{ext}" for ext in ("csv", "md", "tex"))
-    df.to_csv(csv, index=False, float_format=CSV_FLOAT, lineterminator="\n")
-    md.write_text(markdown(art, df, missing))
-    tex.write_text(latex(art, df))
-    return [csv, md, tex]
+    return tables.write(art, df, out, missing, markdown=markdown, latex=latex)
 
 
 # --- the figure -----------------------------------------------------------------------------------

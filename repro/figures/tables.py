@@ -94,7 +94,8 @@ def rich_table(art, df):
     return t
 
 
-def write(art, df, out: Path, missing=()) -> list[Path]:
+def write(art, df, out: Path, missing=(), markdown=markdown, latex=latex) -> list[Path]:
+    """The table's csv, md and tex (``markdown`` / ``latex``: another layout's writers, e.g. the aggregates')."""
     out.mkdir(parents=True, exist_ok=True)
     csv, md, tex = (out / f"{art.id}.{ext}" for ext in ("csv", "md", "tex"))
     df.to_csv(csv, index=False, float_format=CSV_FLOAT, lineterminator="\n")

@@ -171,6 +171,9 @@ def test_config_defaults_and_errors():
 # --- standard: the global state ---------------------------------------------------------------------------
 def test_scene_state_is_every_vehicle_padded_on_both_backends():
     from repro.sim import make_env
+    from repro.sim.env import SCENE_FEATURES
+
+    assert evaluate.SCENE_FEATURES == SCENE_FEATURES == 6  # the torch side's copy
 
     for mode, rows in (("easy", 6), ("hard", 11)):
         states = []
@@ -372,3 +375,11 @@ def test_cli_variant_option(tmp_path, capsys):
     assert "epochs does not apply to the coded variant of mappo" in capsys.readouterr().err
     assert main(["train", "--algo", "ma2c", "--variant", "coded", "--episodes", "1"]) == 2
     assert "--variant does not apply to --algo ma2c" in capsys.readouterr().err
+
+
+def test_curriculum_parent_must_be_of_the_same_variant(standard_reference):
+    child = std_cfg(init_from=str(standard_reference))
+    assert mappo.StandardMAPPO(child).net.state_dict().keys() == torch.load(
+        standard_reference / runs.MODEL, weights_only=True).keys()
+    with pytest.raises(ValueError, match="a standard MAPPO run, this run is coded"):
+        mappo.MAPPO(cfg_(init_from=str(standard_reference)))
