@@ -104,12 +104,12 @@ def test_version(capsys):
                  "maa2c, mappo, maacktr", "proposed", "executed", "1 (the paper's main scenario) or 2",
                  "an integer >= 1", "a number >= 0"]),
     (["sweep"], ["full (20,000 episodes) or smoke", "local (process pool) or ray", "ma2c, maa2c, mappo, maacktr, mpc",
-                 "an integer >= 1", "or all: fig3, fig8, table1, fig9"]),
+                 "an integer >= 1", "or all: fig1, fig5, fig7, fig3, fig8, table1, fig9"]),
     (["figure"], ["full or smoke", "'list'", "fig3, fig8, fig9, fig10"]),
     (["table"], ["full or smoke", "table1, table2, table3, tableS1, tableS3, tableS4"]),
     (["check"], ["(table1, table2, table3, tableS1, tableS3, tableS4)", "an integer >= 1"]),
     (["eval"], ["an integer >= 1 or 'none'"]),
-    (["rollout"], ["fast or highway", "easy, medium or hard", "idle or random", "1 (the paper's main scenario) or 2"]),
+    (["rollout"], ["fast or highway", "easy, medium or hard", "idle, random (uniform over valid actions), or a run directory", "1 (the paper's main scenario) or 2"]),
 ])
 def test_help_lists_the_allowed_values(capsys, argv, needles):
     code, out, _ = run(capsys, *argv, "--help")
