@@ -1,14 +1,22 @@
 """Training throughput: episodes/s of a short run of an algorithm per (mode, T_n), projected to a full run.
 
 Each cell trains a fresh run of ``episodes`` episodes (with the real evaluation schedule and checkpoints)
-in a temporary directory on one core and reads the training wall time from its manifest.  Early
-episodes end sooner (an untrained policy crashes), so the projection is optimistic by the ratio of the
-mean episode length to 100 steps; ``projected_full_run_min_100`` assumes every episode lasts 100 steps.
+in a temporary directory on one core and reads the training wall time from its manifest; the process's
+CPU time over the same training is kept too (``cpu_time_s``: unlike the wall time it does not count the
+time the process waited for a core on a shared machine).  Early episodes end sooner (an untrained policy
+crashes), so the projection is optimistic by the ratio of the mean episode length to 100 steps;
+``projected_full_run_min_100`` assumes every episode lasts 100 steps.
+
+Costs are compared as ratios within one call: a supervised row's ``ratio_vs_unsupervised`` is the
+unsupervised episodes/s of the same mode in the same call divided by its own (None without an
+unsupervised row), ``step_ratio_vs_unsupervised`` the same with steps/s (a supervised policy crashes less,
+so its episodes are longer), ``cpu_ratio_vs_unsupervised`` the same with CPU time per episode.
 """
 
 from __future__ import annotations
 
 import tempfile
+import time
 from pathlib import Path
 
 FULL_RUN_EPISODES = 20_000
@@ -16,21 +24,25 @@ FULL_RUN_EPISODES = 20_000
 
 def bench_train(modes, tns, episodes: int = 500, seed: int = 0, backend: str = "fast",
                 algo: str = "ma2c") -> list[dict]:
-    """One row per (mode, tn): episodes_per_s, steps_per_s, projected_full_run_min (20,000 episodes).
+    """One row per (mode, tn): episodes_per_s, steps_per_s, projected_full_run_min (20,000 episodes) and
+    the ratios to the unsupervised row of the same mode (see the module doc).
     ``algo``: ma2c or a benchmark (maa2c, mappo, maacktr: ``tns`` must be [None])."""
     from repro.algos import runs
     from repro.algos.config import config_class
     from repro.algos.evaluate import algo_module
-    from repro.algos.ma2c import make_train_env
 
     cls, train = config_class(algo), algo_module(algo).train
     out = []
     for mode in modes:
         for tn in tns:
             cfg = cls(mode=mode, tn=tn, seed=seed, episodes=episodes, backend=backend)
-            _warm_up(make_train_env(cfg))  # compile outside the timed loop
             with tempfile.TemporaryDirectory(prefix="repro-bench-") as tmp:
+                # a 2-episode run first: numba loads, torch's first calls and imports stay out of the timing
+                train(cls(mode=mode, tn=tn, seed=seed, episodes=2, backend=backend), Path(tmp) / "warm-up",
+                      progress=False)
+                cpu0 = time.process_time()
                 run_dir = train(cfg, Path(tmp) / runs.run_id(cfg), progress=False)
+                cpu = time.process_time() - cpu0
                 m = runs.read_manifest(run_dir)
             wall = m["wall_time_s"]
             steps = m["steps_per_s"] * wall
@@ -41,27 +53,41 @@ def bench_train(modes, tns, episodes: int = 500, seed: int = 0, backend: str = "
                 "mean_episode_steps": round(steps / episodes, 1),
                 "projected_full_run_min": round(FULL_RUN_EPISODES / eps / 60, 1),
                 "projected_full_run_min_100": round(FULL_RUN_EPISODES * 100 / m["steps_per_s"] / 60, 1),
+                "cpu_time_s": round(cpu, 3),
             })
-    return out
+    return add_ratios(out)
 
 
-def _warm_up(env) -> None:
-    import numpy as np
-
-    obs, _ = env.reset(seed=0)
-    env.step(np.ones(obs.shape[0], np.int64))
-    env.close()
+def add_ratios(rows: list[dict]) -> list[dict]:
+    """Each row gets ``ratio_vs_unsupervised`` (episodes/s of the unsupervised row of its mode / its own),
+    ``step_ratio_vs_unsupervised`` (steps/s) and ``cpu_ratio_vs_unsupervised`` (CPU time per episode, own /
+    unsupervised): None where the call has no unsupervised row for that mode (1.0 for that row itself)."""
+    base = {(r["algo"], r["mode"]): r for r in rows if r["tn"] is None}
+    for r in rows:
+        b = base.get((r["algo"], r["mode"]))
+        r["ratio_vs_unsupervised"] = None if b is None else round(b["episodes_per_s"] / r["episodes_per_s"], 3)
+        r["step_ratio_vs_unsupervised"] = None if b is None else round(b["steps_per_s"] / r["steps_per_s"], 3)
+        r["cpu_ratio_vs_unsupervised"] = None if b is None or "cpu_time_s" not in r else \
+            round((r["cpu_time_s"] / r["episodes"]) / (b["cpu_time_s"] / b["episodes"]), 3)
+    return rows
 
 
 def print_train(rows: list[dict], console) -> None:
     from rich.table import Table
 
     table = Table(title="Training throughput (one core)")
-    for col in ("algo", "mode", "T_n", "episodes", "eps/s", "steps/s", "steps/ep", "20k (min)", "20k x 100 (min)"):
+    for col in ("algo", "mode", "T_n", "episodes", "eps/s", "steps/s", "steps/ep", "20k (min)", "20k x 100 (min)",
+                "x unsup. (eps)", "x unsup. (steps)", "x unsup. (CPU)"):
         table.add_column(col, justify="right")
+
+    def ratio(v):
+        return "-" if v is None else f"{v:.2f}"
+
     for r in rows:
         table.add_row(r.get("algo", "ma2c"), r["mode"], "-" if r["tn"] is None else str(r["tn"]), str(r["episodes"]),
                       f"{r['episodes_per_s']:.1f}", f"{r['steps_per_s']:,.0f}",
                       f"{r['mean_episode_steps']:.0f}",
-                      f"{r['projected_full_run_min']:.1f}", f"{r['projected_full_run_min_100']:.1f}")
+                      f"{r['projected_full_run_min']:.1f}", f"{r['projected_full_run_min_100']:.1f}",
+                      ratio(r.get("ratio_vs_unsupervised")), ratio(r.get("step_ratio_vs_unsupervised")),
+                      ratio(r.get("cpu_ratio_vs_unsupervised")))
     console.print(table)

@@ -70,44 +70,71 @@ def run_episode(env, policy, generator: torch.Generator, seed, n_cav: int | None
     With a ``buffer``, the transitions are recorded for the update; the action stored is the one the env
     EXECUTED (``info["executed_actions"]``: the supervisor's safe action where it replaced the proposal),
     or with ``stored_action="proposed"`` the one the policy sampled (what the authors' code stores).
+    A merge env is stepped with ``advance`` (no info dict per step), any other env with ``step``.
     """
     obs, info = env.reset(seed=seed, n_cav=n_cav)
     n = obs.shape[0]
     u = torch.rand((POLICY_STEPS, n), generator=generator, dtype=torch.float64).numpy()
+    stepper = env if hasattr(env, "advance") else _Advance(env)
+    mask = info["action_mask"]
     ret = speed = sup_ms = 0.0
     interventions = 0
     t = 0
     while True:
-        mask = info["action_mask"]
         actions = policy.act(obs, mask, u[t])
         if buffer is not None:
             buffer.obs[t, :n] = obs
             buffer.mask[t, :n] = mask
-        obs, reward, terminated, truncated, info = env.step(actions)
+        r = stepper.advance(actions)
+        obs, mask = r.obs, r.action_mask
         if buffer is not None:
-            buffer.actions[t, :n] = info["executed_actions"] if stored_action == "executed" else actions
-            buffer.rewards[t, :n] = reward
-        ret += info["global_reward"]
-        speed += float(info["speeds"].sum()) / n
-        if "interventions" in info:
-            interventions += int(np.count_nonzero(info["interventions"]))
-            sup_ms += float(info["supervisor_ms"])
+            buffer.actions[t, :n] = r.executed if stored_action == "executed" else actions
+            buffer.rewards[t, :n] = r.reward
+        ret += r.global_reward
+        speed += float(r.speeds.sum()) / n
+        if r.interventions is not None:
+            interventions += int(np.count_nonzero(r.interventions))
+            sup_ms += float(r.supervisor_ms)
         t += 1
-        if terminated or truncated or t >= POLICY_STEPS:
+        if r.terminated or t >= POLICY_STEPS:
             break
     if buffer is not None:
         buffer.steps, buffer.n_cav = t, n
-    ramp = np.asarray(info["ramp_cav"], bool)
+    crashed, on_main = stepper.cav_flags()
+    ramp = np.asarray(stepper.ramp_cav, bool)
     return {
         "n_cav": int(n),
         "steps": int(t),
         "return": float(ret),
         "avg_speed": speed / t,
-        "crashed": bool(np.any(info["crashed"])),
-        "merged": bool(np.all(np.asarray(info["on_main_road"], bool)[ramp])),
+        "crashed": bool(np.any(crashed)),
+        "merged": bool(np.all(np.asarray(on_main, bool)[ramp])),
         "interventions": interventions,
         "supervisor_ms": sup_ms / t,
     }
+
+
+class _Advance:
+    """``advance`` for an env with only the ``step`` API (e.g. the MPC's episode env): the step's outcome in
+    the attributes ``run_episode`` reads, the last info kept for the end-of-episode flags."""
+
+    def __init__(self, env):
+        self.env, self.info = env, {}
+
+    def advance(self, actions):
+        obs, reward, terminated, truncated, info = self.env.step(actions)
+        self.obs, self.reward, self.action_mask, self.info = obs, reward, info["action_mask"], info
+        self.global_reward, self.speeds, self.executed = info["global_reward"], info["speeds"], info["executed_actions"]
+        self.interventions, self.supervisor_ms = info.get("interventions"), info.get("supervisor_ms", 0.0)
+        self.terminated = terminated or truncated
+        return self
+
+    def cav_flags(self):
+        return self.info["crashed"], self.info["on_main_road"]
+
+    @property
+    def ramp_cav(self):
+        return self.info["ramp_cav"]
 
 
 def evaluate_policy(env, policy, generator: torch.Generator, episodes, on_episode=None) -> list[dict]:

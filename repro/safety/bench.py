@@ -5,7 +5,10 @@ random masked policy run under the supervisor with that horizon (the states a su
 visits early on), then the numba decision (:func:`repro.safety.supervisor.run_kernel`: priorities, every
 prediction, margins) is timed on each state with ``time.perf_counter`` -- best of ``repeats`` calls per
 state, which removes the scheduler's preemptions on a shared machine -- and summarised as mean and p99
-over the states.  The kernel is single-threaded: one core.  The paper's Table II times (28.13 ms for
+over the states.  The kernel is single-threaded: one core.  The simulator's own step from the same states
+is timed the same way in the same run (``ms_per_sim_step``), so the decision's cost is also given as a
+ratio to it (``ratio_vs_sim_step``); ``bounded_share`` is the share of CAVs whose proposal the reach bound
+cleared without a prediction.  The paper's Table II times (28.13 ms for
 Hard, T_n = 8) are given for reference; they are Python timings of the authors' supervisor with a
 trained policy.
 
@@ -62,13 +65,13 @@ def collect_states(mode: str, tn: int, count: int, seed: int = 0) -> list:
 
 def time_decisions(samples: list, tn: int, repeats: int = 3, seed: int = 0) -> dict:
     """Per-state decision time (best of ``repeats``, ms) of the numba kernel on ``samples``."""
-    from repro.safety.supervisor import Workspace, draw_noise, run_kernel
+    from repro.safety.supervisor import R_BOUND, Workspace, draw_noise, run_kernel
 
     n_max = max(s.f.shape[1] for s, _, _ in samples)
     ws = Workspace(n_max, max(s.n_cav for s, _, _ in samples), max(tn, 14))
     rng = np.random.default_rng(seed)
     ms = np.empty(len(samples))
-    predictions = 0
+    predictions = bounded = cavs = 0
     for j, (state, proposed, last) in enumerate(samples):
         sigma, gain = draw_noise(rng, state.n_cav, state.n, state.f.shape[1])
         run_kernel(state, proposed, last, tn, sigma, gain, ws)  # warm (first call: numba load)
@@ -78,9 +81,38 @@ def time_decisions(samples: list, tn: int, repeats: int = 3, seed: int = 0) -> d
             predictions_j = run_kernel(state, proposed, last, tn, sigma, gain, ws)
             best = min(best, time.perf_counter() - t0)
         predictions += predictions_j
+        bounded += int(ws.out_i[R_BOUND, :state.n_cav].sum())
+        cavs += state.n_cav
         ms[j] = best * 1e3
     return {"ms_mean": float(ms.mean()), "ms_p99": float(np.percentile(ms, 99)),
-            "predictions_per_step": predictions / len(samples)}
+            "predictions_per_step": predictions / len(samples), "bounded_share": bounded / max(cavs, 1)}
+
+
+def time_sim_steps(samples: list, repeats: int = 3) -> float:
+    """Mean over ``samples`` of the per-state time (best of ``repeats``, ms) of one simulator step from the
+    state with its proposals: the fast backend's compiled step (meta-actions, 3 sub-steps, observation,
+    rewards, masks; :func:`repro.sim.fast._env_step`), on a copy of the state, timed like the decision."""
+    from repro.sim import rules
+    from repro.sim.fast import _env_step
+
+    c = max(max(s.n_cav for s, _, _ in samples), 1)
+    obs = np.zeros((c, rules.OBS_VEHICLES, rules.OBS_FEATURES), np.float32)
+    out, mask = np.zeros((3, c)), np.zeros((c, rules.N_ACTIONS), np.bool_)
+    weights = np.array([200.0, 1.0, 4.0, 4.0, 0.0])
+    ms = np.empty(len(samples))
+    for j, (state, proposed, _) in enumerate(samples):
+        f, k = state.f.copy(), state.k.copy()
+        gain = np.ones((2, f.shape[1]))
+        best = np.inf
+        for r in range(repeats + 1):  # the first call warms up (numba load)
+            np.copyto(f, state.f)
+            np.copyto(k, state.k)
+            t0 = time.perf_counter()
+            _env_step(f, k, state.n, state.n_cav, proposed, False, gain, weights, obs, out, mask)
+            if r > 0:
+                best = min(best, time.perf_counter() - t0)
+        ms[j] = best * 1e3
+    return float(ms.mean())
 
 
 def collision_rate(mode: str, tn: int | None, episodes: int) -> dict:
@@ -109,9 +141,11 @@ def bench_supervisor(modes, tns, states: int = 1000, episodes: int = 100) -> lis
         for tn in tns:
             samples = collect_states(mode, int(tn), states)
             t = time_decisions(samples, int(tn))
+            sim_ms = time_sim_steps(samples)
             out.append({"kind": "timing", "mode": mode, "tn": int(tn), "ms_mean": t["ms_mean"],
                         "ms_p99": t["ms_p99"], "states": len(samples), "paper_ms": PAPER_MS[mode].get(int(tn)),
-                        "predictions_per_step": t["predictions_per_step"]})
+                        "predictions_per_step": t["predictions_per_step"], "bounded_share": t["bounded_share"],
+                        "ms_per_sim_step": sim_ms, "ratio_vs_sim_step": t["ms_mean"] / sim_ms})
     for mode in modes:
         for tn in COLLISION_TNS:
             r = collision_rate(mode, tn, episodes)
@@ -127,11 +161,15 @@ def print_supervisor(result: list[dict], console) -> None:
     timing = [r for r in result if r["kind"] == "timing"]
     if timing:
         t = Table(title="supervisor decision time per env step (one core, numba kernel, random masked policy)")
-        for col in ("mode", "T_n", "states", "mean (ms)", "p99 (ms)", "predictions/step", "paper (ms)"):
+        for col in ("mode", "T_n", "states", "mean (ms)", "p99 (ms)", "predictions/step", "CAVs bounded",
+                    "sim step (ms)", "x sim step", "paper (ms)"):
             t.add_column(col, justify="right")
         for r in timing:
             t.add_row(r["mode"], str(r["tn"]), str(r["states"]), f"{r['ms_mean']:.3f}", f"{r['ms_p99']:.3f}",
                       f"{r.get('predictions_per_step', float('nan')):.2f}",
+                      f"{r.get('bounded_share', float('nan')):.1%}",
+                      f"{r.get('ms_per_sim_step', float('nan')):.3f}",
+                      f"{r.get('ratio_vs_sim_step', float('nan')):.1f}",
                       "-" if r["paper_ms"] is None else f"{r['paper_ms']:.2f}")
         console.print(t)
     coll = [r for r in result if r["kind"] == "collision"]

@@ -22,10 +22,14 @@ made beforehand in Python from the environment's generator (:func:`draw_noise`),
 sigma for each CAV in index order, then [acceleration, steering] factors per HDV in index order.
 
 The fast path takes the same decisions as predicting every candidate in full (tests/safety pin this)
-with three exact shortcuts: a prediction whose joint CAV actions equal those of the last complete one is
-not re-run; a prediction is computed incrementally from the last complete one, re-simulating only the
-vehicles its changed actions can reach (:func:`rollout`); a candidate's prediction stops as soon as it
-can no longer beat the best candidate so far.  ``decide(..., report=True)`` predicts everything in full
+with exact shortcuts: an ego that no vehicle (nor the obstacle) can reach within the horizon -- a bound
+from the speed limits of the dynamics, :func:`reach_bounds` -- keeps its proposal without a prediction
+(so does an ego already crashed, which cannot conflict); a prediction whose joint CAV actions equal those
+of the last complete one is not re-run; a prediction is computed incrementally from the last complete
+one, re-simulating only the vehicles its changed actions can reach (:func:`rollout`); a proposal's safety
+margin is computed (from the taped prediction) only when it conflicts; a candidate's prediction stops as
+soon as it can no longer beat the best candidate so far.  None of them draws or skips a random number:
+the draws are made before the decision, whatever it finds.  ``decide(..., report=True)`` predicts everything in full
 and returns a :class:`SupervisorReport`.  docs/supervisor.md gives every choice and how it differs from
 the authors' code.
 """
@@ -56,13 +60,13 @@ _TIE_ORDER = np.array(TIE_ORDER, np.int64)
 MAX_CAV_ALL = max(c for by_mode in MAX_CAV_BY_LANES.values() for c in by_mode.values())
 
 # Rows of the integer output array ``out_i`` (n_cav columns) and the float one ``out_f``.
-R_EXEC, R_ORDER, R_CONFLICT, R_ROLLOUTS = range(4)
-NI = 4
+R_EXEC, R_ORDER, R_CONFLICT, R_ROLLOUTS, R_BOUND = range(5)
+NI = 5
 # Rows of the integer scratch ``iw``.
 W_ACTS, W_CAVSTEP, W_BASEACTS, W_BASESTEP, W_IND, W_JOIN, W_DLIST = range(7)
 IW_ROWS = 7
-F_PRIO, F_PM, F_PD, F_PH = range(4)
-NFO = 4
+F_PRIO, F_PM, F_PD, F_PH, F_REACH = range(5)
+NFO = 5
 # Candidate status (``cand_i[..., C_STATE]``).
 NOT_EVALUATED, EVALUATED, PRUNED = 0, 1, 2
 C_STATE, C_STEP = range(2)
@@ -146,19 +150,20 @@ EPS = 1e-6
 
 @njit(cache=True)
 def _on_lane(lane, x, y):
-    s_v, lat_v = road.local_coordinates(lane, x, y)
-    return abs(lat_v) <= road.LANE_WIDTH / 2 + 1.0 + EPS and \
-        -road.VEHICLE_LENGTH - EPS <= s_v < road.LANE_LENGTH[lane] + road.VEHICLE_LENGTH + EPS
+    """Whether a point can pass the on-lane test (1 m margin) on ``lane``: its longitudinal range, and the
+    lateral test on ``road.lateral_lower_bound`` (no trigonometry; a superset on a sine lane)."""
+    s_v = road.longitudinal(lane, x, y)
+    return -road.VEHICLE_LENGTH - EPS <= s_v < road.LANE_LENGTH[lane] + road.VEHICLE_LENGTH + EPS and \
+        road.lateral_lower_bound(lane, x, y) <= road.LANE_WIDTH / 2 + 1.0 + EPS
 
 
 @njit(cache=True)
 def _front_reach(lane, s_i, x, y):
     """Whether a vehicle at (x, y) can be a front-vehicle candidate on ``lane`` for an ego at s_i."""
-    s_v, _ = road.local_coordinates(lane, x, y)
-    return s_i - EPS <= s_v and _on_lane(lane, x, y)
+    return s_i - EPS <= road.longitudinal(lane, x, y) and _on_lane(lane, x, y)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _may_differ(fs, ks, tf, tk, b, p, i, dlist, nd):
     """Conservative test: could the low-level command of HDV i (not re-simulated, so its own state is the
     base prediction's) differ from the base prediction's, given the re-simulated vehicles ``dlist``?
@@ -172,7 +177,7 @@ def _may_differ(fs, ks, tf, tk, b, p, i, dlist, nd):
         return False
     lane, tl = ks[dyn.LANE, i], ks[dyn.TLANE, i]
     x, y = fs[dyn.X, i], fs[dyn.Y, i]
-    s_i, _ = road.local_coordinates(lane, x, y)
+    s_i = road.longitudinal(lane, x, y)
     for q in range(nd):
         d = dlist[q]
         if _front_reach(lane, s_i, fs[dyn.X, d], fs[dyn.Y, d]) or \
@@ -199,7 +204,7 @@ def _may_differ(fs, ks, tf, tk, b, p, i, dlist, nd):
 CLOSE2 = rules.LENGTH ** 2 * (1 + 1e-9) + 1e-9  # > the collision pre-check's squared centre distance
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _near_anything(fs, d, n, net):
     """Whether vehicle d is within the collision pre-check distance of another vehicle or the obstacle of
     road ``net``."""
@@ -211,7 +216,7 @@ def _near_anything(fs, d, n, net):
     return (ox - xd) ** 2 + (oy - yd) ** 2 <= CLOSE2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _near_anything_taped(tf, b, p, d, n, net):
     xd, yd = tf[b, p, dyn.X, d], tf[b, p, dyn.Y, d]
     for j in range(n):
@@ -221,9 +226,69 @@ def _near_anything_taped(tf, b, p, d, n, net):
     return (ox - xd) ** 2 + (oy - yd) ** 2 <= CLOSE2
 
 
+# --- reach bound: egos no vehicle can reach keep their proposal without a prediction -------------------
+# A collision needs two bodies' centres within rules.LENGTH (the collision test's pre-check, for vehicles and
+# the obstacle alike), and a vehicle moves |v| dt per sub-step whatever its heading.  So a bound of |v| over
+# the horizon bounds how far each vehicle can get; an ego whose distance to every other vehicle (and to the
+# obstacle) exceeds the two reaches + LENGTH cannot crash in any prediction of the call -- whatever the
+# actions, the noise factors or the other vehicles' crashes -- and its proposal stands, as its prediction
+# would have found.  The speed bounds, per sub-step (DECISIONS §4's dynamics, dynamics.py):
+# - an HDV's command is clip(IDM * g, -ACC_MAX, ACC_MAX) with IDM <= COMFORT_ACC_MAX, so v stays in
+#   [v0 - ACC_MAX t, v0 + min(ACC_MAX, COMFORT_ACC_MAX g) t] while it is not crashed;
+# - a CAV's command KP_A (target - v) with KP_A dt < 1 moves v toward the target speed without passing it,
+#   and its target is its current one or, after FASTER, the next speed level of its speed;
+# - a crash gives both vehicles the smaller |v| (the obstacle: 0), then a crashed vehicle brakes with -v:
+#   |v| never grows past the bound it had;
+# - the speed clamp at MAX_SPEED is never reached inside the bounds (checked, else nothing is pruned).
+REACH_EPS = 1e-6  # m, far above the rounding of positions (~1e-13 m)
+
+
+@njit(cache=True)
+def reach_bounds(f0, k0, n, nsub, gain, reach) -> bool:
+    """``reach[j]`` := an upper bound of the distance vehicle j can travel in ``nsub`` sub-steps (any
+    prediction).  Returns False when some vehicle is outside the speed range the bound is proven for."""
+    dt = dyn.DT
+    for j in range(n):
+        v0 = f0[dyn.V, j]
+        if k0[dyn.CRASHED, j] != 0:  # brakes with -v from now on (or is stopped by another crash)
+            reach[j] = abs(v0) * nsub * dt
+            continue
+        if k0[dyn.CAV, j] != 0:
+            top = rules.SPEED_LEVELS[min(rules.speed_to_index(v0) + 1, rules.SPEED_LEVELS.shape[0] - 1)]
+            b = max(abs(v0), abs(f0[dyn.TSPEED, j]), top)
+            if b > dyn.MAX_SPEED:
+                return False
+            reach[j] = b * nsub * dt
+            continue
+        g = gain[0, j]
+        up = dyn.ACC_MAX if g < 0 else min(dyn.ACC_MAX, dyn.COMFORT_ACC_MAX * g)
+        if v0 + up * nsub * dt > dyn.MAX_SPEED or v0 - dyn.ACC_MAX * nsub * dt < -dyn.MAX_SPEED:
+            return False
+        d = 0.0
+        for m in range(nsub):  # |v| before the m-th sub-step's move <= max(v0 + up t, -(v0 - ACC_MAX t))
+            d += max(v0 + up * m * dt, dyn.ACC_MAX * m * dt - v0)
+        reach[j] = d * dt
+    return True
+
+
+@njit(cache=True)
+def _unreachable(f0, n, ego, reach, net) -> bool:
+    """Whether no vehicle and not the obstacle can come within a collision's distance of the ego (its
+    distance to each exceeds the reaches + LENGTH)."""
+    x, y = f0[dyn.X, ego], f0[dyn.Y, ego]
+    ox, oy = road.obstacle_of(net)
+    if math.sqrt((ox - x) ** 2 + (oy - y) ** 2) <= reach[ego] + rules.LENGTH + REACH_EPS:
+        return False
+    for j in range(n):
+        if j != ego and math.sqrt((f0[dyn.X, j] - x) ** 2 + (f0[dyn.Y, j] - y) ** 2) <= \
+                reach[ego] + reach[j] + rules.LENGTH + REACH_EPS:
+            return False
+    return True
+
+
 # Tape access by explicit indices and scalar loops: numba array views and slices cost more than the
 # copies themselves at these sizes.
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _tape_col(tf, tk, b, p, fs, ks, j):
     """Tape vehicle j's state at phase p of tape b."""
     for r in range(dyn.NF):
@@ -239,7 +304,7 @@ _MOVE_F, _MOVE_K = (dyn.X, dyn.Y, dyn.H, dyn.V, dyn.TIMER), (dyn.LANE,)
 _COLLIDE_F, _COLLIDE_K = (dyn.V,), (dyn.CRASHED,)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _untape(fs, ks, tf, tk, b, p, j, fields_f, fields_k):
     """Vehicle j's ``fields`` := phase p of tape b."""
     for r in fields_f:
@@ -248,7 +313,7 @@ def _untape(fs, ks, tf, tk, b, p, j, fields_f, fields_k):
         ks[r, j] = tk[b, p, r, j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _differs_from_tape(fs, ks, tf, tk, b, p, j, fields_f, fields_k) -> bool:
     for r in fields_f:
         if fs[r, j] != tf[b, p, r, j]:
@@ -259,7 +324,7 @@ def _differs_from_tape(fs, ks, tf, tk, b, p, j, fields_f, fields_k) -> bool:
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _tape_all(tf, tk, b, p, fs, ks, n):
     for r in range(dyn.NF):
         for j in range(n):
@@ -269,7 +334,7 @@ def _tape_all(tf, tk, b, p, fs, ks, n):
             tk[b, p, r, j] = ks[r, j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _copy_all(fs, ks, f0, k0, n):
     for r in range(dyn.NF):
         for j in range(n):
@@ -281,7 +346,7 @@ def _copy_all(fs, ks, f0, k0, n):
 
 @njit(cache=True)
 def rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, tf, tk, src, dst, inc, base_acts, in_d, join,
-            dlist, stop, best_step, best_margin, traj, cav_step):
+            dlist, stop, best_step, best_margin, traj, cav_step, margins=True):
     """Predict ``nsub`` = 3 T_n sub-steps from (f0, k0) with the CAV meta-actions ``acts`` (applied once at
     the start, IDLE at the later policy steps), in the scratch state (fs, ks), with the real dynamics.
 
@@ -292,7 +357,8 @@ def rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, tf, tk, src, dst, i
     ``join``), the others are copied; the result is bit for bit that of the full simulation.
 
     Returns (ego crash sub-step or -1, min safety margin of the ego over sub-steps 1..crash (or 1..nsub),
-    sub-steps run (negative: pruned), number of re-simulated vehicles).  ``cav_step[i]`` gets each CAV's
+    sub-steps run (negative: pruned), number of re-simulated vehicles); without ``margins`` the margin is
+    not computed (NaN; :func:`_taped_margin` computes it afterwards from the tapes).  ``cav_step[i]`` gets each CAV's
     first predicted crash sub-step (-1 none) among those run.  With ``stop`` it returns at the ego's crash
     and, given a best candidate (``best_step`` >= -1; -2 = none), as soon as this one cannot beat it.
     ``traj`` (nsub + 1, >= n, 2) gets x, y when it has room (a (1, 1, 2) dummy otherwise).
@@ -397,17 +463,39 @@ def rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, tf, tk, src, dst, i
                 traj[s + 1, j, 0] = fs[dyn.X, j]
                 traj[s + 1, j, 1] = fs[dyn.Y, j]
         if ego_step < 0:
-            m = safety_margin(fs, ks, n, ego, lane_change)
-            if m < rmin:
-                rmin = m
+            if margins:
+                m = safety_margin(fs, ks, n, ego, lane_change)
+                if m < rmin:
+                    rmin = m
             if ks[dyn.CRASHED, ego] != 0 and not was_crashed:
                 ego_step = s + 1
         if stop:
             if best_step >= -1 and _prune(ego_step, rmin, best_step, best_margin):
                 return ego_step, rmin, -(s + 1), nd
             if ego_step >= 0:
-                return ego_step, rmin, s + 1, nd
-    return ego_step, rmin, nsub, nd
+                return ego_step, rmin if margins else np.nan, s + 1, nd
+    return ego_step, rmin if margins else np.nan, nsub, nd
+
+
+@njit(cache=True)
+def _taped_margin(tf, tk, src, dst, inc, in_d, join, n, ego, lane_change, steps, fs, ks):
+    """The ego's min safety margin over sub-steps 1..``steps`` of the prediction just taped in ``tf[dst]``
+    (incremental: its re-simulated columns from their ``join`` phase on, the others in the base tape
+    ``tf[src]``), from the post-collision states (phase 4 s + 3) ``rollout`` computes it on: the same floats,
+    computed only when a proposal conflicts (its margin matters only then).  Uses (fs, ks) as scratch."""
+    rmin = np.inf
+    for s in range(steps):
+        p = 4 * s + 3
+        for j in range(n):
+            b = dst if not inc or (in_d[j] and join[j] <= p) else src
+            for r in range(dyn.NF):
+                fs[r, j] = tf[b, p, r, j]
+            for r in range(dyn.NK):
+                ks[r, j] = tk[b, p, r, j]
+        m = safety_margin(fs, ks, n, ego, lane_change)
+        if m < rmin:
+            rmin = m
+    return rmin
 
 
 @njit(cache=True)
@@ -475,13 +563,21 @@ def decide_kernel(f0, k0, n, n_cav, proposed, last, sigma, gain, nsub, full, fs,
     have_base = False  # a complete prediction taped in tf[src] (CAV actions base_acts, crashes base_step)
     src = 0
     rollouts = 0
+    reach = out_f[F_REACH]
+    bounded = not full and reach_bounds(f0, k0, n, nsub, gain, reach)
+    net = dyn.road_of(k0)
     for r in range(n_cav):
         ego = order[r]
         p = proposed[ego]
         acts[ego] = p
         for j in range(n_cav):
             joint[ego, j] = acts[j]
+        out_i[R_BOUND, ego] = 0
+        if not full and (k0[dyn.CRASHED, ego] != 0 or (bounded and _unreachable(f0, n, ego, reach, net))):
+            out_i[R_BOUND, ego] = 1  # no vehicle can reach it: its proposal cannot conflict, nothing to predict
+            continue
         rules.action_mask_row(f0[dyn.X, ego], f0[dyn.Y, ego], k0[dyn.LANE, ego], k0[dyn.SIDX, ego], mask)
+        lane_change = p == rules.LANE_LEFT or p == rules.LANE_RIGHT
         # the proposal's prediction; nothing to simulate if the joint actions are the base prediction's
         same = have_base and not full
         if same:
@@ -489,17 +585,21 @@ def decide_kernel(f0, k0, n, n_cav, proposed, last, sigma, gain, nsub, full, fs,
                 if base_acts[j] != acts[j]:
                     same = False
                     break
-        if same and base_step[ego] < 0:
-            step, margin = -1, np.nan
+        if same:
+            step, margin = base_step[ego], np.nan
+            if step >= 0:  # the base prediction is this one: its margin from the base tape
+                margin = _taped_margin(tf, tk, src, src, False, in_d, join, n, ego, lane_change, step, fs, ks)
         else:
             inc = have_base and not full
             tr = traj[ego, p] if record else dummy
             # the first prediction runs the whole horizon even after a crash: it becomes the base
             step, margin, ran, nd = rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, tf, tk, src,
                                             1 - src, inc, base_acts, in_d, join, dlist, have_base and not full,
-                                            -2, 0.0, tr, cav_step)
+                                            -2, 0.0, tr, cav_step, full)
             rollouts += 1
             out_i[R_ROLLOUTS, ego] += 1
+            if step >= 0 and not full:  # a conflict: the margin now (before a rebase rewrites the base tape)
+                margin = _taped_margin(tf, tk, src, 1 - src, inc, in_d, join, n, ego, lane_change, step, fs, ks)
             if ran == nsub and not full:
                 src = _rebase(tf, tk, src, 1 - src, inc, dlist, nd, join, phases)
                 have_base = True
@@ -574,7 +674,7 @@ class Workspace:
         self.iw = np.zeros((IW_ROWS, max(n_max, c)), np.int64)
         self.mask = np.zeros(rules.N_ACTIONS, np.bool_)
         self.out_i = np.zeros((NI, c), np.int64)
-        self.out_f = np.zeros((NFO, c))
+        self.out_f = np.zeros((NFO, max(n_max, c)))
         self.cand_i = np.zeros((c, rules.N_ACTIONS, 2), np.int64)
         self.cand_f = np.zeros((c, rules.N_ACTIONS))
         self.joint = np.zeros((c, c), np.int64)
@@ -699,6 +799,19 @@ def _workspace(env, state, tn: int) -> Workspace:
     return ws
 
 
+def supervise_step(env, proposed: np.ndarray) -> tuple[np.ndarray, float]:
+    """The supervisor on an env's step without a report or an info dict: (executed actions int64 (n_cav,),
+    decision time in ms: the random draws and the compiled decision).  ``proposed``: int64 (n_cav,)."""
+    state = env.traffic_state()
+    ws = _workspace(env, state, env.supervisor_tn)
+    t0 = time.perf_counter()
+    sigma, gain = draw_noise(env.rng, state.n_cav, state.n, state.f.shape[1])
+    run_kernel(state, proposed, np.ascontiguousarray(env.last_executed, np.int64), env.supervisor_tn, sigma, gain,
+               ws)
+    executed = ws.out_i[R_EXEC, :state.n_cav].copy()
+    return executed, (time.perf_counter() - t0) * 1e3
+
+
 def supervise(env, actions, report: bool = False):
     """The supervisor as the environment calls it (``MergeEnv._supervise``): the env's traffic state, the
     randoms drawn from ``env.rng``, horizon ``env.supervisor_tn``, previous actions ``env.last_executed``.
@@ -706,20 +819,18 @@ def supervise(env, actions, report: bool = False):
     Returns (executed actions int64 (n_cav,), info) with info = {"proposed_actions", "executed_actions",
     "interventions" (bool per CAV), "supervisor_ms"} (+ "supervisor_report" when ``report``).
     """
-    state = env.traffic_state()
     proposed = np.ascontiguousarray(actions, np.int64).reshape(-1)
-    ws = _workspace(env, state, env.supervisor_tn)
-    t0 = time.perf_counter()
-    sigma, gain = draw_noise(env.rng, state.n_cav, state.n, state.f.shape[1])
+    rep = None
     if report:
+        state = env.traffic_state()
+        ws = _workspace(env, state, env.supervisor_tn)
+        t0 = time.perf_counter()
+        sigma, gain = draw_noise(env.rng, state.n_cav, state.n, state.f.shape[1])
         executed, rep = decide(state, proposed, env.last_executed, env.supervisor_tn, sigma, gain, report=True,
                                workspace=ws)
+        ms = (time.perf_counter() - t0) * 1e3
     else:
-        run_kernel(state, proposed, np.ascontiguousarray(env.last_executed, np.int64), env.supervisor_tn,
-                   sigma, gain, ws)
-        executed = ws.out_i[R_EXEC, :state.n_cav].copy()
-        rep = None
-    ms = (time.perf_counter() - t0) * 1e3
+        executed, ms = supervise_step(env, proposed)
     info = {"proposed_actions": proposed.copy(), "executed_actions": executed.copy(),
             "interventions": executed != proposed, "supervisor_ms": ms}
     if rep is not None:

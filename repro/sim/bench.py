@@ -28,6 +28,18 @@ def _run_episodes(env, seeds) -> int:
     return steps
 
 
+def _advance_episodes(env, seeds) -> int:
+    """``_run_episodes`` through ``advance`` (the training loop's step: no info dict)."""
+    steps = 0
+    for seed in seeds:
+        env.reset(seed=int(seed))
+        idle = np.full(env.n_cav, IDLE)
+        while not env.advance(idle).terminated:
+            steps += 1
+        steps += 1
+    return steps
+
+
 def _rate(fn, min_seconds: float) -> float:
     """Calls ``fn`` (returning a count) until ``min_seconds`` have passed; count per second."""
     count, t0 = 0, time.perf_counter()
@@ -42,8 +54,9 @@ def bench_sim(mode: str = "hard", episodes: int = 3, min_seconds: float = 2.0, n
               stock_episodes: int | None = None) -> dict:
     """Policy steps/s of the highway, stock highway-env and fast backends (all-IDLE CAVs, seeds
     0..episodes-1; the slow stock reference runs the first ``stock_episodes`` of them, default
-    min(episodes, 3)), the fast backend's batched throughput, resets/s, and the numba load/compile time
-    (paid once per machine: kernels are cached)."""
+    min(episodes, 3)), the fast backend's single env through ``step`` (with its info dict) and through
+    ``advance`` (the training loop's step), its batched throughput, resets/s, and the numba load/compile
+    time (paid once per machine: kernels are cached)."""
     from repro.sim import make_vec_env
     from repro.sim.highway_stock import StockHighwayMergeEnv
 
@@ -68,6 +81,7 @@ def bench_sim(mode: str = "hard", episodes: int = 3, min_seconds: float = 2.0, n
     stock_rate = stock_steps / (time.perf_counter() - t0)
 
     fast_rate = _rate(lambda: _run_episodes(fast, seeds), min_seconds)
+    advance_rate = _rate(lambda: _advance_episodes(fast, seeds), min_seconds)
     resets = _rate(lambda: sum(fast.reset(seed=int(s)) is not None for s in range(100)), min_seconds / 2)
 
     vec = make_vec_env(n_envs, mode)
@@ -81,6 +95,7 @@ def bench_sim(mode: str = "hard", episodes: int = 3, min_seconds: float = 2.0, n
         "highway_policy_steps": int(hw_steps),
         "highway_steps_per_s": highway_rate,
         "fast_steps_per_s": fast_rate,
+        "fast_advance_steps_per_s": advance_rate,
         "fast_batched_steps_per_s": batched_rate,
         "batch_size": n_envs,
         "stock_episodes": int(stock_episodes),
@@ -90,6 +105,7 @@ def bench_sim(mode: str = "hard", episodes: int = 3, min_seconds: float = 2.0, n
         "ratio_single_env": fast_rate / highway_rate,
         "ratio_vs_stock": batched_rate / stock_rate,
         "ratio_single_vs_stock": fast_rate / stock_rate,
+        "ratio_advance_vs_stock": advance_rate / stock_rate,
         "fast_resets_per_s": resets,
         "numba_load_or_compile_s": compile_s,
     }
@@ -105,10 +121,13 @@ def print_sim(r: dict, console) -> None:
               f"{r['highway_stock_steps_per_s']:,.1f}")
     t.add_row("highway backend, policy steps/s", f"{r['highway_steps_per_s']:,.1f}")
     t.add_row("fast backend, single env, policy steps/s", f"{r['fast_steps_per_s']:,.0f}")
+    t.add_row("fast backend, single env without info dicts (advance), policy steps/s",
+              f"{r['fast_advance_steps_per_s']:,.0f}")
     t.add_row(f"fast backend, batched ({r['batch_size']} envs), policy steps/s",
               f"{r['fast_batched_steps_per_s']:,.0f}")
     t.add_row("ratio batched / stock highway-env", f"{r['ratio_vs_stock']:,.0f}x")
     t.add_row("ratio single env / stock highway-env", f"{r['ratio_single_vs_stock']:,.0f}x")
+    t.add_row("ratio single env (advance) / stock highway-env", f"{r['ratio_advance_vs_stock']:,.0f}x")
     t.add_row("ratio batched / highway backend", f"{r['ratio']:,.0f}x")
     t.add_row("ratio single env / highway backend", f"{r['ratio_single_env']:,.0f}x")
     t.add_row("fast resets/s", f"{r['fast_resets_per_s']:,.0f}")

@@ -372,6 +372,15 @@ def substep(f, k, n, gain):
 
 
 @njit(cache=True)
+def valid_actions(actions):
+    """Every entry a meta-action code (0..4)."""
+    for a in actions:
+        if a < 0 or a >= rules.N_ACTIONS:
+            return False
+    return True
+
+
+@njit(cache=True)
 def cav_crashed(k, n_cav):
     for i in range(n_cav):
         if k[CRASHED, i]:

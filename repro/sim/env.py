@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from repro.sim import dynamics as dyn
 from repro.sim import road, rules
 from repro.sim.scene import MAX_CAV_BY_LANES, MAX_VEHICLES_BY_LANES, MODES, Scene, sample_scene
 
@@ -37,6 +38,24 @@ class RewardWeights:
     w_l: float = 0.0
 
 
+class StepResult:
+    """What a training loop reads after :meth:`MergeEnv.advance`: one object per env, refilled in place by
+    every step.  Its arrays are the env's own buffers (fast backend): read or copy them before the next step.
+
+    ``obs`` (n_cav, N, 5) float32, ``reward`` (n_cav,) the training reward, ``action_mask`` (n_cav, 5) the
+    masks of the new state, ``global_reward``, ``speeds`` (n_cav,), ``executed`` (n_cav,) the executed
+    actions, ``interventions`` (bool per CAV, None without a supervisor), ``supervisor_ms``, ``terminated``.
+    """
+
+    __slots__ = ("obs", "reward", "action_mask", "global_reward", "speeds", "executed", "interventions",
+                 "supervisor_ms", "terminated")
+
+    def __init__(self):
+        self.obs = self.reward = self.action_mask = self.speeds = self.executed = self.interventions = None
+        self.global_reward = self.supervisor_ms = 0.0
+        self.terminated = False
+
+
 class MergeEnv(ABC):
     """On-ramp merge with ``n_cav`` learning agents (the CAVs) among IDM/MOBIL HDVs, on the road with
     ``lanes`` through lanes (1: the paper's main scenario; 2: §V-G).
@@ -45,7 +64,8 @@ class MergeEnv(ABC):
     truncated, info)`` with ``obs`` (n_cav, N, 5) float32 (N = 5 vehicles, 8 with two through lanes) and
     ``rewards`` (n_cav,) the training reward (regional "local" reward, or the global mean with
     ``reward="global"``).  ``w_l`` (None = 0 for one through lane, 2 for two) weighs the lane-change
-    cost r_l = -1 of a CAV whose executed action is a valid LANE_LEFT / LANE_RIGHT.
+    cost r_l = -1 of a CAV whose executed action is a valid LANE_LEFT / LANE_RIGHT.  ``advance(actions)``
+    is ``step`` for training loops: the same transition, no info dict (a :class:`StepResult`).
     """
 
     backend: str = ""
@@ -77,6 +97,7 @@ class MergeEnv(ABC):
         self.last_executed = np.zeros(0, np.int64)
         self._mask = np.zeros((0, rules.N_ACTIONS), np.bool_)  # the masks the next actions are chosen under
         self._supervisor = None
+        self._result = StepResult()
 
     # --- what a backend provides -----------------------------------------------------------------
     @abstractmethod
@@ -115,12 +136,17 @@ class MergeEnv(ABC):
         obs, info = self._observe()
         return obs, info
 
-    def step(self, actions):
+    def _check_actions(self, actions) -> np.ndarray:
+        """The actions as a fresh int64 array, one per CAV in 0..4 (ValueError otherwise)."""
         a = np.asarray(actions).astype(np.int64, copy=True).reshape(-1)
         if a.shape[0] != self.n_cav:
             raise ValueError(f"expected {self.n_cav} actions (one per CAV), got {a.shape[0]}")
-        if a.size and (a.min() < 0 or a.max() >= rules.N_ACTIONS):
+        if not dyn.valid_actions(a):
             raise ValueError(f"actions must be in 0..{rules.N_ACTIONS - 1}, got {a.tolist()}")
+        return a
+
+    def step(self, actions):
+        a = self._check_actions(actions)
         proposed = a.copy()
         sup_info = {}
         if self.supervisor_tn is not None:
@@ -134,6 +160,28 @@ class MergeEnv(ABC):
         info["executed_actions"] = a.copy()
         info.update(sup_info)
         return self._outcome(obs, info)
+
+    def advance(self, actions) -> StepResult:
+        """``step(actions)`` for a training loop: the same transition (and the same draws), its outcome in the
+        env's :class:`StepResult` (refilled by every step) instead of an info dict.  Here built from
+        ``step``; the fast backend fills it from its kernel's buffers without a dict."""
+        obs, reward, terminated, _, info = self.step(actions)
+        r = self._result
+        r.obs, r.reward, r.action_mask, r.terminated = obs, reward, info["action_mask"], terminated
+        r.global_reward, r.speeds, r.executed = info["global_reward"], info["speeds"], info["executed_actions"]
+        r.interventions, r.supervisor_ms = info.get("interventions"), info.get("supervisor_ms", 0.0)
+        return r
+
+    def cav_flags(self) -> tuple[np.ndarray, np.ndarray]:
+        """(crashed, on the main road) per CAV on the current state (``info["crashed"]``,
+        ``info["on_main_road"]``)."""
+        _, _, _, _, lane, crashed, _, _ = self.arrays()
+        return crashed[: self.n_cav].copy(), road.IS_MAIN[lane[: self.n_cav]]
+
+    @property
+    def ramp_cav(self) -> np.ndarray:
+        """Per CAV: spawned off the main road (``info["ramp_cav"]``)."""
+        return self._ramp_cav.copy()
 
     def step_commands(self, commands):
         """One policy step with every CAV on a continuous command instead of a meta-action: ``commands``

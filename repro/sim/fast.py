@@ -64,18 +64,32 @@ class TrafficState:
 
 
 class FastMergeEnv(MergeEnv):
+    """The merge env on arrays.  A step is one compiled call (:func:`_env_step`: meta-actions, sub-steps,
+    observation, rewards, masks) writing into buffers the env owns; ``step`` copies them into the usual
+    info dict, ``advance`` hands them out as they are (:class:`~repro.sim.env.StepResult`)."""
+
     backend = "fast"
 
     def __init__(self, mode: str = "easy", **config):
         super().__init__(mode, **config)
-        self.state = TrafficState.empty(self.max_vehicles + 1)
-        self._gain = np.ones((2, self.state.f.shape[1]))
+        w = self.weights
+        self._weights = np.array([w.w_c, w.w_s, w.w_h, w.w_m, w.w_l], np.float64)
+        self._allocate(self.max_vehicles + 1, self.max_cav)
         self._viewer = None
 
+    def _allocate(self, n_max: int, cav_max: int) -> None:
+        """State and output buffers for scenes of up to ``n_max`` vehicles and ``cav_max`` CAVs."""
+        c = max(cav_max, 1)
+        self.state = TrafficState.empty(n_max)
+        self._gain = np.ones((2, n_max))
+        self._obs = np.zeros((c, self.obs_vehicles, rules.OBS_FEATURES), np.float32)
+        self._out = np.zeros((3, c))  # per CAV: agent reward, local reward, speed
+        self._mask_buf = np.zeros((c, rules.N_ACTIONS), np.bool_)
+
     def _place(self, scene: Scene) -> None:
-        if len(scene.vehicles) > self.state.f.shape[1]:
-            self.state = TrafficState.empty(len(scene.vehicles))
-            self._gain = np.ones((2, len(scene.vehicles)))
+        n, c = len(scene.vehicles), scene.n_cav
+        if n > self.state.f.shape[1] or c > self._obs.shape[0]:
+            self._allocate(max(n, self.state.f.shape[1]), max(c, self._obs.shape[0]))
         self.state.place(scene, self.lanes)
 
     def _simulate(self, actions: np.ndarray, stop_on_time: bool) -> None:
@@ -86,6 +100,73 @@ class FastMergeEnv(MergeEnv):
         dyn.policy_step_commands(self.state.f, self.state.k, self.state.n, self.state.n_cav,
                                  np.ascontiguousarray(commands[:, 0]), np.ascontiguousarray(commands[:, 1]),
                                  stop_on_time, self._gain)
+
+    # --- the step: one kernel call, outputs in the env's buffers ------------------------------------------
+    def _observe(self, changed=None):
+        """Observation and info of the current state (the shared rules, computed by the kernel).  ``changed``:
+        who changed lanes on the step just simulated (r_l; None = nobody)."""
+        st, nc = self.state, self.n_cav
+        if changed is None:
+            changed = np.zeros(nc, np.bool_)
+        glob = _observe_state(st.f, st.k, st.n, nc, self._weights, changed, self._obs, self._out, self._mask_buf)
+        self._mask = self._mask_buf[:nc]
+        return self._obs[:nc].copy(), self._info(float(glob))
+
+    def _info(self, glob: float) -> dict:
+        nc, k = self.n_cav, self.state.k
+        return {
+            "action_mask": self._mask_buf[:nc].copy(),
+            "agent_rewards": self._out[0, :nc].copy(),
+            "local_rewards": self._out[1, :nc].copy(),
+            "global_reward": glob,
+            "crashed": k[dyn.CRASHED, :nc].astype(np.bool_),
+            "speeds": self._out[2, :nc].copy(),
+            "executed_actions": self.last_executed.copy(),
+            "on_main_road": road.IS_MAIN[k[dyn.LANE, :nc]],
+            "ramp_cav": self._ramp_cav.copy(),
+            "step": self.steps,
+        }
+
+    def _advance(self, actions):
+        """The transition of ``step``: (executed actions, proposed, supervisor info or None, terminated by a
+        CAV crash, global reward); the observation, rewards and masks land in the buffers."""
+        a = self._check_actions(actions)
+        proposed, sup = a, None
+        if self.supervisor_tn is not None:
+            from repro.safety.supervisor import supervise_step
+
+            a, sup = supervise_step(self, a)
+        self.steps += 1
+        st = self.state
+        crashed, glob = _env_step(st.f, st.k, st.n, st.n_cav, a, self.steps >= POLICY_STEPS, self._gain,
+                                  self._weights, self._obs, self._out, self._mask_buf)
+        self.last_executed = a
+        return a, proposed, sup, crashed or self.steps >= POLICY_STEPS, glob
+
+    def _reward(self, glob: float) -> np.ndarray:
+        nc = self.n_cav
+        return self._out[1, :nc] if self.reward_type == "local" else np.full(nc, glob)
+
+    def step(self, actions):
+        a, proposed, sup, terminated, glob = self._advance(actions)
+        info = self._info(float(glob))
+        info["proposed_actions"] = proposed.copy()
+        if sup is not None:
+            info["executed_actions"] = a.copy()
+            info["interventions"], info["supervisor_ms"] = a != proposed, sup
+        return self._obs[: self.n_cav].copy(), self._reward(glob).copy(), terminated, False, info
+
+    def advance(self, actions):
+        a, proposed, sup, terminated, glob = self._advance(actions)
+        nc, r = self.n_cav, self._result
+        r.obs, r.reward, r.action_mask = self._obs[:nc], self._reward(glob), self._mask_buf[:nc]
+        r.global_reward, r.speeds, r.executed, r.terminated = float(glob), self._out[2, :nc], a, terminated
+        r.interventions, r.supervisor_ms = (None, 0.0) if sup is None else (a != proposed, sup)
+        return r
+
+    def cav_flags(self):
+        k, nc = self.state.k, self.n_cav
+        return k[dyn.CRASHED, :nc].astype(np.bool_), road.IS_MAIN[k[dyn.LANE, :nc]]
 
     def arrays(self):
         f, k = self.state.f, self.state.k
@@ -102,6 +183,35 @@ class FastMergeEnv(MergeEnv):
 
         self._viewer, frame = render_state(self._viewer, self.vehicle_states(), self.lanes)
         return frame
+
+
+@njit(cache=True)
+def _observe_state(f, k, n, n_cav, weights, changed, obs, out, mask):
+    """The shared rules on the state (f, k), in place: observations ``obs[:n_cav]``, ``out`` rows [agent
+    reward, local reward, speed], action masks ``mask[:n_cav]``; returns the global reward.  ``changed``: who
+    changed lanes on the step just simulated (r_l)."""
+    x, y, h, v = f[dyn.X], f[dyn.Y], f[dyn.H], f[dyn.V]
+    lane = k[dyn.LANE]
+    rules._observe_into(x, y, h, v, lane, n, n_cav, obs, np.empty(n, np.int64), np.empty((3, n)))
+    glob = rules.rewards_into(x, y, v, lane, k[dyn.CRASHED], k[dyn.CAV], n, n_cav, weights[0], weights[1],
+                              weights[2], weights[3], weights[4], changed, out[0], out[1])
+    rules.action_masks_into(x, y, lane, k[dyn.SIDX], n_cav, mask)
+    for i in range(n_cav):
+        out[2, i] = v[i]
+    return glob
+
+
+@njit(cache=True)
+def _env_step(f, k, n, n_cav, actions, stop_on_time, gain, weights, obs, out, mask):
+    """One policy step of a single scene and its observation (``_observe_state``), with ``mask`` on entry
+    the masks the actions were chosen under (r_l: the valid lane changes among them).  Returns (a CAV
+    crashed, global reward)."""
+    changed = np.zeros(n_cav, np.bool_)
+    if weights[4] != 0.0:  # w_l
+        rules.lane_change_into(actions, mask, n_cav, changed)
+    dyn.policy_step(f, k, n, n_cav, actions, stop_on_time, gain)
+    glob = _observe_state(f, k, n, n_cav, weights, changed, obs, out, mask)
+    return dyn.cav_crashed(k, n_cav), glob
 
 
 # --- batched ---------------------------------------------------------------------------------------
