@@ -23,6 +23,7 @@ from rich.console import Console
 from repro import __version__, paths
 from repro.algos.config import CONFIGS
 from repro.config import union_options
+from repro.experiments.registry import T_N
 
 try:  # typer >= 0.24 vendors click
     from typer._click.exceptions import UsageError
@@ -401,7 +402,7 @@ def bench_sim(mode: str = typer.Option("hard", help="easy, medium or hard."),
 
 @bench_app.command("supervisor")
 def bench_supervisor(modes: str = typer.Option("easy,medium,hard", help="Comma-separated modes."),
-                     tns: str = typer.Option("3,6,7,8,9,10,12,14", help="Comma-separated horizons T_n."),
+                     tns: str = typer.Option(",".join(map(str, T_N)), help="Comma-separated horizons T_n."),
                      states: int = typer.Option(1000, min=1, help="States per (mode, T_n) for the timing."),
                      episodes: int = typer.Option(100, min=1, help="Episodes per collision-rate cell."),
                      as_json: bool = typer.Option(False, "--json", help="Print JSON lists.")):

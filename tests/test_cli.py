@@ -109,7 +109,9 @@ def test_version(capsys):
     (["table"], ["full or smoke", "table1, table2, table3, tableS1, tableS3, tableS4"]),
     (["check"], ["(table1, table2, table3, tableS1, tableS3, tableS4)", "an integer >= 1"]),
     (["eval"], ["an integer >= 1 or 'none'"]),
-    (["rollout"], ["fast or highway", "easy, medium or hard", "idle, random (uniform over valid actions), or a run directory", "1 (the paper's main scenario) or 2"]),
+    (["rollout"], ["fast or highway", "easy, medium or hard",
+                   "idle, random (uniform over valid actions), or a run directory",
+                   "1 (the paper's main scenario) or 2"]),
 ])
 def test_help_lists_the_allowed_values(capsys, argv, needles):
     code, out, _ = run(capsys, *argv, "--help")

@@ -16,9 +16,10 @@ import numbers
 from dataclasses import dataclass
 from typing import ClassVar
 
+from repro.scenario import DENSITY_BY_LANES, LANE_COUNTS, MAX_CAV_BY_LANES, MODES  # noqa: F401
+
 ALGOS = ("ma2c",)
 BENCHMARK_ALGOS = ("maa2c", "mappo", "maacktr")  # DECISIONS.md §5
-MODES = ("easy", "medium", "hard")
 REWARDS = ("local", "global")
 BACKENDS = ("fast", "highway")
 STORED_ACTIONS = ("executed", "proposed")
@@ -32,11 +33,9 @@ MAPPO_STANDARD_ONLY = {"gae_lambda": 0.95, "epochs": 15, "batch_episodes": 10, "
 # existed are "coded", and a coded config leaves every standard-only field None.
 LATER_FIELDS = {"stored_action": "executed", "lanes": 1, "w_l": None, "variant": "coded",
                 **dict.fromkeys(MAPPO_STANDARD_ONLY)}
-LANES = (1, 2)  # through lanes of the scenarios built (= repro.sim.road.THROUGH_LANES, a test checks)
-# = repro.sim.scene.MAX_CAV_BY_LANES; evaluation episode i runs i + offset CAVs, the offset being the
-# density's lowest CAV count (a test checks both)
-MAX_CAV_BY_LANES = {1: {"easy": 3, "medium": 4, "hard": 6}, 2: {"easy": 4, "medium": 6, "hard": 8}}
-EVAL_CAV_OFFSET_BY_LANES = {1: {"easy": 1, "medium": 2, "hard": 4}, 2: {"easy": 2, "medium": 4, "hard": 6}}
+LANES = LANE_COUNTS  # through lanes of the scenarios built
+# Evaluation episode i runs i + offset CAVs, the offset being the density's lowest CAV count.
+EVAL_CAV_OFFSET_BY_LANES = {lanes: {m: d[m][0][0] for m in MODES} for lanes, d in DENSITY_BY_LANES.items()}
 
 
 @dataclass

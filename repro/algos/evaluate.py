@@ -23,10 +23,9 @@ import torch
 from repro.algos import runs
 from repro.algos.config import EVAL_CAV_OFFSET_BY_LANES, from_manifest
 from repro.algos.stats import mean_ci
+from repro.scenario import N_ACTIONS, POLICY_STEPS, SCENE_FEATURES, obs_shape
 
-POLICY_STEPS = 100  # = repro.sim.env.POLICY_STEPS (kept here so this module imports without the env)
-OBS_SHAPE = (5, 5)  # one through lane; (8, 5) with two (obs_shape; = repro.sim.rules', a test checks)
-N_ACTIONS = 5
+OBS_SHAPE = obs_shape(1)
 EVAL_SEEDS = (0, 20, 40)
 TEST_SEEDS = tuple(range(0, 600, 20))  # 0, 20, ..., 580
 # Streams of the policy's torch generators, derived from the run seed (see policy_generator).
@@ -39,18 +38,12 @@ def policy_generator(*entropy: int) -> torch.Generator:
     return torch.Generator().manual_seed(int(state))
 
 
-def obs_shape(lanes: int = 1) -> tuple[int, int]:
-    """One agent's observation: (N, 5) with N = 5 vehicles, 8 with two through lanes (paper §V-G)."""
-    return OBS_SHAPE if lanes == 1 else (8, 5)
-
-
 def eval_schedule(mode: str, episodes: int = 3, lanes: int = 1) -> list[tuple[int, int]]:
     """(seed, n_cav) of the in-training evaluation episodes: seeds 0, 20, 40 with i + the density's lowest
     CAV count (1/2/4 for Easy/Medium/Hard; 2/4/6 with two through lanes)."""
     return [(EVAL_SEEDS[i], i + EVAL_CAV_OFFSET_BY_LANES[lanes][mode]) for i in range(episodes)]
 
 
-SCENE_FEATURES = 6  # = repro.sim.env.SCENE_FEATURES (a test checks)
 
 
 class EpisodeBuffer:

@@ -38,7 +38,7 @@ from numba import njit
 from torch import nn
 
 from repro.algos import runs
-from repro.algos.config import ALGOS, MAX_CAV_BY_LANES, TrainConfig, run_lanes
+from repro.algos.config import ALGOS, TrainConfig, run_lanes
 from repro.algos.evaluate import (
     STREAM_EVAL,
     STREAM_INIT,
@@ -50,6 +50,7 @@ from repro.algos.evaluate import (
     policy_generator,
     run_episode,
 )
+from repro.scenario import MAX_CAV_BY_LANES
 
 MASKED_LOGIT = -1e8
 

@@ -13,7 +13,8 @@ import importlib.util
 from dataclasses import dataclass, field
 
 from repro.experiments.errors import AlgorithmNotImplementedError, NotBuildableError, UnknownArtifactError
-from repro.experiments.specs import EVAL_ONLY_ALGOS, MODES, SEEDS, Budget, RunSpec, topological
+from repro.experiments.specs import EVAL_ONLY_ALGOS, SEEDS, Budget, RunSpec, topological
+from repro.scenario import MODES
 
 W_C = (10.0, 100.0, 200.0, 1000.0, 10000.0)  # Table I
 T_N = (3, 6, 7, 8, 9, 10, 12, 14)  # Table II

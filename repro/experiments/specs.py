@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 SEEDS = (0, 2000, 2021)
-MODES = ("easy", "medium", "hard")
 # Algorithms without a training loop: evaluated (tested) only, budgets do not apply.
 EVAL_ONLY_ALGOS = frozenset({"mpc"})
 

@@ -5,8 +5,7 @@ from __future__ import annotations
 
 from repro.experiments import registry
 from repro.figures.style import MODE_TITLES, palette
-
-ROAD_END, RAMP_Y = 520.0, 10.5  # = repro.sim.road.ROAD_END / RAMP_Y (a test checks)
+from repro.scenario import RAMP_Y, ROAD_END
 
 YLABEL = {"eval_return": "Evaluation reward", "train_speed": "Average speed (m/s)"}
 

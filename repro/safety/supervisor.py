@@ -43,9 +43,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from repro.scenario import MAX_CAV_BY_LANES
 from repro.sim import dynamics as dyn
 from repro.sim import road, rules
-from repro.sim.scene import MAX_CAV_BY_LANES
 
 # --- parameters (DECISIONS.md §4) -----------------------------------------------------------------
 P_MERGE = 0.5  # p_m on the merge section

@@ -28,6 +28,7 @@ import math
 import numpy as np
 from numba import njit
 
+from repro.scenario import DT, SUBSTEPS  # noqa: F401  (the clock, re-exported with the dynamics)
 from repro.sim import road, rules
 
 X, Y, H, V, TSPEED, TIMER, STEER, ACC = range(8)
@@ -37,8 +38,6 @@ NK = 5
 OBSTACLE = -2  # index standing for the obstacle where a "vehicle or object" is expected
 NONE = -1
 
-DT = 1.0 / 15
-SUBSTEPS = 3
 # ControlledVehicle (highway-env 1.12.1, same values as the fork)
 TAU_ACC, TAU_HEADING, TAU_LATERAL = 0.6, 0.2, 0.6
 TAU_PURSUIT = 0.5 * TAU_HEADING

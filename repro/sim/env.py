@@ -13,19 +13,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from repro.scenario import (  # noqa: F401  (re-exported: the env's clock)
+    DT,
+    MAX_CAV_BY_LANES,
+    MAX_VEHICLES_BY_LANES,
+    MODES,
+    POLICY_FREQUENCY,
+    POLICY_STEPS,
+    SCENE_FEATURES,
+    SIM_FREQUENCY,
+    SUBSTEPS,
+)
 from repro.sim import dynamics as dyn
 from repro.sim import road, rules
-from repro.sim.scene import MAX_CAV_BY_LANES, MAX_VEHICLES_BY_LANES, MODES, Scene, sample_scene
+from repro.sim.scene import Scene, sample_scene
 
-POLICY_STEPS = 100  # 20 s at 5 Hz; the time limit is terminal
 # Lane-change weight w_l when not given: the single through-lane reward has no r_l (paper Eq. 1), the
 # multiple through-lane one weighs it 2 (DECISIONS.md §6, as coded).
 DEFAULT_W_L = {1: 0.0, 2: 2.0}
-SIM_FREQUENCY = 15
-POLICY_FREQUENCY = 5
-SUBSTEPS = SIM_FREQUENCY // POLICY_FREQUENCY
-DT = 1.0 / SIM_FREQUENCY
-SCENE_FEATURES = 6  # rows of MergeEnv.scene_state: presence, is_cav, x, y, vx, vy
 
 
 @dataclass(frozen=True)

@@ -12,10 +12,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from repro.scenario import MAX_CAV_BY_LANES, MAX_VEHICLES_BY_LANES, MODES, POLICY_STEPS
 from repro.sim import dynamics as dyn
 from repro.sim import road, rules
-from repro.sim.env import DEFAULT_W_L, POLICY_STEPS, MergeEnv
-from repro.sim.scene import MAX_CAV_BY_LANES, MAX_VEHICLES_BY_LANES, MODES, Scene, sample_scene
+from repro.sim.env import DEFAULT_W_L, MergeEnv
+from repro.sim.scene import Scene, sample_scene
 
 
 @dataclass

@@ -15,9 +15,9 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from repro.scenario import MAX_CAV_BY_LANES
 from repro.sim import rules
 from repro.sim.env import make_env
-from repro.sim.scene import MAX_CAV_BY_LANES
 
 
 class MergeGymEnv(gymnasium.Env):

@@ -31,9 +31,10 @@ from highway_env.vehicle.controller import ControlledVehicle, MDPVehicle
 from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import Obstacle
 
+from repro.scenario import DT, SUBSTEPS
 from repro.sim import road as geo
 from repro.sim import rules
-from repro.sim.env import DT, SUBSTEPS, MergeEnv
+from repro.sim.env import MergeEnv
 from repro.sim.scene import Scene
 
 _LINE_TYPES = {"continuous": LineType.CONTINUOUS_LINE, "striped": LineType.STRIPED, "none": LineType.NONE}

@@ -30,9 +30,9 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from repro.scenario import MAX_CAV_BY_LANES, MAX_VEHICLES_BY_LANES
 from repro.sim import rules
 from repro.sim.env import POLICY_STEPS, make_env
-from repro.sim.scene import MAX_CAV_BY_LANES, MAX_VEHICLES_BY_LANES
 
 STATE_FEATURES = 6  # presence, x, y, vx, vy (scaled as the observation's ego row), is_cav
 

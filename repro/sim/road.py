@@ -29,13 +29,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-LANE_WIDTH = 4.0
+from repro.scenario import ENDS, LANE_COUNTS, LANE_WIDTH, MERGE_END, MERGE_START, RAMP_Y, ROAD_END  # noqa: F401
+
 VEHICLE_LENGTH = 5.0  # AbstractLane.VEHICLE_LENGTH, used by the lane tests
-ENDS = (220.0, 100.0, 100.0, 100.0)  # before, converging, merge, after
-MERGE_START = ENDS[0] + ENDS[1]  # 320: entrance of the merge section
-MERGE_END = MERGE_START + ENDS[2]  # 420: end of the merge section, where the obstacle stands
-ROAD_END = MERGE_END + ENDS[3]  # 520
-RAMP_Y = 6.5 + 4.0  # 10.5 (single through lane; the ramp moves down one lane width per extra lane)
 OBSTACLE_X, OBSTACLE_Y = MERGE_END, 4.0  # the single-lane road's obstacle (RoadSpec.obstacle in general)
 OBSTACLE_LENGTH = OBSTACLE_WIDTH = 2.0
 
@@ -140,7 +136,7 @@ def _roads(counts) -> tuple[RoadSpec, ...]:
     return tuple(out)
 
 
-THROUGH_LANES = (1, 2)  # the roads built: the paper's main scenario and §V-G's multiple through lanes
+THROUGH_LANES = LANE_COUNTS  # the roads built: the paper's main scenario and §V-G's multiple through lanes
 ROADS: dict[int, RoadSpec] = {r.through: r for r in _roads(THROUGH_LANES)}
 LANE_TABLE: tuple[LaneSpec, ...] = tuple(lane for r in ROADS.values() for lane in r.lanes)
 N_ALL_LANES = len(LANE_TABLE)

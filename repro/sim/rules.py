@@ -17,6 +17,18 @@ import math
 import numpy as np
 from numba import njit
 
+from repro.scenario import (  # noqa: F401  (the actions and observation shapes, re-exported with the rules)
+    ACTION_NAMES,
+    FASTER,
+    IDLE,
+    LANE_LEFT,
+    LANE_RIGHT,
+    N_ACTIONS,
+    OBS_FEATURES,
+    OBS_VEHICLES,
+    OBS_VEHICLES_BY_LANES,
+    SLOWER,
+)
 from repro.sim import road
 from repro.sim.road import (
     IS_MAIN,
@@ -34,12 +46,6 @@ from repro.sim.road import (
 # --- constants of the scenario (reference-code.md §2, §3, §4) -------------------------------------
 LENGTH, WIDTH = 5.0, 2.0  # every vehicle
 SPEED_LEVELS = np.array([10.0, 15.0, 20.0, 25.0, 30.0])  # MDPVehicle target speeds of the CAVs
-N_ACTIONS = 5
-LANE_LEFT, IDLE, LANE_RIGHT, FASTER, SLOWER = 0, 1, 2, 3, 4
-ACTION_NAMES = ("LANE_LEFT", "IDLE", "LANE_RIGHT", "FASTER", "SLOWER")
-OBS_VEHICLES = 5  # rows of an observation (ego + 4 neighbours), single through lane
-OBS_VEHICLES_BY_LANES = {1: OBS_VEHICLES, 2: 8}  # paper §V-G: N = 8 on the multiple through-lane road
-OBS_FEATURES = 5  # presence, x, y, vx, vy
 PERCEPTION_DISTANCE = 6 * 30.0  # 6 * SPEED_MAX
 OBS_X_RANGE = 5 * 30.0  # features_range: x in [-150, 150]
 OBS_Y_RANGE = 12.0

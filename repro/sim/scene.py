@@ -25,24 +25,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from repro.scenario import (  # noqa: F401  (densities, re-exported: the scene's vocabulary)
+    DENSITY,
+    DENSITY_BY_LANES,
+    DENSITY_MULTI,
+    MAX_CAV_BY_LANES,
+    MAX_VEHICLES_BY_LANES,
+    MODES,
+)
 from repro.sim.road import ROADS, road_spec
 
-MODES = ("easy", "medium", "hard")
-# Densities (reference-code.md §1.2): inclusive ranges of CAV and HDV counts.
-DENSITY = {
-    "easy": ((1, 3), (1, 3)),
-    "medium": ((2, 4), (2, 4)),
-    "hard": ((4, 6), (3, 5)),
-}
-# Two through lanes (DECISIONS.md §6): CAVs and as many HDVs.
-DENSITY_MULTI = {
-    "easy": ((2, 4), (2, 4)),
-    "medium": ((4, 6), (4, 6)),
-    "hard": ((6, 8), (6, 8)),
-}
-DENSITY_BY_LANES = {1: DENSITY, 2: DENSITY_MULTI}
-MAX_CAV_BY_LANES = {lanes: {m: d[m][0][1] for m in MODES} for lanes, d in DENSITY_BY_LANES.items()}
-MAX_VEHICLES_BY_LANES = {lanes: {m: d[m][0][1] + d[m][1][1] for m in MODES} for lanes, d in DENSITY_BY_LANES.items()}
 MAX_CAV = MAX_CAV_BY_LANES[1]
 MAX_VEHICLES = MAX_VEHICLES_BY_LANES[1]
 MAIN_SPAWN = np.array([10.0, 50.0, 90.0, 130.0, 170.0, 210.0])

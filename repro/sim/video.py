@@ -23,9 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
+from repro.scenario import DT, POLICY_STEPS, SIM_FREQUENCY, SUBSTEPS
 from repro.sim import dynamics as dyn
 from repro.sim import road, rules
-from repro.sim.env import DT, POLICY_STEPS, SIM_FREQUENCY, SUBSTEPS
 
 REPLACED_COLOR = (255, 140, 0)  # orange: not one of the viewer's own colours
 CAPTION_PX = 32

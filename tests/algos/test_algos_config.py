@@ -29,15 +29,10 @@ def test_numbers_are_coerced_so_the_hash_is_stable():
     assert isinstance(cfg.w_c, float) and cfg.seed == 3 and cfg.tn == 8 and cfg.episodes == 10
 
 
-def test_constants_match_the_simulator():
-    from repro.sim import scene
-
-    assert MODES == scene.MODES
-    assert MAX_CAV_BY_LANES[1] == scene.MAX_CAV
+def test_every_evaluation_cav_count_exists_in_its_mode():
     for lanes in LANES:
-        for mode in MODES:  # every evaluation CAV count exists in the mode
-            assert EVAL_CAV_OFFSET_BY_LANES[lanes][mode] + 2 <= scene.MAX_CAV_BY_LANES[lanes][mode]
-            assert EVAL_CAV_OFFSET_BY_LANES[lanes][mode] >= scene.DENSITY_BY_LANES[lanes][mode][0][0]
+        for mode in MODES:
+            assert EVAL_CAV_OFFSET_BY_LANES[lanes][mode] + 2 <= MAX_CAV_BY_LANES[lanes][mode]
 
 
 @pytest.mark.parametrize("kwargs, words", [
@@ -65,16 +60,8 @@ def test_bad_input_is_a_one_line_value_error(kwargs, words):
 
 def test_multi_lane_fields():
     from repro.algos import runs
-    from repro.algos.evaluate import eval_schedule, obs_shape
-    from repro.sim import road, rules, scene
+    from repro.algos.evaluate import eval_schedule
 
-    assert LANES == road.THROUGH_LANES
-    assert MAX_CAV_BY_LANES == scene.MAX_CAV_BY_LANES
-    for lanes in LANES:  # the torch side's copy of the observation shape
-        assert obs_shape(lanes) == (rules.OBS_VEHICLES_BY_LANES[lanes], rules.OBS_FEATURES)
-    for lanes in LANES:
-        for mode in MODES:
-            assert EVAL_CAV_OFFSET_BY_LANES[lanes][mode] == scene.DENSITY_BY_LANES[lanes][mode][0][0]
     assert eval_schedule("hard", 3, lanes=2) == [(0, 6), (20, 7), (40, 8)]
     assert eval_schedule("easy", 3) == [(0, 1), (20, 2), (40, 3)]
     # added later: hashed only when not the default, so the ids of single-lane runs stay as they were

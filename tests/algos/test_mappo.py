@@ -171,9 +171,6 @@ def test_config_defaults_and_errors():
 # --- standard: the global state ---------------------------------------------------------------------------
 def test_scene_state_is_every_vehicle_padded_on_both_backends():
     from repro.sim import make_env
-    from repro.sim.env import SCENE_FEATURES
-
-    assert evaluate.SCENE_FEATURES == SCENE_FEATURES == 6  # the torch side's copy
 
     for mode, rows in (("easy", 6), ("hard", 11)):
         states = []

@@ -212,13 +212,6 @@ def test_policy_figure(cache, tmp_path):
         (rec.path / "moved.csv").rename(rec.path / "policy_episode.csv")
 
 
-def test_road_constants_of_the_policy_figure():
-    from repro.figures import draw
-    from repro.sim import road
-
-    assert (draw.ROAD_END, draw.RAMP_Y) == (road.ROAD_END, road.RAMP_Y)
-
-
 def test_a_figure_is_torch_free(cache, tmp_path):
     # drawing never imports torch (a figure from a fresh clone takes seconds: benchmarks/test_bench_figures.py)
     code = ("import sys; from repro.figures import figure; "
