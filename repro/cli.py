@@ -158,13 +158,13 @@ def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."
                          f"{manifest.get('episodes_done', 0)}): the same repro train command resumes it")
     runs.check_model(run)
     if tn is not None:
-        from repro.experiments.swap_test import swap_test
+        from repro.experiments.horizon_swap import evaluate_with_horizon
 
         horizon = None if tn.strip().lower() == "none" else int(tn) if tn.strip().isdigit() else 0
         if horizon is not None and horizon < 1:
             raise InputError(f"--tn takes a horizon >= 1 or 'none', got {tn!r}")
         with _on_interrupt(lambda: "nothing written (--tn writes nothing)"):
-            summary = swap_test(run, horizon)
+            summary = evaluate_with_horizon(run, horizon)
     elif runs.is_complete(run) and not force:
         summary = runs.read_test_summary(run)
         _out(f"cached result: {run / runs.TEST_JSON} (--force re-tests)", err)

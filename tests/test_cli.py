@@ -225,7 +225,7 @@ def test_check_passes_on_the_committed_cache(capsys, monkeypatch, tmp_path):
 
 def test_a_sweep_with_a_failed_run_exits_1(capsys, tmp_path, monkeypatch):
     from repro.experiments import sweep
-    from repro.experiments.testing import FakeTrainer
+    from repro.experiments.fake_trainer import FakeTrainer
 
     monkeypatch.setattr(sweep, "Trainer", lambda: FakeTrainer(fail={"ma2c-hard-local-wc200-s0"}))
     code, _, err = run(capsys, "sweep", "fig9", "--budget", "smoke", "--jobs", "1", "--data-dir", tmp_path)
@@ -328,7 +328,7 @@ def test_ctrl_c_in_train_says_what_was_saved(capsys, tmp_path, monkeypatch):
 def test_ctrl_c_elsewhere_is_130_and_one_line(capsys, tmp_path, monkeypatch):
     from repro import figures
     from repro.experiments import sweep
-    from repro.experiments.testing import FakeTrainer
+    from repro.experiments.fake_trainer import FakeTrainer
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
@@ -389,7 +389,7 @@ SLOW_SWEEP = '''
 import sys, time
 from pathlib import Path
 from repro.experiments import sweep
-from repro.experiments.testing import FakeTrainer
+from repro.experiments.fake_trainer import FakeTrainer
 
 
 class SlowTrainer(FakeTrainer):

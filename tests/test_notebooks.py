@@ -6,8 +6,8 @@ repository root as working directory, from a copy with its outputs cleared. Each
 seconds (they only read the run cache, simulate a handful of episodes and, notebook 01, render one GIF),
 so they are in the default suite.
 
-A notebook is committed either without outputs or executed (docs/notebooks.md): then it must carry the
-outputs of one clean top-to-bottom run (execution counts 1, 2, ... in cell order, no error), so no
+A notebook is committed executed, so a reader sees its outputs and plots (docs/notebooks.md): it must carry
+the outputs of one clean top-to-bottom run (execution counts 1, 2, ... in cell order, no error), so no
 outputs of a partial or out-of-order session are shipped, and stay small enough to review and clone.
 """
 
@@ -54,11 +54,8 @@ def test_committed_state(path):
     assert path.stat().st_size < MAX_NOTEBOOK_BYTES, f"{path.name}: {path.stat().st_size} bytes"
     code = [c for c in nbformat.read(path, as_version=4).cells if c.cell_type == "code"]
     counts = [c.get("execution_count") for c in code]
-    if all(n is None for n in counts):
-        assert not any(c.get("outputs") for c in code), f"{path.name}: outputs without execution counts"
-        return
     assert counts == list(range(1, len(code) + 1)), \
-        f"{path.name}: execution counts {counts}; commit it cleared, or executed top to bottom in a fresh kernel"
+        f"{path.name}: execution counts {counts}; commit it executed top to bottom in a fresh kernel"
     assert not [o for c in code for o in c.outputs if o.output_type == "error"], f"{path.name} was saved with an error"
 
 

@@ -1,7 +1,7 @@
 """The scorecard: every number the paper reports beside ours, flagged where it is outside the paper's noise.
 
 Ours = mean over seeds x test episodes with a 95 % hierarchical bootstrap CI (tables; the cell format of
-``repro.figures.tables.cell_text``), or the final point of the smoothed training curve (claims). A
+``repro.experiments.results.cell_text``), or the final point of the smoothed training curve (claims). A
 difference is flagged when it exceeds the paper's own noise (collision rate 0.05, speed 1.5 m/s); decision
 times are machine-dependent and never flagged. Cells whose runs are not cached say "not run yet"; cells with
 only some seeds say how many, and cells whose seeds played identical test episodes say how many are distinct.
@@ -26,8 +26,7 @@ METRIC = {"collision_rate": "collision rate", "avg_speed": "avg. speed (m/s)",
 
 def table_results(data_dir: Path, budget: str = "full") -> dict:
     """(table, mode, method, metric) -> (row of the generated table, seeds declared for the cell)."""
-    from repro.figures.data import find_runs, table_frame
-    from repro.figures.tables import declared_seeds
+    from repro.experiments.results import declared_seeds, find_runs, table_frame
 
     out = {}
     for tid in ("table1", "table2", "table3"):
@@ -46,7 +45,7 @@ def curve_finals(data_dir: Path, budget: str = "full") -> dict:
 
 
 def curve_finals_for(artifact_ids, data_dir: Path, budget: str = "full") -> dict:
-    from repro.figures.data import curve_frame, find_runs
+    from repro.experiments.results import curve_frame, find_runs
 
     out = {}
     for aid in sorted(artifact_ids):
@@ -63,7 +62,7 @@ def _f(x, digits=2) -> str:
 
 def cell_verdict(metric: str, paper: float, row, declared: int = len(SEEDS)) -> tuple[str, str, str]:
     """(ours, difference, verdict) strings for one table cell."""
-    from repro.figures.tables import cell_text
+    from repro.experiments.results import cell_text
 
     if row is None or row.n_seeds == 0 or math.isnan(row.mean):
         return "–", "", "not run yet"
@@ -96,7 +95,7 @@ def claim_verdict(claim: Claim, finals: dict) -> tuple[str, str]:
 
 
 def scorecard(data_dir: Path, budget: str = "full") -> str:
-    from repro.figures.tables import LEGEND
+    from repro.experiments.results import LEGEND
 
     results = table_results(data_dir, budget)
     finals = curve_finals(data_dir, budget)

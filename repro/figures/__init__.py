@@ -67,8 +67,8 @@ def _paths(budget, out, data_dir, need_data: bool = True):
 def figure(n, budget: str = "full", out: Path | None = None, allow_partial: bool = False,
            data_dir: Path | None = None) -> Built:
     """Draw figure ``n`` (int or "fig8") into ``out``; returns [png, pdf, csv]."""
+    from repro.experiments.results import curve_frame, find_runs
     from repro.figures import draw, scenes
-    from repro.figures.data import curve_frame, find_runs
     from repro.figures.style import paper_style, save
 
     art = registry.get(n, "figure")
@@ -115,7 +115,7 @@ def figure(n, budget: str = "full", out: Path | None = None, allow_partial: bool
 def _policy_episode(art, budget, data_dir, allow_partial):
     import pandas as pd
 
-    from repro.figures.data import find_runs, sweep_command
+    from repro.experiments.results import find_runs, sweep_command
 
     found = find_runs(art, budget, data_dir, allow_partial=False, need="complete")
     rec = next(iter(found.records.values()))[0]
@@ -129,8 +129,8 @@ def _policy_episode(art, budget, data_dir, allow_partial):
 def table(n, budget: str = "full", out: Path | None = None, allow_partial: bool = False,
           data_dir: Path | None = None, show: bool = True) -> Built:
     """Tabulate table ``n`` (int or "table2") into ``out``; returns [csv, md, tex] and prints it."""
+    from repro.experiments.results import find_runs, table_frame
     from repro.figures import tables
-    from repro.figures.data import find_runs, table_frame
 
     art = registry.get(n, "table")
     if art.kind != "table":

@@ -44,7 +44,7 @@ def build(art: registry.Artifact, budget: str, data_dir):
 
 
 def _run_dir(art, budget, data_dir):
-    from repro.figures.data import find_runs
+    from repro.experiments.results import find_runs
 
     found = find_runs(art, budget, data_dir, allow_partial=False, need="complete")
     return next(iter(found.records.values()))[0].path

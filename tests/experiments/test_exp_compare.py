@@ -5,8 +5,8 @@ from pathlib import Path
 import pytest
 
 from repro.experiments import compare, tolerances
+from repro.experiments.fake_trainer import fake_cache
 from repro.experiments.paper_numbers import CLAIMS, TABLE_CELLS
-from repro.experiments.testing import fake_cache
 
 
 @pytest.fixture(scope="module")

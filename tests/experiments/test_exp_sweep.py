@@ -10,9 +10,9 @@ from repro.algos import runs
 from repro.experiments import ids, registry
 from repro.experiments.cache import INDEX_COLUMNS
 from repro.experiments.errors import AlgorithmNotImplementedError
+from repro.experiments.fake_trainer import FakeTrainer, fake_cache, write_fake_run
 from repro.experiments.specs import Budget
 from repro.experiments.sweep import limit_threads, plan, run_one, sweep
-from repro.experiments.testing import FakeTrainer, fake_cache, write_fake_run
 
 TINY = Budget("tiny", episodes=10, eval_every=5)
 

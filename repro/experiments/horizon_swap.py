@@ -15,7 +15,7 @@ from repro.algos import runs
 from repro.algos.config import from_manifest
 
 
-def swap_test(run_dir: Path | str, tn: int | None) -> dict:
+def evaluate_with_horizon(run_dir: Path | str, tn: int | None) -> dict:
     """Summary (as in test.json) of the run's policy tested with supervisor horizon ``tn`` (None = off)."""
     from repro.algos.evaluate import (
         STREAM_TEST,

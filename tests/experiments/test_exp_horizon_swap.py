@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from repro.experiments.swap_test import swap_test
+from repro.experiments.horizon_swap import evaluate_with_horizon
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 
@@ -18,7 +18,7 @@ def _cached(name_prefix: str) -> Path:
 
 def _same_test(run: Path, tn):
     cached = json.loads((run / "test.json").read_text())
-    ours = swap_test(run, tn=tn)
+    ours = evaluate_with_horizon(run, tn=tn)
     assert (ours["trained_tn"], ours["tested_tn"]) == (tn, tn)
     for key in ("collision_rate", "avg_speed", "return", "merge_rate", "interventions_mean"):
         assert ours[key] == cached[key], key
@@ -35,10 +35,10 @@ def test_own_horizon_reproduces_a_two_lane_runs_test():
 
 
 def test_without_supervisor_nothing_is_replaced():
-    ours = swap_test(_cached("ma2c-easy-local-wc200-tn3-s0"), tn=None)
+    ours = evaluate_with_horizon(_cached("ma2c-easy-local-wc200-tn3-s0"), tn=None)
     assert ours["tested_tn"] is None and ours["interventions_mean"] == 0.0
 
 
 def test_untrained_directory_is_refused(tmp_path):
     with pytest.raises(ValueError, match="not a trained run"):
-        swap_test(tmp_path, tn=8)
+        evaluate_with_horizon(tmp_path, tn=8)

@@ -15,6 +15,7 @@ from the test episodes.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -207,3 +208,41 @@ def spec_of(art: registry.Artifact, mode: str, label: str) -> tuple[RunSpec, ...
         if (g.mode, g.label) == (mode, label):
             return g.specs
     raise KeyError((art.id, mode, label))
+
+
+# --- one table cell as text (tables, scorecard) -------------------------------------------------------
+LEGEND = ("Mean over seeds x 30 test episodes, [95 % hierarchical bootstrap CI] (seeds resampled, then episodes "
+          "within each drawn seed). (≤ u): no collision in the cell's n episodes, u = 1 - 0.05^(1/n) its exact "
+          "one-sided 95 % upper bound. Seeds that played identical test episodes count once ('k of n seeds "
+          "distinct'). Decision time: median of the runs' medians per supervisor call in a dedicated timing "
+          "pass, and its ratio to one simulator step timed in the same pass.")
+
+
+def _fmt(x: float) -> str:
+    return "–" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.2f}"
+
+
+def cell_text(row, declared: int | None = None, with_ci: bool = True) -> str:
+    """One table cell: mean [CI] or mean (≤ upper bound), with how many seeds it rests on when that is fewer
+    than ``declared`` or when some seeds played identical episodes."""
+    if row is None:
+        return "–"
+    mean = row["mean"] if hasattr(row, "iloc") else row.mean  # a frame's iloc row (Series.mean is a method)
+    if row.n_seeds == 0 or math.isnan(mean):
+        return "missing"
+    text = _fmt(mean)
+    upper = getattr(row, "upper_bound_0_events", math.nan)
+    if with_ci and not math.isnan(upper):
+        text += f" (≤ {_fmt(upper)})"
+    elif with_ci and not math.isnan(row.ci_low):
+        text += f" [{_fmt(row.ci_low)}, {_fmt(row.ci_high)}]"
+    if declared is not None and row.n_seeds < declared:
+        text += f" ({row.n_seeds}/{declared} seeds)"
+    if getattr(row, "n_distinct_seed_outcomes", row.n_seeds) < row.n_seeds:
+        text += f" ({row.n_distinct_seed_outcomes} of {row.n_seeds} seeds distinct)"
+    return text
+
+
+def declared_seeds(art) -> dict:
+    """(mode, method) -> number of runs declared for the cell."""
+    return {(g.mode, g.label): len(g.specs) for g in art.groups}
