@@ -16,10 +16,9 @@ import numbers
 from dataclasses import dataclass
 from typing import ClassVar
 
+from repro.algorithms import ALGORITHMS, EVAL_ONLY, TRAINED
 from repro.scenario import DENSITY_BY_LANES, LANE_COUNTS, MAX_CAV_BY_LANES, MODES  # noqa: F401
 
-ALGOS = ("ma2c",)
-BENCHMARK_ALGOS = ("maa2c", "mappo", "maacktr")  # DECISIONS.md §5
 REWARDS = ("local", "global")
 BACKENDS = ("fast", "highway")
 STORED_ACTIONS = ("executed", "proposed")
@@ -44,7 +43,6 @@ class RunConfig:
 
     ALGO: ClassVar[str] = ""  # the ``algo`` this class configures
     SUPERVISED: ClassVar[bool] = True  # may the run use the safety supervisor (tn)?
-    EVAL_ONLY: ClassVar[bool] = False  # nothing is trained (episodes 0, no parent, fast backend)
 
     algo: str = ""
     """Learning algorithm."""
@@ -70,7 +68,8 @@ class RunConfig:
     """Evaluation episodes per evaluation (seeds 0, 20, 40 with i+1/i+2/i+4 CAVs; at most 3)."""
 
     def __post_init__(self):
-        _check_run_fields(self, (self.ALGO,), supervisor=self.SUPERVISED, eval_only=self.EVAL_ONLY)
+        _check_run_fields(self, (self.ALGO,), supervisor=self.SUPERVISED,
+                          eval_only=self.ALGO in EVAL_ONLY)
 
 
 @dataclass
@@ -323,7 +322,6 @@ HESSIANS = ("gauss-newton", "limited-memory", "exact")
 class MPCConfig(RunConfig):
     ALGO: ClassVar[str] = "mpc"
     SUPERVISED: ClassVar[bool] = False
-    EVAL_ONLY: ClassVar[bool] = True
 
     algo: str = "mpc"
     """Algorithm: mpc (the paper's nonlinear MPC benchmark; evaluation only, nothing is trained)."""
@@ -407,7 +405,8 @@ class MPCConfig(RunConfig):
         _check(0 <= self.prediction_noise < 1, f"prediction_noise must be in [0, 1), got {self.prediction_noise}")
 
 
-CONFIGS = {"ma2c": TrainConfig, "maa2c": MAA2CConfig, "mappo": MAPPOConfig, "maacktr": MAACKTRConfig}
+# the trained algorithms' configs, from the one table (repro.algorithms)
+CONFIGS = {name: globals()[ALGORITHMS[name].config] for name in TRAINED}
 
 
 def config_class(algo: str):

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from repro import algorithms
 from repro.algos import runs
 from repro.algos.config import EVAL_CAV_OFFSET_BY_LANES, from_manifest
 from repro.algos.stats import mean_ci
@@ -166,12 +167,7 @@ def summarize_test(rows: list[dict]) -> dict:
 def algo_module(algo: str):
     """The module ``repro.algos.<algo>`` of an algorithm (``TrainConfig``, ``train``, ``load_policy``, or
     its own ``test_run``); ValueError for an unknown one."""
-    import importlib.util
-
-    name = f"repro.algos.{algo}"
-    if not (isinstance(algo, str) and algo.isidentifier() and importlib.util.find_spec(name) is not None):
-        raise ValueError(f"unknown algo {algo!r}")
-    return importlib.import_module(name)
+    return algorithms.get(algo).load_module()
 
 
 def test_run(run_dir, progress: bool = True, force: bool = False) -> dict:

@@ -38,7 +38,7 @@ from numba import njit
 from torch import nn
 
 from repro.algos import runs
-from repro.algos.config import ALGOS, TrainConfig, run_lanes
+from repro.algos.config import TrainConfig, run_lanes
 from repro.algos.evaluate import (
     STREAM_EVAL,
     STREAM_INIT,
@@ -326,9 +326,8 @@ def _check_parent(cfg) -> Path:
         raise ValueError(f"init_from {cfg.init_from}: parent has {parent_cfg.get('lanes', 1)} through lane(s), "
                          f"this run {cfg.lanes}")
     algo = parent_cfg.get("algo")
-    family = ALGOS if cfg.algo in ALGOS else (cfg.algo,)
-    if algo not in family:
-        weights = "MA2C" if cfg.algo in ALGOS else cfg.algo
+    if algo != cfg.algo:
+        weights = "MA2C" if cfg.algo == "ma2c" else cfg.algo
         raise ValueError(f"init_from {cfg.init_from}: parent algo {algo!r} has no {weights} weights")
     return parent
 

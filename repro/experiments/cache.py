@@ -15,12 +15,12 @@ from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 
+from repro.algorithms import WITH_VARIANTS
 from repro.experiments.specs import KEY_FIELDS, RunSpec, _norm
 
 INDEX_COLUMNS = ("run_id", "name", "algo", "mode", "reward", "w_c", "tn", "seed", "episodes", "init_from",
                  "stored_action", "variant", "status", "wall_time_s", "collision_rate", "avg_speed")
 # Algorithms with two variants (DECISIONS.md §5); their runs made before the field existed are "coded"
-VARIANT_ALGOS = ("mappo", "maacktr")
 _RANK = {"complete": 2, "trained": 1, "running": 0}
 
 
@@ -164,7 +164,7 @@ def _stored_action(cfg: dict) -> str | None:
 
 
 def _variant(cfg: dict) -> str | None:
-    return cfg.get("variant", "coded") if cfg.get("algo") in VARIANT_ALGOS else None
+    return cfg.get("variant", "coded") if cfg.get("algo") in WITH_VARIANTS else None
 
 
 def write_index(data_dir: Path | str) -> Path:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from repro.errors import ReproUsageError
 
-__all__ = ["AlgorithmNotImplementedError", "MissingRunsError", "NotBuildableError", "ReproUsageError",
+__all__ = ["MissingRunsError", "NotBuildableError", "ReproUsageError",
            "UnknownArtifactError"]
 
 
@@ -14,11 +14,7 @@ class UnknownArtifactError(ReproUsageError, KeyError):
 
 
 class NotBuildableError(ReproUsageError):
-    """The artifact needs code that does not exist yet (an algorithm, the multi-lane scenario)."""
-
-
-class AlgorithmNotImplementedError(NotBuildableError):
-    pass
+    """The artifact is declared but cannot be built (its ``reason`` says why)."""
 
 
 class MissingRunsError(ReproUsageError):

@@ -7,34 +7,17 @@ back to the cache's field matching (``Cache.find``) when drawing, and imports it
 
 from __future__ import annotations
 
-import importlib
 from functools import lru_cache
 from pathlib import Path
 
-from repro.experiments import registry
-from repro.experiments.errors import AlgorithmNotImplementedError
+from repro import algorithms
 from repro.experiments.specs import KEY_FIELDS, RunSpec
-
-# algorithm -> "module:Class" of a config dataclass that imports without torch
-LIGHT_CONFIGS = {"ma2c": "repro.algos.config:TrainConfig", "maa2c": "repro.algos.config:MAA2CConfig",
-                 "mappo": "repro.algos.config:MAPPOConfig", "maacktr": "repro.algos.config:MAACKTRConfig",
-                 "mpc": "repro.algos.config:MPCConfig"}
 
 
 def config_class(algo: str, light_only: bool = False):
-    """The algorithm's TrainConfig class, or None (light_only and no torch-free one)."""
-    if algo in LIGHT_CONFIGS:
-        mod, cls = LIGHT_CONFIGS[algo].split(":")
-        try:
-            return getattr(importlib.import_module(mod), cls)
-        except ImportError:
-            return None
-    if light_only:
-        return None
-    if not registry.algorithm_available(algo):
-        raise AlgorithmNotImplementedError(
-            f"algorithm {algo!r} is not implemented yet (no module {registry.ALGO_MODULES.get(algo, algo)})")
-    return importlib.import_module(registry.ALGO_MODULES[algo]).TrainConfig
+    """The algorithm's config class (repro.algorithms; every one imports without torch, so ``light_only``
+    changes nothing)."""
+    return algorithms.get(algo).config_class()
 
 
 def train_config(spec: RunSpec, data_dir: Path | str = Path("data"), light_only: bool = False):

@@ -9,34 +9,29 @@ Table I's w_c = 200 column and the curriculum parent of Fig. 9's Hard run.
 
 from __future__ import annotations
 
-import importlib.util
 from dataclasses import dataclass, field
 
-from repro.experiments.errors import AlgorithmNotImplementedError, NotBuildableError, UnknownArtifactError
-from repro.experiments.specs import EVAL_ONLY_ALGOS, SEEDS, Budget, RunSpec, topological
+from repro import algorithms
+from repro.experiments.errors import NotBuildableError, UnknownArtifactError
+from repro.experiments.specs import SEEDS, Budget, RunSpec, topological
 from repro.scenario import MODES
 
 W_C = (10.0, 100.0, 200.0, 1000.0, 10000.0)  # Table I
 T_N = (3, 6, 7, 8, 9, 10, 12, 14)  # Table II
-BENCHMARKS = ("maa2c", "maacktr", "mappo")  # the MARL benchmarks of Fig. 13-14 / Table III
+# the MARL benchmarks (repro.algorithms) in the paper's row order of Table III / Fig. 13-14
+BENCHMARKS = tuple(sorted(algorithms.BENCHMARKS, key=("maa2c", "maacktr", "mappo").index))
 # Table III's methods (and Fig. 13-14's curves) over 10 seeds: the paper's 3, then 7 more (DECISIONS.md §2,
 # "aggregate comparisons over 10 seeds"); the MPC is deterministic: one evaluation per density (seed 0)
 HEADLINE_SEEDS = SEEDS + (1, 2, 3, 4, 5, 6, 7)
-VARIANT_BENCHMARKS = ("mappo", "maacktr")  # two implementations each (DECISIONS.md §5, revised)
-BENCHMARK_LABELS = {"maa2c": "MAA2C", "maacktr": "MAACKTR", "mappo": "MAPPO", "mpc": "MPC"}
-# seaborn palette indices of the authors' plot script (reference-code.md §7.8)
-PALETTE = {"maa2c": 0, "maacktr": 5, "mappo": 2, "ours": 3}
+# the benchmarks with two implementations (DECISIONS.md §5, revised), in the supplement's row order
+VARIANT_BENCHMARKS = tuple(sorted(algorithms.WITH_VARIANTS, key=("mappo", "maacktr").index))
+BENCHMARK_LABELS = {name: a.label for name, a in algorithms.ALGORITHMS.items()}
+# seaborn palette indices of the authors' plot script (reference-code.md §7.8); "ours" = MA2C's
+PALETTE = {name: a.colour for name, a in algorithms.ALGORITHMS.items() if a.colour is not None} | \
+    {"ours": algorithms.ALGORITHMS["ma2c"].colour}
 # y limits of the authors' benchmark plot (evaluation reward); used as a floor, widened to fit our data
 PAPER_YLIM = {"easy": (10.0, 80.0), "medium": (-50.0, 75.0), "hard": (-50.0, 65.0)}
 
-# algorithm -> module with ``TrainConfig`` and ``train`` (and, for ma2c, repro.algos.evaluate.test_run)
-ALGO_MODULES = {
-    "ma2c": "repro.algos.ma2c",
-    "maa2c": "repro.algos.maa2c",
-    "mappo": "repro.algos.mappo",
-    "maacktr": "repro.algos.maacktr",
-    "mpc": "repro.algos.mpc",
-}
 
 
 @dataclass(frozen=True)
@@ -139,7 +134,7 @@ def _benchmark_groups(algos):
     # Table III / Fig. 13-14: the standard variants, 10 seeds (the MPC: one evaluation per density)
     for m in MODES:
         for a in algos:
-            seed_list = SEEDS[:1] if a in EVAL_ONLY_ALGOS else HEADLINE_SEEDS
+            seed_list = SEEDS[:1] if a in algorithms.EVAL_ONLY else HEADLINE_SEEDS
             yield Group(m, BENCHMARK_LABELS[a], seeds(benchmark, seed_list, algo=a, mode=m), color=PALETTE.get(a, 7),
                         dashed=True)
         yield Group(m, "bs + T_n=8", seeds(bs, HEADLINE_SEEDS, mode=m, tn=8, curriculum=True), color=PALETTE["ours"])
@@ -230,23 +225,10 @@ def get(artifact_id: str | int, kind: str = "figure") -> Artifact:
     return ARTIFACTS[found]
 
 
-def algorithm_available(algo: str) -> bool:
-    module = ALGO_MODULES.get(algo)
-    try:
-        return module is not None and importlib.util.find_spec(module) is not None
-    except ModuleNotFoundError:  # repro.algos itself missing
-        return False
-
-
 def check_buildable(artifact: Artifact) -> None:
     """Raise a one-line ``NotBuildableError`` unless every run of the artifact can be made."""
     if artifact.source == "not_buildable":
         raise NotBuildableError(f"{artifact.id} is not buildable yet: {artifact.reason}")
-    missing = [a for a in artifact.algos if not algorithm_available(a)]
-    if missing:
-        raise AlgorithmNotImplementedError(
-            f"{artifact.id} needs algorithm(s) not implemented yet: {', '.join(missing)} "
-            f"(expected module(s) {', '.join(ALGO_MODULES.get(a, '?') for a in missing)})")
 
 
 def resolve(artifact_ids) -> tuple[list[Artifact], list[tuple[Artifact, str]]]:

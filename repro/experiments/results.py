@@ -89,10 +89,8 @@ def find_runs(art: registry.Artifact, budget="full", data_dir=None, allow_partia
                 out.missing.append(spec.name)
         out.records[(g.mode, g.label)] = recs
     if out.missing and not allow_partial:
-        unbuilt = [a for a in art.algos if not registry.algorithm_available(a)]
-        if art.source == "not_buildable" or unbuilt:
-            why = art.reason or f"algorithm(s) not implemented yet: {', '.join(unbuilt)}"
-            raise NotBuildableError(f"{art.id}: {len(out.missing)} of {out.total} runs missing and {why}")
+        if art.source == "not_buildable":
+            raise NotBuildableError(f"{art.id}: {len(out.missing)} of {out.total} runs missing and {art.reason}")
         raise MissingRunsError(art.id, out.missing, out.total, sweep_command(art.id, budget, data_dir), data_dir)
     return out
 

@@ -13,9 +13,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from repro.algorithms import EVAL_ONLY
+
 SEEDS = (0, 2000, 2021)
-# Algorithms without a training loop: evaluated (tested) only, budgets do not apply.
-EVAL_ONLY_ALGOS = frozenset({"mpc"})
 
 
 @dataclass(frozen=True)
@@ -87,7 +87,7 @@ class RunSpec:
     def with_budget(self, budget: str | Budget) -> RunSpec:
         b = get_budget(budget)
         parent = self.parent.with_budget(b) if self.parent is not None else None
-        if self.algo in EVAL_ONLY_ALGOS:
+        if self.algo in EVAL_ONLY:
             return dataclasses.replace(self, parent=parent, episodes=0)
         return dataclasses.replace(self, parent=parent, episodes=b.episodes, eval_every=b.eval_every,
                                    eval_episodes=b.eval_episodes)

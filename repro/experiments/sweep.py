@@ -23,6 +23,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from repro import algorithms
 from repro.experiments import ids, registry
 from repro.experiments.cache import Cache, read_json, write_index
 from repro.experiments.errors import ReproUsageError
@@ -86,13 +87,11 @@ class Trainer:
     def run(self, spec: RunSpec, data_dir: Path, record_episode: bool = False) -> str:
         """Idempotent: train if not trained (resuming), test if not tested; returns the run id.
         ``record_episode``: also write policy_episode.csv (one test episode, for Fig. 15)."""
-        import importlib
-
         from repro.algos import evaluate, runs
 
         data_dir = Path(data_dir)
         for s in spec.lineage():  # parents first; a no-op for finished ones
-            mod = importlib.import_module(registry.ALGO_MODULES[s.algo])
+            mod = algorithms.get(s.algo).load_module()
             d = self.run_dir(s, data_dir)
             if not runs.is_trained(d):
                 mod.train(ids.train_config(s, data_dir), d, progress=False)
@@ -285,10 +284,10 @@ def plan(artifact_ids="all", budget="full", data_dir: Path | str | None = None,
     specs = registry.runs_for([a.id for a in arts], budget) if arts else []
     if algos is not None:
         algos = set(algos)
-        unknown = algos - set(registry.ALGO_MODULES)
+        unknown = algos - set(algorithms.ALGORITHMS)
         if unknown:
             raise ValueError(f"unknown algo(s) {', '.join(sorted(unknown))}; "
-                             f"choose from {', '.join(registry.ALGO_MODULES)}")
+                             f"choose from {', '.join(algorithms.ALGORITHMS)}")
         specs = [s for s in specs if s.algo in algos]
     out = []
     for s in specs:

@@ -11,9 +11,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from repro.algorithms import WITH_VARIANTS as VARIANT_ALGOS
 from repro.algos import runs
 from repro.algos.config import CONFIGS, from_manifest
-from repro.experiments.cache import VARIANT_ALGOS
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 METRICS = ["return", "avg_speed", "crashed", "steps", "merged", "n_cav", "seed"]

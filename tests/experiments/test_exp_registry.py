@@ -7,7 +7,7 @@ import pytest
 from repro.algos import runs
 from repro.algos.config import TrainConfig
 from repro.experiments import ids, registry
-from repro.experiments.errors import AlgorithmNotImplementedError, NotBuildableError, UnknownArtifactError
+from repro.experiments.errors import NotBuildableError, UnknownArtifactError
 from repro.experiments.specs import SEEDS, Budget, topological
 
 
@@ -128,22 +128,15 @@ def test_get_and_unknown():
         registry.get(99)
 
 
-def test_unbuildable_artifacts_fail_with_one_line_naming_the_algorithm(monkeypatch):
-    monkeypatch.setitem(registry.ALGO_MODULES, "maa2c", "repro.algos.not_written_yet")
-    for aid in ("fig13", "fig14", "table3"):
-        with pytest.raises(AlgorithmNotImplementedError) as e:
-            registry.runs_for([aid])
-        msg = str(e.value)
-        assert "\n" not in msg and "maa2c" in msg and aid in msg
+def test_an_unbuildable_artifact_fails_with_one_line_and_is_skipped_by_all(monkeypatch):
     monkeypatch.setattr(registry, "ARTIFACTS", {**registry.ARTIFACTS, "figX": dataclasses.replace(
         registry.get("fig16"), id="figX", source="not_buildable", reason="not built yet")})
     monkeypatch.setattr(registry, "_BY_LOWER", {k.lower(): k for k in registry.ARTIFACTS})
     with pytest.raises(NotBuildableError, match="not built yet"):
         registry.runs_for(["figX"])
     ok, skipped = registry.resolve("all")
-    assert {a.id for a, _ in skipped} == {"fig13", "fig14", "table3", "tableS4", "figS4", "figX"}
-    assert {a.id for a in ok} == {"fig1", "fig5", "fig8", "table1", "fig9", "fig10", "fig11", "fig12", "table2",
-                                  "fig15", "figS1", "tableS1", "fig16", "tableS3"}
+    assert [a.id for a, _ in skipped] == ["figX"]
+    assert {a.id for a in ok} == set(registry.ARTIFACTS) - {"figX", "fig3", "fig7"}
 
 
 def test_policy_episode_only_for_fig15_run():

@@ -1,15 +1,17 @@
 """The sweep: dry run, dependency order, idempotence, failure isolation, resume, INDEX.csv, launchers."""
 
 import csv
+import dataclasses
 import json
 import os
 
 import pytest
 
+from repro import algorithms
 from repro.algos import runs
 from repro.experiments import ids, registry
 from repro.experiments.cache import INDEX_COLUMNS
-from repro.experiments.errors import AlgorithmNotImplementedError
+from repro.experiments.errors import NotBuildableError
 from repro.experiments.fake_trainer import FakeTrainer, fake_cache, write_fake_run
 from repro.experiments.specs import Budget
 from repro.experiments.sweep import limit_threads, plan, run_one, sweep
@@ -112,14 +114,14 @@ def test_process_pool(tmp_path):
 
 
 def test_unbuildable_artifact_fails_before_training(tmp_path, monkeypatch):
-    monkeypatch.setitem(registry.ALGO_MODULES, "maa2c", "repro.algos.not_written_yet")
-    with pytest.raises(AlgorithmNotImplementedError, match="maa2c"):
+    unbuildable = dataclasses.replace(registry.get("fig13"), source="not_buildable", reason="not built yet")
+    monkeypatch.setattr(registry, "ARTIFACTS", {**registry.ARTIFACTS, "fig13": unbuildable})
+    with pytest.raises(NotBuildableError, match="fig13 is not buildable yet: not built yet"):
         sweep(["fig13"], budget="smoke", data_dir=tmp_path, progress=False)
     assert not tmp_path.joinpath("runs").exists()
     res = sweep("all", budget="smoke", data_dir=tmp_path, dry_run=True, progress=False)
     assert any(m.startswith("fig13") for m in res.skipped_artifacts)
-    # what remains buildable: the MA2C artifacts and the variant supplement (tableS3: MAPPO and MAACKTR)
-    assert {p.spec.algo for p in res.plan} == {"ma2c", "mappo", "maacktr"}
+    assert {p.spec.algo for p in res.plan} == set(algorithms.ALGORITHMS)  # table3 still needs every one
 
 
 def test_run_one_trains_tests_and_is_idempotent(tmp_path):

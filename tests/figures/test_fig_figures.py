@@ -1,5 +1,6 @@
 """Figures and tables from fake caches: data, layout files, errors, determinism, speed."""
 
+import dataclasses
 import subprocess
 import sys
 
@@ -67,10 +68,11 @@ def test_allow_partial_draws_what_exists(tmp_path):
     assert status["fig8"] == "partial 5 of 18"  # fig9 shares its Medium parents and Hard-from-scratch runs
 
 
-def test_unbuildable_figures(tmp_path, cache):
-    if not registry.algorithm_available("maa2c"):
-        with pytest.raises(NotBuildableError, match="maa2c"):
-            figures.figure(13, data_dir=tmp_path / "empty", out=tmp_path)
+def test_unbuildable_figures(tmp_path, cache, monkeypatch):
+    unbuildable = dataclasses.replace(registry.get("fig13"), source="not_buildable", reason="not built yet")
+    monkeypatch.setattr(registry, "ARTIFACTS", {**registry.ARTIFACTS, "fig13": unbuildable})
+    with pytest.raises(NotBuildableError, match="not built yet"):
+        figures.figure(13, data_dir=cache, out=tmp_path)
 
 
 @pytest.mark.parametrize("aid", FAKE_BUILDABLE)
