@@ -299,34 +299,47 @@ def _hdv_acceleration(v, target_speed, h, front, s_ego, s_front, front_speed, fr
 # One vehicle's low-level command and bicycle step.  ``act`` / ``integrate`` loop over them; the safety
 # supervisor's incremental predictions call them for the vehicles a changed action can reach.
 @njit(cache=True, inline="always")
+def cav_command(f, i, target_lane):
+    """A CAV's low-level command (the P controllers) toward ``target_lane`` and its target speed."""
+    f[STEER, i] = _clip(_steering(target_lane, f[X, i], f[Y, i], f[V, i], f[H, i]), -MAX_STEERING_ANGLE,
+                        MAX_STEERING_ANGLE)
+    f[ACC, i] = KP_A * (f[TSPEED, i] - f[V, i])
+
+
+@njit(cache=True, inline="always")
+def hdv_command(f, k, n, i, steer_lane, gain):
+    """An HDV's low-level command: steering toward ``steer_lane``, IDM behind the front vehicle (or the
+    obstacle) on its current lane; each times its ``gain`` factor, then clipped (reads positions only)."""
+    front, _, s_ego, s_front = _neighbours(f, n, i, k[LANE, i])
+    steer = _clip(_steering(steer_lane, f[X, i], f[Y, i], f[V, i], f[H, i]), -MAX_STEERING_ANGLE,
+                  MAX_STEERING_ANGLE)
+    f[STEER, i] = _clip(steer * gain[1, i], -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
+    fv, fh = (f[V, front], f[H, front]) if front >= 0 else (0.0, 0.0)
+    acc = _hdv_acceleration(f[V, i], f[TSPEED, i], f[H, i], front, s_ego, s_front, fv, fh)
+    f[ACC, i] = _clip(acc * gain[0, i], -ACC_MAX, ACC_MAX)
+
+
+@njit(cache=True, inline="always")
 def act_one(f, k, n, i, gain):
     """``act`` for vehicle i alone: reads the others' state, writes only its own TLANE, TIMER, STEER, ACC."""
     if k[CAV, i]:
         tl = _followed_lane(k[TLANE, i], f[X, i], f[Y, i])  # follow_road
         k[TLANE, i] = tl
-        f[STEER, i] = _clip(_steering(tl, f[X, i], f[Y, i], f[V, i], f[H, i]), -MAX_STEERING_ANGLE,
-                            MAX_STEERING_ANGLE)
-        f[ACC, i] = KP_A * (f[TSPEED, i] - f[V, i])
+        cav_command(f, i, tl)
     else:
         if k[CRASHED, i]:
             return
-        front, _, s_ego, s_front = _neighbours(f, n, i, k[LANE, i])
         k[TLANE, i] = _followed_lane(k[TLANE, i], f[X, i], f[Y, i])  # follow_road
         if _lane_policy_active(k[LANE, i], k[TLANE, i], f[TIMER, i]):
-            _change_lane_policy(f, k, n, i)
-        steer = _clip(_steering(k[TLANE, i], f[X, i], f[Y, i], f[V, i], f[H, i]), -MAX_STEERING_ANGLE,
-                      MAX_STEERING_ANGLE)
-        f[STEER, i] = _clip(steer * gain[1, i], -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
-        fv, fh = (f[V, front], f[H, front]) if front >= 0 else (0.0, 0.0)
-        acc = _hdv_acceleration(f[V, i], f[TSPEED, i], f[H, i], front, s_ego, s_front, fv, fh)
-        f[ACC, i] = _clip(acc * gain[0, i], -ACC_MAX, ACC_MAX)
+            _change_lane_policy(f, k, n, i)  # changes TLANE and TIMER only: the front search may follow it
+        hdv_command(f, k, n, i, k[TLANE, i], gain)
 
 
 @njit(cache=True, inline="always")
-def integrate_one(f, k, i, dt):
-    """``integrate`` for vehicle i alone (own state only)."""
-    if not k[CAV, i]:
-        f[TIMER, i] += dt
+def bicycle_one(f, k, i, dt):
+    """The kinematic bicycle step of vehicle i from its STEER / ACC command (a crashed vehicle brakes with
+    -v, the speed clamp at MAX_SPEED), without the lane-index update (``integrate_one`` adds it; the legacy
+    supervisor's predictor keeps the lane index frozen, reference-code.md §6.4)."""
     steer, acc, v = f[STEER, i], f[ACC, i], f[V, i]
     if k[CRASHED, i]:
         steer, acc = 0.0, -1.0 * v
@@ -340,6 +353,14 @@ def integrate_one(f, k, i, dt):
     f[Y, i] += v * np.sin(h + beta) * dt
     f[H, i] = h + v * np.sin(beta) / (rules.LENGTH / 2) * dt
     f[V, i] = v + acc * dt
+
+
+@njit(cache=True, inline="always")
+def integrate_one(f, k, i, dt):
+    """``integrate`` for vehicle i alone (own state only)."""
+    if not k[CAV, i]:
+        f[TIMER, i] += dt
+    bicycle_one(f, k, i, dt)
     k[LANE, i] = road.closest_lane(f[X, i], f[Y, i], f[H, i], road.LANE_NET[k[LANE, i]])
 
 
