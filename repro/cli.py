@@ -381,9 +381,11 @@ def _rollout_policy(policy: str, seed: int, lanes: int | None, horizon):
     run = load_run(policy)
     if lanes is not None and lanes != run.lanes:
         raise InputError(f"--lanes {lanes}: the policy of {run.path.name} acts on {run.lanes} through lane(s)")
-    c = run.cfg
-    config = {"lanes": run.lanes, "reward": c.reward, "w_c": c.w_c, "w_l": getattr(c, "w_l", None),
-              "supervisor": c.tn if horizon == "run" else horizon}
+    from repro.algos.config import env_config
+
+    config = env_config(run.cfg)
+    if horizon != "run":
+        config["supervisor"] = horizon
     return (lambda: rollout_actor(run, seed)), config, f"policy {run.path.name}"
 
 

@@ -22,6 +22,7 @@ MODES = ("easy", "medium", "hard")
 REWARDS = ("local", "global")
 BACKENDS = ("fast", "highway")
 STORED_ACTIONS = ("executed", "proposed")
+SUPERVISOR_MODES = ("paper", "legacy")  # = repro.sim.env.SUPERVISOR_MODES (a test checks)
 VARIANTS = ("standard", "coded")  # of MAPPO and MAACKTR (DECISIONS.md §5, revised)
 # The fields only standard MAPPO has (Yu et al. 2022), with their defaults; None in a coded config.
 MAPPO_STANDARD_ONLY = {"gae_lambda": 0.95, "epochs": 15, "batch_episodes": 10, "value_clip": 0.2,
@@ -30,7 +31,7 @@ MAPPO_STANDARD_ONLY = {"gae_lambda": 0.95, "epochs": 15, "batch_episodes": 10, "
 # a field is hashed only when it differs from that value, so those runs keep their ids (this is a frozen
 # hashing rule, independent of the fields' current defaults).  The benchmarks' runs made before the variants
 # existed are "coded", and a coded config leaves every standard-only field None.
-LATER_FIELDS = {"stored_action": "executed", "lanes": 1, "w_l": None, "variant": "coded",
+LATER_FIELDS = {"stored_action": "executed", "lanes": 1, "w_l": None, "variant": "coded", "supervisor_mode": "paper",
                 **dict.fromkeys(MAPPO_STANDARD_ONLY)}
 LANES = (1, 2)  # through lanes of the scenarios built (= repro.sim.road.THROUGH_LANES, a test checks)
 # = repro.sim.scene.MAX_CAV_BY_LANES; evaluation episode i runs i + offset CAVs, the offset being the
@@ -123,11 +124,16 @@ class TrainConfig(A2CConfig):
     w_l: float | None = None
     """Lane-change cost weight w_l of the reward (r_l = -1 per executed valid lane change); None = the
     scenario's: 0 with 1 through lane, 2 with 2."""
+    supervisor_mode: str = "paper"
+    """Safety-supervisor variant (with --tn): paper or legacy. paper: the paper's Algorithm 1 predicted with the
+    simulator (DECISIONS.md §4); legacy: the authors' code with its quirks (reference-code.md §6)."""
 
     def __post_init__(self):
         super().__post_init__()
         _check(self.stored_action in STORED_ACTIONS,
                f"unknown stored_action {self.stored_action!r}; choose 'executed' or 'proposed'")
+        _check(self.supervisor_mode in SUPERVISOR_MODES,
+               f"unknown supervisor_mode {self.supervisor_mode!r}; choose 'paper' or 'legacy'")
         if self.w_l is not None:
             self.w_l = _as_float("w_l", self.w_l)
             _check(self.w_l >= 0, f"w_l must be >= 0, got {self.w_l}")
@@ -425,6 +431,15 @@ def from_manifest(cls, config: dict):
 
     names = {f.name for f in dataclasses.fields(cls)}
     return cls(**({k: v for k, v in LATER_FIELDS.items() if k in names} | config))
+
+
+def env_config(cfg) -> dict:
+    """The :func:`repro.sim.make_env` keyword arguments of a run's environment (besides mode and backend): the
+    one mapping from a config to its env, used by training, evaluation, the test and the replays."""
+    return {"lanes": run_lanes(cfg), "reward": cfg.reward, "w_c": cfg.w_c, "supervisor": cfg.tn,
+            "supervisor_mode": getattr(cfg, "supervisor_mode", "paper"),
+            # None: the scenario's default (0 with one through lane: the reward has no r_l)
+            "w_l": getattr(cfg, "w_l", None)}
 
 
 # --- validation shared by the configs --------------------------------------------------------------------

@@ -38,7 +38,7 @@ from numba import njit
 from torch import nn
 
 from repro.algos import runs
-from repro.algos.config import ALGOS, MAX_CAV_BY_LANES, TrainConfig, run_lanes
+from repro.algos.config import ALGOS, MAX_CAV_BY_LANES, TrainConfig, env_config, run_lanes
 from repro.algos.evaluate import (
     STREAM_EVAL,
     STREAM_INIT,
@@ -289,11 +289,10 @@ class MA2C:
 
 
 def make_train_env(cfg):
+    """The run's environment (:func:`repro.algos.config.env_config`: lanes, reward, supervisor and its mode)."""
     from repro.sim import make_env
 
-    # w_l None: the scenario's default (0 with one through lane: the reward has no r_l)
-    return make_env(cfg.mode, backend=cfg.backend, lanes=run_lanes(cfg), reward=cfg.reward, w_c=cfg.w_c,
-                    supervisor=cfg.tn, w_l=getattr(cfg, "w_l", None))
+    return make_env(cfg.mode, backend=cfg.backend, **env_config(cfg))
 
 
 def init_network(cfg, network_class: type[nn.Module] = ActorCritic) -> nn.Module:

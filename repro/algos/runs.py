@@ -78,8 +78,9 @@ def semantic_config(cfg) -> dict:
     for key, default in LATER_FIELDS.items():
         if key in d and d[key] == default:
             del d[key]
-    if d.get("tn", 0) is None:  # without a supervisor the proposed action is the executed one
+    if d.get("tn", 0) is None:  # without a supervisor the proposed action is the executed one, and no mode acts
         d.pop("stored_action", None)
+        d.pop("supervisor_mode", None)
     if d.get("init_from") is not None:
         d["init_from"] = Path(str(d["init_from"])).name
     return d
@@ -93,10 +94,13 @@ def config_hash(cfg) -> str:
 
 def run_name(cfg) -> str:
     """Readable name, e.g. ``ma2c-hard-local-wc200-tn8-s0`` (``-cur`` appended for curriculum runs,
-    ``-lanes2`` for the multiple through-lane scenario, ``-standard`` for a benchmark's standard variant)."""
+    ``-legacy`` after the horizon for the authors' supervisor, ``-lanes2`` for the multiple through-lane
+    scenario, ``-standard`` for a benchmark's standard variant)."""
     parts = [cfg.algo, cfg.mode, cfg.reward, f"wc{cfg.w_c:g}"]
     if cfg.tn is not None:
         parts.append(f"tn{cfg.tn}")
+        if getattr(cfg, "supervisor_mode", "paper") != "paper":  # the authors' supervisor (docs/supervisor.md)
+            parts.append(cfg.supervisor_mode)
     if getattr(cfg, "lanes", 1) != 1:
         parts.append(f"lanes{cfg.lanes}")
     if getattr(cfg, "w_l", None) is not None:

@@ -18,7 +18,8 @@ from pathlib import Path
 from repro.experiments.specs import KEY_FIELDS, RunSpec, _norm
 
 INDEX_COLUMNS = ("run_id", "name", "algo", "mode", "reward", "w_c", "tn", "seed", "episodes", "init_from",
-                 "stored_action", "variant", "status", "wall_time_s", "collision_rate", "avg_speed")
+                 "stored_action", "supervisor_mode", "variant", "status", "wall_time_s", "collision_rate",
+                 "avg_speed")
 # Algorithms with two variants (DECISIONS.md §5); their runs made before the field existed are "coded"
 VARIANT_ALGOS = ("mappo", "maacktr")
 _RANK = {"complete": 2, "trained": 1, "running": 0}
@@ -148,7 +149,8 @@ def index_rows(data_dir: Path | str) -> list[dict]:
             "run_id": r.run_id or rid, "name": r.manifest.get("name", ""), "algo": cfg.get("algo"),
             "mode": cfg.get("mode"), "reward": cfg.get("reward"), "w_c": cfg.get("w_c"), "tn": cfg.get("tn"),
             "seed": cfg.get("seed", r.manifest.get("seed")), "episodes": cfg.get("episodes"),
-            "init_from": r.parent_id, "stored_action": _stored_action(cfg), "variant": _variant(cfg),
+            "init_from": r.parent_id, "stored_action": _stored_action(cfg),
+            "supervisor_mode": _supervisor_mode(cfg), "variant": _variant(cfg),
             "status": r.status, "wall_time_s": r.manifest.get("wall_time_s"),
             "collision_rate": (t.get("collision_rate") or {}).get("mean"),
             "avg_speed": (t.get("avg_speed") or {}).get("mean"),
@@ -161,6 +163,13 @@ def _stored_action(cfg: dict) -> str | None:
     if cfg.get("algo") != "ma2c" or cfg.get("tn") is None:
         return None
     return cfg.get("stored_action", "executed")  # runs made before the field existed stored a'
+
+
+def _supervisor_mode(cfg: dict) -> str | None:
+    """The supervisor variant of a supervised MA2C run (empty where no supervisor acts)."""
+    if cfg.get("algo") != "ma2c" or cfg.get("tn") is None:
+        return None
+    return cfg.get("supervisor_mode", "paper")  # runs made before the field existed are paper mode
 
 
 def _variant(cfg: dict) -> str | None:

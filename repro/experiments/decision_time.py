@@ -50,6 +50,7 @@ def measure_run(run_dir: Path | str, episodes: int = EPISODES) -> dict:
     import numpy as np
     import pandas as pd
 
+    from repro.algos.config import from_manifest
     from repro.algos.evaluate import STREAM_TEST, TEST_SEEDS, algo_module, policy_generator, run_episode
     from repro.algos.ma2c import make_train_env
 
@@ -62,7 +63,7 @@ def measure_run(run_dir: Path | str, episodes: int = EPISODES) -> dict:
     if config.get("tn") is None:
         raise ValueError(f"{run_dir}: no supervisor (tn is None), no decision time to measure")
     mod = algo_module(config["algo"])
-    cfg = mod.TrainConfig(**config)
+    cfg = from_manifest(mod.TrainConfig, config)
     policy = mod.load_policy(run_dir / runs.MODEL)
     env = TimedEnv(make_train_env(cfg))
     generator = policy_generator(cfg.seed, STREAM_TEST)

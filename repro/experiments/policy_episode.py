@@ -17,11 +17,11 @@ def record_policy_episode(run_dir: Path | str, seed: int = 0, n_cav: int | None 
     import torch
 
     from repro.algos import evaluate, ma2c, runs
-    from repro.algos.config import TrainConfig
+    from repro.algos.config import TrainConfig, from_manifest
 
     run_dir = Path(run_dir)
     manifest = runs.read_manifest(run_dir)
-    cfg = TrainConfig(**manifest["config"])
+    cfg = from_manifest(TrainConfig, manifest["config"])
     policy = ma2c.load_policy(run_dir / runs.MODEL)
     env = ma2c.make_train_env(cfg)
     generator = evaluate.policy_generator(cfg.seed, evaluate.STREAM_TEST)

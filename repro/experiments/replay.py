@@ -31,13 +31,16 @@ class CachedRun:
         return run_lanes(self.cfg)
 
     def make_env(self, mode: str | None = None, tn: int | None | str = "run", backend: str | None = None):
-        """The run's training environment (reward, w_c, lanes, supervisor), optionally with another traffic
-        ``mode``, supervisor horizon ``tn`` (None = off, "run" = the run's own) or ``backend``."""
+        """The run's training environment (reward, w_c, lanes, supervisor and its mode), optionally with another
+        traffic ``mode``, supervisor horizon ``tn`` (None = off, "run" = the run's own) or ``backend``."""
+        from repro.algos.config import env_config
         from repro.sim import make_env
 
         c = self.cfg
-        return make_env(mode or c.mode, backend=backend or c.backend, lanes=self.lanes, reward=c.reward, w_c=c.w_c,
-                        supervisor=c.tn if tn == "run" else tn, w_l=getattr(c, "w_l", None))
+        config = env_config(c)
+        if tn != "run":
+            config["supervisor"] = tn
+        return make_env(mode or c.mode, backend=backend or c.backend, **config)
 
 
 def load_run(run_dir: Path | str) -> CachedRun:
@@ -57,7 +60,9 @@ def load_run(run_dir: Path | str) -> CachedRun:
         policy = mod.NumpyPolicy(_Weights(torch.load(run_dir / runs.MODEL, weights_only=True)))
     else:
         policy = mod.load_policy(run_dir / runs.MODEL)
-    return CachedRun(run_dir, mod.TrainConfig(**manifest["config"]), policy)
+    from repro.algos.config import from_manifest
+
+    return CachedRun(run_dir, from_manifest(mod.TrainConfig, manifest["config"]), policy)
 
 
 class _Weights:

@@ -172,6 +172,8 @@ def find_conflict(run_dir):
     run = replay.load_run(run_dir)
     if run.cfg.tn is None:
         raise ValueError(f"{run_dir.name} has no safety supervisor")
+    if getattr(run.cfg, "supervisor_mode", "paper") != "paper":  # the report replayed is the paper mode's
+        raise ValueError(f"{run_dir.name}: the conflict scene is drawn for paper-mode supervisor runs only")
     test = pd.read_csv(run.path / runs.TEST_CSV)
     obstacle = road.road_spec(run.lanes).obstacle
     for index in np.flatnonzero(test["interventions"].to_numpy() > 0):

@@ -1,4 +1,5 @@
-"""Safety: the priority-based safety supervisor (paper §IV, DECISIONS.md §4) and its benchmark."""
+"""Safety: the priority-based safety supervisor (paper §IV, DECISIONS.md §4), the authors' supervisor as coded
+(:mod:`repro.safety.legacy`, ``supervisor_mode="legacy"``) and their benchmark."""
 
 from repro.safety.supervisor import SupervisorReport, decide, draw_noise, supervise
 

@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from repro.safety import legacy
 from repro.sim import dynamics as dyn
 from repro.sim import road, rules
 from repro.sim.scene import MAX_CAV_BY_LANES
@@ -801,7 +802,10 @@ def _workspace(env, state, tn: int) -> Workspace:
 
 def supervise_step(env, proposed: np.ndarray) -> tuple[np.ndarray, float]:
     """The supervisor on an env's step without a report or an info dict: (executed actions int64 (n_cav,),
-    decision time in ms: the random draws and the compiled decision).  ``proposed``: int64 (n_cav,)."""
+    decision time in ms: the random draws and the compiled decision).  ``proposed``: int64 (n_cav,).  An env
+    with ``supervisor_mode == "legacy"`` gets the authors' supervisor (:mod:`repro.safety.legacy`)."""
+    if getattr(env, "supervisor_mode", "paper") == "legacy":
+        return legacy.supervise_step(env, proposed)
     state = env.traffic_state()
     ws = _workspace(env, state, env.supervisor_tn)
     t0 = time.perf_counter()
@@ -817,8 +821,12 @@ def supervise(env, actions, report: bool = False):
     randoms drawn from ``env.rng``, horizon ``env.supervisor_tn``, previous actions ``env.last_executed``.
 
     Returns (executed actions int64 (n_cav,), info) with info = {"proposed_actions", "executed_actions",
-    "interventions" (bool per CAV), "supervisor_ms"} (+ "supervisor_report" when ``report``).
+    "interventions" (bool per CAV), "supervisor_ms"} (+ "supervisor_report" when ``report``).  An env with
+    ``supervisor_mode == "legacy"`` gets the authors' supervisor (:func:`repro.safety.legacy.supervise`, whose
+    report is a :class:`~repro.safety.legacy.LegacyReport`).
     """
+    if getattr(env, "supervisor_mode", "paper") == "legacy":
+        return legacy.supervise(env, actions, report)
     proposed = np.ascontiguousarray(actions, np.int64).reshape(-1)
     rep = None
     if report:

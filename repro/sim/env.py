@@ -26,6 +26,9 @@ POLICY_FREQUENCY = 5
 SUBSTEPS = SIM_FREQUENCY // POLICY_FREQUENCY
 DT = 1.0 / SIM_FREQUENCY
 SCENE_FEATURES = 6  # rows of MergeEnv.scene_state: presence, is_cav, x, y, vx, vy
+# The safety supervisor's variants: the paper's Algorithm 1 predicted with the simulator (DECISIONS.md §4) and
+# the authors' code with its quirks (reference-code.md §6; docs/supervisor.md, "Legacy mode").
+SUPERVISOR_MODES = ("paper", "legacy")
 
 
 @dataclass(frozen=True)
@@ -64,8 +67,10 @@ class MergeEnv(ABC):
     ``reset(seed=None, scene=None) -> (obs, info)``; ``step(actions) -> (obs, rewards, terminated,
     truncated, info)`` with ``obs`` (n_cav, N, 5) float32 (N = 5 vehicles, 8 with two through lanes) and
     ``rewards`` (n_cav,) the training reward (regional "local" reward, or the global mean with
-    ``reward="global"``).  ``w_l`` (None = 0 for one through lane, 2 for two) weighs the lane-change
-    cost r_l = -1 of a CAV whose executed action is a valid LANE_LEFT / LANE_RIGHT.  ``advance(actions)``
+    ``reward="global"``).  ``supervisor`` (T_n, None = off) turns the safety supervisor on, in
+    ``supervisor_mode`` "paper" (default) or "legacy" (the authors' code).  ``w_l`` (None = 0 for one
+    through lane, 2 for two) weighs the lane-change cost r_l = -1 of a CAV whose executed action is a valid
+    LANE_LEFT / LANE_RIGHT.  ``advance(actions)``
     is ``step`` for training loops: the same transition, no info dict (a :class:`StepResult`).
     """
 
@@ -73,7 +78,8 @@ class MergeEnv(ABC):
 
     def __init__(self, mode: str = "easy", reward: str = "local", w_c: float = 200.0, w_s: float = 1.0,
                  w_h: float = 4.0, w_m: float = 4.0, supervisor: int | None = None, seed=None,
-                 render_mode: str | None = "rgb_array", lanes: int = 1, w_l: float | None = None):
+                 render_mode: str | None = "rgb_array", lanes: int = 1, w_l: float | None = None,
+                 supervisor_mode: str = "paper"):
         self.road_spec = road.road_spec(lanes)
         self.lanes = int(lanes)
         if mode not in MODES:
@@ -82,6 +88,8 @@ class MergeEnv(ABC):
             raise ValueError(f"unknown reward {reward!r}; choose 'local' or 'global'")
         if supervisor is not None and int(supervisor) < 1:
             raise ValueError(f"supervisor horizon T_n must be >= 1 policy step, got {supervisor}")
+        if supervisor_mode not in SUPERVISOR_MODES:
+            raise ValueError(f"unknown supervisor_mode {supervisor_mode!r}; choose 'paper' or 'legacy'")
         self.mode = mode
         self.reward_type = reward
         w_l = DEFAULT_W_L[self.lanes] if w_l is None else float(w_l)
@@ -90,6 +98,7 @@ class MergeEnv(ABC):
         self.max_cav = MAX_CAV_BY_LANES[self.lanes][mode]
         self.max_vehicles = MAX_VEHICLES_BY_LANES[self.lanes][mode]
         self.supervisor_tn = None if supervisor is None else int(supervisor)
+        self.supervisor_mode = supervisor_mode
         self.render_mode = render_mode
         self.rng = np.random.default_rng(seed)
         self.steps = 0
@@ -284,7 +293,7 @@ def make_env(mode: str = "easy", backend: str = "fast", lanes: int = 1, **config
 
     ``config``: ``reward`` ("local" | "global"), ``w_c``, ``w_s``, ``w_h``, ``w_m``, ``w_l`` (lane-change
     cost; None = 0 for one through lane, 2 for two), ``supervisor`` (T_n policy steps, None = off),
-    ``seed``, ``render_mode``.
+    ``supervisor_mode`` ("paper" | "legacy"), ``seed``, ``render_mode``.
     """
     road.road_spec(lanes)  # ValueError for an unbuilt lane count
     if backend == "fast":

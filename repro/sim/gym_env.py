@@ -24,7 +24,7 @@ class MergeGymEnv(gymnasium.Env):
     """``reset(seed=None, options={"scene": Scene, "n_cav": int})``; ``step(action) -> (obs, global
     reward, terminated, truncated, info)``.  Keyword arguments other than ``mode`` and ``backend`` go to
     :func:`repro.sim.env.make_env` (``lanes``, ``reward``, ``w_c``, ``w_s``, ``w_h``, ``w_m``, ``w_l``,
-    ``supervisor``, ``seed``)."""
+    ``supervisor``, ``supervisor_mode``, ``seed``)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
 

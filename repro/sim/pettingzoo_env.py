@@ -15,7 +15,8 @@ Multi-agent libraries (BenchMARL, TorchRL, SuperSuit / Stable-Baselines3, RLlib)
 - one episode ends for every agent at once: ``terminations`` at a CAV crash or at the scenario's time
   limit (100 policy steps, terminal as in the authors' code, docs/deviations.md), ``truncations`` only
   when ``max_cycles`` < 100 cuts the episode short;
-- with ``tn`` the safety supervisor (T_n policy steps) replaces unsafe actions; ``infos[agent]`` then
+- with ``tn`` the safety supervisor (T_n policy steps; ``supervisor_mode`` "paper", the default, or
+  "legacy", the authors' code) replaces unsafe actions; ``infos[agent]`` then
   tells the ``proposed_action``, the ``executed_action`` and whether it was ``replaced``;
 - ``render()`` returns an RGB frame of highway-env's viewer (``repro.sim.highway.MergeViewer``);
   ``state()`` a global view for centralised critics: every vehicle slot [presence, x/150, y/12, vx/45,
@@ -49,11 +50,11 @@ class MergeParallelEnv(ParallelEnv):
 
     def __init__(self, mode: str = "easy", lanes: int = 1, tn: int | None = None, reward: str = "local",
                  backend: str = "fast", render_mode: str | None = "rgb_array", max_cycles: int = POLICY_STEPS,
-                 seed: int | None = None, **config):
+                 seed: int | None = None, supervisor_mode: str = "paper", **config):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} is not supported; use 'rgb_array' or None")
         self.env = make_env(mode, backend=backend, lanes=lanes, reward=reward, supervisor=tn, seed=seed,
-                            render_mode=render_mode, **config)
+                            render_mode=render_mode, supervisor_mode=supervisor_mode, **config)
         self.render_mode = render_mode
         self.max_cycles = int(max_cycles)
         self.possible_agents = [agent_name(i) for i in range(MAX_CAV_BY_LANES[self.env.lanes][mode])]
@@ -161,5 +162,6 @@ class MergeParallelEnv(ParallelEnv):
 def parallel_env(mode: str = "easy", lanes: int = 1, tn: int | None = None, **config) -> MergeParallelEnv:
     """The merge scenario of traffic density ``mode`` on the road with ``lanes`` through lanes, with the
     safety supervisor of horizon ``tn`` policy steps (None = off), as a PettingZoo ``ParallelEnv``.
-    ``config``: ``reward``, ``backend``, ``render_mode``, ``max_cycles``, ``seed``, reward weights."""
+    ``config``: ``supervisor_mode`` ("paper" | "legacy"), ``reward``, ``backend``, ``render_mode``,
+    ``max_cycles``, ``seed``, reward weights."""
     return MergeParallelEnv(mode, lanes=lanes, tn=tn, **config)

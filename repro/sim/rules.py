@@ -232,6 +232,14 @@ def neighbour_slots(i, x, lane, n):
 
 
 @njit(cache=True)
+def own_slot_pair(lane_i, x_i):
+    """Which slot pair of ``neighbour_slots`` looks at the ego's own lane: 0 = the left one (main-road
+    egos of the single through-lane road), 1 = the right one (ramp egos)."""
+    q_left, _ = _slot_queries(lane_i, x_i)
+    return 0 if q_left == lane_i else 1
+
+
+@njit(cache=True)
 def slot_lane(lane_i, x_i, q):
     """Whether lane q is one of the two lanes the neighbour slots of an ego on ``lane_i`` at x look at."""
     q_left, q_right = _slot_queries(lane_i, x_i)
