@@ -367,8 +367,11 @@ def _interrupt(proc, until, timeout=300.0):
 
 def _cli(*argv, **kw):
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
+    # SIGINT back to its default in the child: a shell starts background jobs (e.g. `pytest &`) with SIGINT
+    # ignored, which the child would inherit, and Python installs its Ctrl-C handler only when it is not ignored
     return subprocess.Popen([sys.executable, *argv], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            env=env, start_new_session=True, **kw)
+                            env=env, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL), **kw)
 
 
 def test_a_real_ctrl_c_in_train_keeps_the_checkpoint(tmp_path):
