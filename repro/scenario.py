@@ -27,6 +27,7 @@ DENSITY_MULTI = {
 }
 DENSITY_BY_LANES = {1: DENSITY, 2: DENSITY_MULTI}
 MAX_CAV_BY_LANES = {lanes: {m: d[m][0][1] for m in MODES} for lanes, d in DENSITY_BY_LANES.items()}
+MAX_CAV_ALL = max(c for by_mode in MAX_CAV_BY_LANES.values() for c in by_mode.values())  # any scenario
 MAX_VEHICLES_BY_LANES = {lanes: {m: d[m][0][1] + d[m][1][1] for m in MODES} for lanes, d in DENSITY_BY_LANES.items()}
 
 # --- the CAVs' meta-actions -------------------------------------------------------------------------------

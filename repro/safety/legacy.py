@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from repro.scenario import MAX_CAV_BY_LANES
+from repro.safety.calls import call_info, env_workspace
 from repro.sim import dynamics as dyn
 from repro.sim import road, rules
 
@@ -53,7 +53,6 @@ ROOM_CAP = 100.0  # safety room off the merge section (§6.6)
 # Candidate order of the first argmax (§6.3: the mask rule's order, §5.2)
 CANDIDATE_ORDER = (rules.IDLE, rules.LANE_LEFT, rules.LANE_RIGHT, rules.FASTER, rules.SLOWER)
 _CANDIDATE_ORDER = np.array(CANDIDATE_ORDER, np.int64)
-MAX_CAV_ALL = max(c for by_mode in MAX_CAV_BY_LANES.values() for c in by_mode.values())
 # A trajectory point: the state after a sub-step.
 P_X, P_Y, P_H, P_V, P_TSPEED = range(5)
 NP = 5
@@ -376,20 +375,11 @@ def decide(state, proposed, tn: int, prio_u, gain, report: bool = False, workspa
     return executed, rep
 
 
-def _workspace(env, state, tn: int) -> Workspace:
-    ws = getattr(env, "_supervisor", None)
-    n_max = state.f.shape[1]
-    if not isinstance(ws, Workspace) or not ws.fits(n_max, state.n_cav, tn):
-        ws = Workspace(n_max, max(state.n_cav, MAX_CAV_ALL), max(tn, 14))
-        env._supervisor = ws
-    return ws
-
-
 def supervise_step(env, proposed: np.ndarray) -> tuple[np.ndarray, float]:
     """The legacy supervisor on an env's step: (executed actions int64 (n_cav,), decision time in ms: the
     random draws and the compiled decision)."""
     state = env.traffic_state()
-    ws = _workspace(env, state, env.supervisor_tn)
+    ws = env_workspace(env, state, env.supervisor_tn, Workspace)
     t0 = time.perf_counter()
     prio_u, gain = draw_noise(env.rng, state.n_cav, state.n, state.f.shape[1])
     run_kernel(state, np.ascontiguousarray(proposed, np.int64), env.supervisor_tn, prio_u, gain, ws)
@@ -404,15 +394,11 @@ def supervise(env, actions, report: bool = False):
     rep = None
     if report:
         state = env.traffic_state()
-        ws = _workspace(env, state, env.supervisor_tn)
+        ws = env_workspace(env, state, env.supervisor_tn, Workspace)
         t0 = time.perf_counter()
         prio_u, gain = draw_noise(env.rng, state.n_cav, state.n, state.f.shape[1])
         executed, rep = decide(state, proposed, env.supervisor_tn, prio_u, gain, report=True, workspace=ws)
         ms = (time.perf_counter() - t0) * 1e3
     else:
         executed, ms = supervise_step(env, proposed)
-    info = {"proposed_actions": proposed.copy(), "executed_actions": executed.copy(),
-            "interventions": executed != proposed, "supervisor_ms": ms}
-    if rep is not None:
-        info["supervisor_report"] = rep
-    return executed, info
+    return executed, call_info(proposed, executed, ms, rep)

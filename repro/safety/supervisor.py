@@ -44,7 +44,7 @@ import numpy as np
 from numba import njit
 
 from repro.safety import legacy
-from repro.scenario import MAX_CAV_BY_LANES
+from repro.safety.calls import call_info, env_workspace
 from repro.sim import dynamics as dyn
 from repro.sim import road, rules
 
@@ -58,7 +58,6 @@ MARGIN_CAP = rules.HEADWAY_CAP  # 60 m: the headway rule's cap, also the lane-ch
 # Tie order after the proposal (paper: none; DECISIONS.md §4).
 TIE_ORDER = (rules.IDLE, rules.SLOWER, rules.FASTER, rules.LANE_LEFT, rules.LANE_RIGHT)
 _TIE_ORDER = np.array(TIE_ORDER, np.int64)
-MAX_CAV_ALL = max(c for by_mode in MAX_CAV_BY_LANES.values() for c in by_mode.values())
 
 # Rows of the integer output array ``out_i`` (n_cav columns) and the float one ``out_f``.
 R_EXEC, R_ORDER, R_CONFLICT, R_ROLLOUTS, R_BOUND = range(5)
@@ -790,16 +789,6 @@ def decide(state, proposed, last_executed, tn: int, sigma, gain, report: bool = 
     return executed, rep
 
 
-def _workspace(env, state, tn: int) -> Workspace:
-    """The env's workspace (kept in ``env._supervisor``), reallocated when the scene outgrows it."""
-    ws = getattr(env, "_supervisor", None)
-    n_max = state.f.shape[1]
-    if not isinstance(ws, Workspace) or not ws.fits(n_max, state.n_cav, tn):
-        ws = Workspace(n_max, max(state.n_cav, MAX_CAV_ALL), max(tn, 14))
-        env._supervisor = ws
-    return ws
-
-
 def supervise_step(env, proposed: np.ndarray) -> tuple[np.ndarray, float]:
     """The supervisor on an env's step without a report or an info dict: (executed actions int64 (n_cav,),
     decision time in ms: the random draws and the compiled decision).  ``proposed``: int64 (n_cav,).  An env
@@ -807,7 +796,7 @@ def supervise_step(env, proposed: np.ndarray) -> tuple[np.ndarray, float]:
     if getattr(env, "supervisor_mode", "paper") == "legacy":
         return legacy.supervise_step(env, proposed)
     state = env.traffic_state()
-    ws = _workspace(env, state, env.supervisor_tn)
+    ws = env_workspace(env, state, env.supervisor_tn, Workspace)
     t0 = time.perf_counter()
     sigma, gain = draw_noise(env.rng, state.n_cav, state.n, state.f.shape[1])
     run_kernel(state, proposed, np.ascontiguousarray(env.last_executed, np.int64), env.supervisor_tn, sigma, gain,
@@ -831,7 +820,7 @@ def supervise(env, actions, report: bool = False):
     rep = None
     if report:
         state = env.traffic_state()
-        ws = _workspace(env, state, env.supervisor_tn)
+        ws = env_workspace(env, state, env.supervisor_tn, Workspace)
         t0 = time.perf_counter()
         sigma, gain = draw_noise(env.rng, state.n_cav, state.n, state.f.shape[1])
         executed, rep = decide(state, proposed, env.last_executed, env.supervisor_tn, sigma, gain, report=True,
@@ -839,8 +828,4 @@ def supervise(env, actions, report: bool = False):
         ms = (time.perf_counter() - t0) * 1e3
     else:
         executed, ms = supervise_step(env, proposed)
-    info = {"proposed_actions": proposed.copy(), "executed_actions": executed.copy(),
-            "interventions": executed != proposed, "supervisor_ms": ms}
-    if rep is not None:
-        info["supervisor_report"] = rep
-    return executed, info
+    return executed, call_info(proposed, executed, ms, rep)
