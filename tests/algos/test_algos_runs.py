@@ -29,13 +29,14 @@ def test_config_hash_covers_every_field():
     changes = {"mode": "easy", "seed": 1, "reward": "global", "w_c": 100.0, "tn": 8, "episodes": 10,
                "init_from": "p", "backend": "highway", "eval_every": 100, "eval_episodes": 2, "lr": 1e-3,
                "rms_alpha": 0.9, "rms_eps": 1e-8, "grad_clip": 1.0, "gamma": 0.9, "reward_scale": 1.0,
-               "entropy_coef": 0.0, "value_coef": 0.5, "stored_action": "executed", "lanes": 2, "w_l": 1.0}
+               "entropy_coef": 0.0, "value_coef": 0.5, "stored_action": "executed", "supervisor_mode": "legacy",
+               "lanes": 2, "w_l": 1.0}
     assert set(changes) | {"algo"} == {f.name for f in dataclasses.fields(TrainConfig)}
     for name, value in changes.items():
-        if name == "stored_action":  # moot without a supervisor (not hashed): compare two supervised configs
+        if name in ("stored_action", "supervisor_mode"):  # moot without a supervisor (not hashed)
             sup = dataclasses.replace(base, tn=8)
-            assert runs.config_hash(dataclasses.replace(sup, stored_action=value)) != runs.config_hash(sup)
-            assert runs.config_hash(dataclasses.replace(base, stored_action=value)) == h
+            assert runs.config_hash(dataclasses.replace(sup, **{name: value})) != runs.config_hash(sup)
+            assert runs.config_hash(dataclasses.replace(base, **{name: value})) == h
             continue
         assert runs.config_hash(dataclasses.replace(base, **{name: value})) != h, name
 
