@@ -16,13 +16,12 @@ from functools import cached_property
 from pathlib import Path
 
 from repro.algorithms import WITH_VARIANTS
-from repro.experiments.specs import KEY_FIELDS, RunSpec, _norm
+from repro.experiments.specs import RunSpec
 
 INDEX_COLUMNS = ("run_id", "name", "algo", "mode", "reward", "w_c", "tn", "seed", "episodes", "init_from",
                  "stored_action", "supervisor_mode", "variant", "status", "wall_time_s", "collision_rate",
                  "avg_speed")
 # Algorithms with two variants (DECISIONS.md §5); their runs made before the field existed are "coded"
-_RANK = {"complete": 2, "trained": 1, "running": 0}
 
 
 @dataclass
@@ -98,28 +97,11 @@ class Cache:
                     out[d.name] = RunRecord(m.get("run_id", d.name), d, m)
         return out
 
-    def _matches(self, spec: RunSpec, rec: RunRecord) -> bool:
-        cfg = rec.config
-        if any(_norm(k, cfg.get(k)) != _norm(k, getattr(spec, k)) for k in KEY_FIELDS):
-            return False
-        if any(cfg.get(k) != v for k, v in spec.extra):
-            return False
-        if spec.parent is None:
-            return rec.parent_id is None
-        parent = self.records.get(rec.parent_id or "")
-        return parent is not None and self._matches(spec.parent, parent)
-
     def find(self, spec: RunSpec) -> RunRecord | None:
-        """The cached run of the spec, or None."""
+        """The cached run of the spec (by its exact run id), or None."""
         from repro.experiments.ids import run_id
 
-        rid = run_id(spec, light_only=True)
-        if rid is not None:
-            return self.records.get(rid)
-        cands = [r for r in self.records.values() if self._matches(spec, r)]
-        if not cands:
-            return None
-        return max(cands, key=lambda r: (_RANK[r.status], r.manifest.get("episodes_done", 0), r.run_id))
+        return self.records.get(run_id(spec))
 
     def complete(self, spec: RunSpec) -> RunRecord | None:
         r = self.find(spec)

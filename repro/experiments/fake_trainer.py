@@ -13,7 +13,6 @@ import json
 from pathlib import Path
 
 from repro.experiments import ids
-from repro.experiments.specs import KEY_FIELDS
 from repro.experiments.sweep import Trainer
 
 TEST_EPISODES = 30
@@ -37,8 +36,7 @@ class FakeTrainer(Trainer):
         return isinstance(other, FakeTrainer) and (self.fail, self.calls) == (other.fail, other.calls)
 
     def run_id(self, spec, data_dir) -> str:
-        # the real id where the algorithm has a torch-free config (MA2C), else a made-up one
-        return ids.run_id(spec, light_only=True) or f"{spec.name}-{_digest(spec)}"
+        return ids.run_id(spec)
 
     def status(self, run_dir) -> str:
         run_dir = Path(run_dir)
@@ -108,12 +106,7 @@ def write_fake_run(run_dir: Path, spec, parent_dir: Path | None = None, episodes
                                 "crashed", "steps", "merged", "interventions"]
                  ).to_csv(run_dir / "evals.csv", index=False)
     trained = n_ep >= spec.episodes
-    real = ids.train_config(spec, run_dir.parent.parent, light_only=True)
-    if real is not None:  # every TrainConfig field, as a real manifest has
-        cfg = dataclasses.asdict(real)
-    else:
-        cfg = {k: getattr(spec, k) for k in KEY_FIELDS}
-        cfg |= dict(spec.extra) | {"init_from": str(parent_dir) if parent_dir else None}
+    cfg = dataclasses.asdict(ids.train_config(spec, run_dir.parent.parent))  # every field, as a real manifest has
     manifest = {"run_id": run_dir.name, "name": spec.name, "config": cfg, "config_hash": _digest(spec),
                 "seed": spec.seed, "status": "complete" if trained else "running", "episodes_done": n_ep,
                 "wall_time_s": 1.0, "steps_per_s": 1000.0}

@@ -14,32 +14,19 @@ from repro import algorithms
 from repro.experiments.specs import KEY_FIELDS, RunSpec
 
 
-def config_class(algo: str, light_only: bool = False):
-    """The algorithm's config class (repro.algorithms; every one imports without torch, so ``light_only``
-    changes nothing)."""
-    return algorithms.get(algo).config_class()
-
-
-def train_config(spec: RunSpec, data_dir: Path | str = Path("data"), light_only: bool = False):
-    """The TrainConfig of a spec; ``init_from`` = the parent's run directory under ``data_dir``."""
-    cls = config_class(spec.algo, light_only)
-    if cls is None:
-        return None
+def train_config(spec: RunSpec, data_dir: Path | str = Path("data")):
+    """The config of a spec (its algorithm's torch-free config class, repro.algorithms); ``init_from`` = the
+    parent's run directory under ``data_dir``."""
     kw = {k: getattr(spec, k) for k in KEY_FIELDS} | dict(spec.extra)
     if spec.parent is not None:
-        pid = run_id(spec.parent, light_only)
-        if pid is None:
-            return None
-        kw["init_from"] = str(Path(data_dir) / "runs" / pid)
-    return cls(**kw)
+        kw["init_from"] = str(Path(data_dir) / "runs" / run_id(spec.parent))
+    return algorithms.get(spec.algo).config_class()(**kw)
 
 
 @lru_cache(maxsize=8192)
-def run_id(spec: RunSpec, light_only: bool = False) -> str | None:
-    """``runs.run_id`` of the spec's config (independent of the data directory), or None."""
-    cfg = train_config(spec, light_only=light_only)
-    if cfg is None:
-        return None
+def run_id(spec: RunSpec) -> str:
+    """``runs.run_id`` of the spec's config (independent of the data directory)."""
+    cfg = train_config(spec)
     from repro.algos.runs import run_id as rid
 
     return rid(cfg)

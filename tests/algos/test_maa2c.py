@@ -179,9 +179,9 @@ def test_benchmark_specs_resolve_to_exact_run_ids():
 
     for algo in registry.BENCHMARKS:
         spec = registry.benchmark(algo, "easy", 0)
-        cfg = ids.train_config(spec, light_only=True)
+        cfg = ids.train_config(spec)
         assert cfg is not None and cfg.algo == algo and cfg.reward == "global" and cfg.tn is None
-        assert ids.run_id(spec, light_only=True) == runs.run_id(cfg)
+        assert ids.run_id(spec) == runs.run_id(cfg)
         assert type(cfg) is evaluate.algo_module(algo).TrainConfig
 
 
