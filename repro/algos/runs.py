@@ -19,6 +19,9 @@ This is the contract with the artifact pipeline (``repro.experiments``); the nam
 - ``timing.json``    wall-clock measurements only (:data:`WALL_CLOCK_METRICS` of the training, evaluation and
   test episodes, the decision-time pass of ``repro.experiments.decision_time``). Every other file is a
   deterministic function of the config: the same run repeated on the same machine gives the same bytes.
+- ``test_actions/<index>.csv``  the policy's proposals of a final-test episode replayed for a scene figure
+  (``repro.experiments.replay``): replays read them instead of running the policy (no torch), and check the
+  return against test.csv either way.
 
 While a process trains in a run directory it holds an exclusive lock on its ``.lock`` file (removed when
 training stops); a second process training the same run stops with an error instead of interleaving.

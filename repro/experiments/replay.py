@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,11 +19,15 @@ STREAM_ROLLOUT = 4  # policy stream of `repro rollout --policy` episodes (evalua
 
 @dataclass
 class CachedRun:
-    """A trained run: its directory, config and acting policy (``act(obs, mask, u)``)."""
+    """A trained run: its directory, config and acting policy (``act(obs, mask, u)``, loaded on first use:
+    a replay from the run's action log never needs it, nor torch)."""
 
     path: Path
     cfg: object
-    policy: object
+
+    @functools.cached_property
+    def policy(self):
+        return _load_policy(self.path, self.cfg.algo)
 
     @property
     def lanes(self) -> int:
@@ -45,24 +50,30 @@ class CachedRun:
 
 def load_run(run_dir: Path | str) -> CachedRun:
     """The run in ``run_dir`` (ValueError if it is not a trained run of a policy-based algorithm)."""
-    from repro.algos import evaluate, runs
+    from repro import algorithms
+    from repro.algos import runs
+    from repro.algos.config import from_manifest
 
     run_dir = Path(run_dir)
     manifest = runs.read_manifest(run_dir)
     if manifest is None or not runs.is_trained(run_dir):
         raise ValueError(f"{run_dir} is not a trained run directory (needs manifest.json and model.pt)")
-    mod = evaluate.algo_module(manifest["config"]["algo"])
-    if not hasattr(mod, "load_policy"):
-        raise ValueError(f"{run_dir}: a {manifest['config']['algo']} run has no policy network to act with")
-    if manifest["config"]["algo"] == "ma2c":  # the acting weights straight from the state dict (see _Weights)
-        import torch
+    algo = algorithms.get(manifest["config"]["algo"])
+    if algo.eval_only:
+        raise ValueError(f"{run_dir}: a {algo.name} run has no policy network to act with")
+    return CachedRun(run_dir, from_manifest(algo.config_class(), manifest["config"]))
 
-        policy = mod.NumpyPolicy(_Weights(torch.load(run_dir / runs.MODEL, weights_only=True)))
-    else:
-        policy = mod.load_policy(run_dir / runs.MODEL)
-    from repro.algos.config import from_manifest
 
-    return CachedRun(run_dir, from_manifest(mod.TrainConfig, manifest["config"]), policy)
+def _load_policy(run_dir: Path, algo: str):
+    import torch
+
+    from repro import algorithms
+    from repro.algos import runs
+
+    mod = algorithms.get(algo).load_module()
+    if algo == "ma2c":  # the acting weights straight from the state dict (see _Weights)
+        return mod.NumpyPolicy(_Weights(torch.load(run_dir / runs.MODEL, weights_only=True)))
+    return mod.load_policy(run_dir / runs.MODEL)
 
 
 class _Weights:
@@ -135,7 +146,11 @@ def replay_test_episode(run: CachedRun, index: int, on_step) -> dict:
     """Play the run's ``index``-th final-test episode again, calling ``on_step(env, pre, info)`` after the
     reset (``pre`` None) and after every step (``pre``: the :class:`PreStep` it started from, ``info`` its
     info).  Returns test.csv's row of the episode after checking that the replay scored the same return
-    (RuntimeError otherwise)."""
+    (RuntimeError otherwise).
+
+    The actions come from the episode's action log when the run has one (:func:`action_log_path`), else from
+    the policy with the test stream, and the log is written after the check: the scene figures then replay
+    without torch.  The check holds either way, so a log that is not the policy's proposals is refused."""
     import copy
 
     import numpy as np
@@ -143,7 +158,15 @@ def replay_test_episode(run: CachedRun, index: int, on_step) -> dict:
 
     from repro.algos import runs
 
-    seed, act = test_episode(run, index)
+    test = pd.read_csv(run.path / runs.TEST_CSV)
+    log = action_log_path(run.path, index)
+    if log.is_file():
+        if not 0 <= index < len(test):
+            raise ValueError(f"{run.path.name}: no test episode {index} (test.csv has {len(test)})")
+        seed, act = int(test["seed"].iloc[index]), LoggedActor(read_action_log(log))
+    else:
+        seed, policy_act = test_episode(run, index)
+        act = RecordingActor(policy_act)
     env = run.make_env()
     obs, info = env.reset(seed=seed)
     on_step(env, None, info)
@@ -156,11 +179,72 @@ def replay_test_episode(run: CachedRun, index: int, on_step) -> dict:
         on_step(env, pre, info)
         done = terminated or truncated
     env.close()
-    row = pd.read_csv(run.path / runs.TEST_CSV).iloc[index]
+    row = test.iloc[index]
     if abs(float(row["return"]) - total) > 1e-9:
         raise RuntimeError(f"{run.path.name}: the replay of test episode {index} (seed {seed}) returned {total!r}, "
-                           f"test.csv says {float(row['return'])!r}")
+                           f"test.csv says {float(row['return'])!r}"
+                           + (f" (its action log {log} is not the policy's)" if log.is_file() else ""))
+    if isinstance(act, RecordingActor):
+        write_action_log(log, act.actions)
     return row.to_dict()
+
+
+# --- action logs: the policy's proposals of a replayed test episode ------------------------------------------
+ACTION_LOG_DIR = "test_actions"  # in the run directory; one <index>.csv per replayed final-test episode
+
+
+def action_log_path(run_dir: Path, index: int) -> Path:
+    return Path(run_dir) / ACTION_LOG_DIR / f"{index}.csv"
+
+
+def write_action_log(path: Path, actions: list) -> Path:
+    """One row per policy step: the step and every CAV's proposed action (integers, so the bytes are exact)."""
+    from repro.algos import runs
+
+    n = len(actions[0]) if actions else 0
+    lines = [",".join(["step", *(f"cav_{i}" for i in range(n))])]
+    lines += [",".join([str(t), *(str(int(a)) for a in row)]) for t, row in enumerate(actions)]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return runs.atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def read_action_log(path: Path):
+    import numpy as np
+
+    from repro.errors import DamagedFileError
+
+    rows = [line.split(",") for line in Path(path).read_text().splitlines()]
+    try:
+        actions = np.array([[int(v) for v in r[1:]] for r in rows[1:]], dtype=np.int64).reshape(len(rows) - 1, -1)
+        ok = rows[0][0] == "step" and [int(r[0]) for r in rows[1:]] == list(range(len(rows) - 1))
+    except (ValueError, IndexError):
+        ok = False
+    if not ok:
+        raise DamagedFileError(path, "not an action log: a 'step,cav_0,...' header, one row per step",
+                               "delete it to replay from the policy")
+    return actions
+
+
+class LoggedActor:
+    """``act(obs, info)`` playing an action log's row ``info["step"]``."""
+
+    def __init__(self, actions):
+        self.actions = actions
+
+    def __call__(self, obs, info):
+        return self.actions[info["step"]].copy()
+
+
+class RecordingActor:
+    """An actor that keeps a copy of every action it returns (the log of a policy replay)."""
+
+    def __init__(self, actor):
+        self.actor, self.actions = actor, []
+
+    def __call__(self, obs, info):
+        a = self.actor(obs, info)
+        self.actions.append([int(v) for v in a])
+        return a
 
 
 def supervisor_report(pre: PreStep, proposed, tn: int):

@@ -12,8 +12,9 @@
 - **Fig. 7** (``metric="scenario_settings"``, analytic), the scenario settings: spawn points, segment
   lengths and vehicle counts of Easy / Medium / Hard, one and two through lanes (repro.sim.scene).
 
-Replays check that they reproduce the cached test episode (same return as test.csv).  Fig. 1 and Fig. 5
-import torch (the policy acts again); the other figures stay torch-free.
+Replays check that they reproduce the cached test episode (same return as test.csv).  Fig. 1 and Fig. 5 replay
+the policy's proposals from the run's action log (``test_actions/``, written by the first replay, re-derived by
+the tests), so they import no torch; without a log the policy acts again.
 """
 
 from __future__ import annotations

@@ -142,3 +142,42 @@ def test_the_report_reproduces_the_env_decisions():
 
     replay.replay_test_episode(run, 1, check)
     assert len(seen) > 0
+
+
+def test_action_logs_are_the_policys_proposals(tmp_path):
+    """Every committed action log (what the scene figures replay without torch) is re-derived: the run
+    replayed from its policy and test stream writes the same bytes."""
+    import shutil
+
+    from repro.experiments import replay
+
+    logs = sorted(DATA.glob(f"runs/*/{replay.ACTION_LOG_DIR}/*.csv"))
+    assert {p.parents[1].name for p in logs} >= {cached_run("fig1").name, cached_run("fig5").name}
+    for log in logs:
+        copy = tmp_path / log.parents[1].name
+        if not copy.exists():
+            shutil.copytree(log.parents[1], copy, ignore=shutil.ignore_patterns(replay.ACTION_LOG_DIR))
+        index = int(log.stem)
+        replay.replay_test_episode(replay.load_run(copy), index, lambda env, pre, info: None)
+        assert replay.action_log_path(copy, index).read_bytes() == log.read_bytes(), log
+
+
+def test_an_action_log_that_is_not_the_policys_is_refused(tmp_path):
+    import shutil
+
+    from repro.errors import DamagedFileError
+    from repro.experiments import replay
+
+    run = cached_run("fig1")
+    copy = tmp_path / run.name
+    shutil.copytree(run, copy)
+    log = replay.action_log_path(copy, 0)
+    actions = replay.read_action_log(log)
+    assert actions.shape[1] == pd.read_csv(copy / "test.csv").n_cav[0]
+    actions[5, 0] = (actions[5, 0] + 1) % 5
+    replay.write_action_log(log, actions.tolist())
+    with pytest.raises(RuntimeError, match="action log"):
+        replay.replay_test_episode(replay.load_run(copy), 0, lambda env, pre, info: None)
+    log.write_text("step,cav_0\n0,1\n2,3\n")  # a skipped step
+    with pytest.raises(DamagedFileError, match="not an action log.*delete it"):
+        replay.replay_test_episode(replay.load_run(copy), 0, lambda env, pre, info: None)
