@@ -29,7 +29,7 @@ def table_results(data_dir: Path, budget: str = "full") -> dict:
     from repro.experiments.results import declared_seeds, find_runs, table_frame
 
     out = {}
-    for tid in ("table1", "table2", "table3"):
+    for tid in ("table1", "table2", "table3", "tableS2"):
         art = registry.get(tid)
         found = find_runs(art, budget, data_dir, allow_partial=True, need="complete")
         df = table_frame(art, found)  # same bootstrap as the tables, so the CIs agree
@@ -120,6 +120,20 @@ def scorecard(data_dir: Path, budget: str = "full") -> str:
             lines.append(f"| {mode} | {METRIC[metric]} | {method} | {paper:g}{f' ({note})' if note else ''} "
                          f"| {ours} | {diff} | {verdict} |")
         lines.append("")
+    legacy = {"within": 0, "outside": 0, "not run yet": 0, "machine-dependent": 0}
+    lines += ["## Table II as coded (tableS2): the authors' supervisor", "",
+              "The same cells with the supervisor as the authors coded it (`--supervisor-mode legacy`,",
+              "docs/supervisor.md) beside ours with Algorithm 1; the verdict is the legacy cell's.", "",
+              "| Mode | Metric | Method | Paper | Ours, Algorithm 1 | Ours, legacy [95 % CI] | Legacy - paper "
+              "| Verdict |", "|---|---|---|---|---|---|---|---|"]
+    for (t, mode, method, metric), paper in TABLE_CELLS.items():
+        if t != "table2" or method == "bs":
+            continue
+        ours = cell_verdict(metric, paper, *results.get((t, mode, method, metric), (None,)))[0]
+        coded, diff, verdict = cell_verdict(metric, paper, *results.get(("tableS2", mode, method, metric), (None,)))
+        legacy[next(k for k in legacy if k in verdict)] += 1
+        lines.append(f"| {mode} | {METRIC[metric]} | {method} | {paper:g} | {ours} | {coded} | {diff} | {verdict} |")
+    lines.append("")
     lines += ["## Claims about the training curves", "",
               "Final point of the smoothed curve (trailing mean of the last 10 evaluation epochs, mean over",
               "seeds).",
@@ -132,6 +146,8 @@ def scorecard(data_dir: Path, budget: str = "full") -> str:
     lines += ["", "## Summary", "",
               f"- table cells: {counts['within']} within the paper's noise, {counts['outside']} outside, "
               f"{counts['machine-dependent']} machine-dependent, {counts['not run yet']} not run yet",
+              f"- Table II as coded (legacy supervisor): {legacy['within']} within, {legacy['outside']} outside, "
+              f"{legacy['machine-dependent']} machine-dependent, {legacy['not run yet']} not run yet",
               f"- claims: {claim_counts['holds']} hold, {claim_counts['fails']} fail, "
               f"{claim_counts['not run yet']} not run yet",
               "- not compared: Fig. 15 (qualitative policy snapshots), "

@@ -67,15 +67,18 @@ class Artifact:
 
 # --- spec builders ------------------------------------------------------------------------------
 def bs(mode: str, seed: int, *, reward: str = "local", w_c: float = 200.0, tn: int | None = None,
-       curriculum: bool = False, stored_action: str = "proposed", lanes: int = 1) -> RunSpec:
+       curriculum: bool = False, stored_action: str = "proposed", lanes: int = 1,
+       supervisor_mode: str = "paper") -> RunSpec:
     """The paper's baseline MA2C (+ supervisor T_n); Hard with curriculum starts from the same Medium run.
-    ``stored_action`` other than the default (DECISIONS.md §3) and ``lanes`` other than 1 (the multiple
-    through-lane scenario, §V-G) are pinned as TrainConfig overrides."""
-    parent = bs("medium", seed, reward=reward, w_c=w_c, tn=tn, stored_action=stored_action, lanes=lanes) \
-        if curriculum and mode == "hard" else None
+    ``stored_action`` other than the default (DECISIONS.md §3), ``lanes`` other than 1 (the multiple
+    through-lane scenario, §V-G) and the authors' supervisor (``supervisor_mode="legacy"``, docs/supervisor.md)
+    are pinned as TrainConfig overrides."""
+    parent = bs("medium", seed, reward=reward, w_c=w_c, tn=tn, stored_action=stored_action, lanes=lanes,
+                supervisor_mode=supervisor_mode) if curriculum and mode == "hard" else None
     extra = (("lanes", lanes),) if lanes != 1 else ()
     # "proposed" is TrainConfig's default (DECISIONS.md §3); without a supervisor both rules are one
     extra += (("stored_action", stored_action),) if stored_action != "proposed" and tn is not None else ()
+    extra += (("supervisor_mode", supervisor_mode),) if supervisor_mode != "paper" and tn is not None else ()
     return RunSpec(algo="ma2c", mode=mode, seed=seed, reward=reward, w_c=float(w_c), tn=tn, parent=parent,
                    extra=extra)
 
@@ -111,6 +114,16 @@ def _supervisor_groups():
         yield Group(m, "bs", seeds(bs, mode=m, curriculum=True), color=7, dashed=True)
         for tn, c in zip(T_N, _TN_COLORS, strict=False):
             yield Group(m, f"bs + T_n={tn}", seeds(bs, mode=m, tn=tn, curriculum=True), color=c)
+
+
+def _legacy_groups():
+    # Supplementary: Table II as coded, the authors' supervisor (reference-code.md §6) at every horizon, beside
+    # the same baseline; same labels as Table II, so its cells sit beside the paper's and ours
+    for m in MODES:
+        yield Group(m, "bs", seeds(bs, mode=m, curriculum=True), color=7, dashed=True)
+        for tn, c in zip(T_N, _TN_COLORS, strict=False):
+            yield Group(m, f"bs + T_n={tn}", seeds(bs, mode=m, tn=tn, curriculum=True, supervisor_mode="legacy"),
+                        color=c)
 
 
 def _stored_action_groups():
@@ -195,6 +208,9 @@ def _declare() -> dict[str, Artifact]:
                  "supplementary (Alg. 2 vs the authors' code)", "runs", metric="eval_return", groups=store),
         Artifact("tableS1", "table", "Supervised bs (T_n=8) learning from a' vs a (ours)",
                  "supplementary (Alg. 2 vs the authors' code)", "runs", metric="test", groups=store),
+        Artifact("tableS2", "table", "Table II as coded: the authors' supervisor (legacy mode) on the baseline",
+                 "supplementary (Table II, the authors' supervisor)", "runs", metric="test",
+                 groups=tuple(_legacy_groups())),
         Artifact("fig16", "figure", "Evaluation reward with the n-step safety supervisor, multiple through lanes",
                  "Fig. 16, §V-G", "runs", metric="eval_return", groups=tuple(_multilane_groups())),
         Artifact("tableS3", "table", "MAPPO and MAACKTR: the authors' code vs the standard algorithms",

@@ -145,7 +145,7 @@ def curve_frame(art: registry.Artifact, found: Found):
 # --- tables -------------------------------------------------------------------------------------
 def table_metrics(art: registry.Artifact) -> tuple[str, ...]:
     return ("collision_rate", "avg_speed", "decision_time_ms", "decision_time_per_sim_step") \
-        if art.id == "table2" else ("collision_rate", "avg_speed")
+        if art.id in ("table2", "tableS2") else ("collision_rate", "avg_speed")
 
 
 def distinct_seed_tests(tests) -> list:

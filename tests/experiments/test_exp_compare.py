@@ -29,8 +29,11 @@ def test_scorecard_without_runs_says_not_run_yet(tmp_path):
     (tmp_path / "runs").mkdir()  # an empty run cache (no cache at all is an error: test_cli)
     out = compare.compare(tmp_path, out=tmp_path / "reproduction.md")
     text = out.read_text()
-    assert text.count("| not run yet |") == len(TABLE_CELLS) + len(CLAIMS)
-    assert f"{len(TABLE_CELLS)} not run yet" in text
+    # Table II's supervised cells again, as coded (the legacy supervisor, tableS2)
+    coded = sum(k[0] == "table2" and k[2] != "bs" for k in TABLE_CELLS)
+    assert coded == 3 * 8 * 3
+    assert text.count("| not run yet |") == len(TABLE_CELLS) + coded + len(CLAIMS)
+    assert f"{len(TABLE_CELLS)} not run yet" in text and f"0 machine-dependent, {coded} not run yet" in text
 
 
 def test_scorecard_with_runs(cache, tmp_path):

@@ -18,7 +18,7 @@ def runs_of(*artifact_ids):
 def test_every_paper_artifact_is_declared():
     assert set(registry.ARTIFACTS) == {"fig1", "fig3", "fig5", "fig7", "fig8", "table1", "fig9", "fig10", "fig11",
                                        "fig12", "table2", "fig13", "fig14", "table3", "fig15", "fig16", "figS1",
-                                       "tableS1", "tableS3", "tableS4", "figS4"}
+                                       "tableS1", "tableS2", "tableS3", "tableS4", "figS4"}
     assert registry.get("fig3").source == "analytic"
     assert registry.get("tables1") is registry.get("tableS1")  # ids are case-insensitive
     assert registry.get("fig16").source == "runs"
@@ -52,7 +52,21 @@ def test_run_counts_and_sharing():
     assert runs_of("tableS4") == runs_of("figS4") == runs_of("table3") - mpc
     assert len(runs_of("tableS3") - runs_of("table3")) == 18  # the coded runs; the standard ones are Table III's
     # + stored-action supplement, fig16, coded benchmarks
-    assert len(runs_of(*registry.ARTIFACTS)) == 18 + 12 + 3 + 72 + 114 + 9 + 18 + 18
+    assert len(runs_of(*registry.ARTIFACTS)) == 18 + 12 + 3 + 72 + 114 + 9 + 18 + 18 + 72  # + Table II as coded
+
+
+def test_table2_as_coded_is_the_legacy_supervisor_at_every_horizon():
+    table2, coded = runs_of("table2"), runs_of("tableS2")
+    legacy = coded - table2
+    assert len(legacy) == 72 and coded & table2 == {s for s in table2 if s.tn is None}  # bs is shared
+    assert all(dict(s.extra)["supervisor_mode"] == "legacy" and s.tn in registry.T_N for s in legacy)
+    assert all(s.parent in legacy for s in legacy if s.mode == "hard")  # Hard from the legacy Medium run
+    t2 = {(g.mode, g.label) for g in registry.get("table2").groups}
+    assert {(g.mode, g.label) for g in registry.get("tableS2").groups} == t2  # the same cells
+    child = next(s for s in legacy if s.mode == "hard" and s.tn == 8 and s.seed == 0)
+    cfg = ids.train_config(child, "data")
+    assert cfg.supervisor_mode == "legacy" and cfg.stored_action == "proposed"
+    assert runs.run_id(cfg).startswith("ma2c-hard-local-wc200-tn8-legacy-store-proposed-s0-cur-")
 
 
 def test_table1_w_c_200_is_the_fig8_medium_local_run():
