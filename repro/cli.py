@@ -147,7 +147,11 @@ def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."
                                                             "test.csv and test.json)."),
           tn: str = typer.Option(None, "--tn", help="Test under this supervisor horizon instead of the run's own: "
                                                     "an integer >= 1 or 'none' (off); prints the summary, writes "
-                                                    "nothing.")):
+                                                    "nothing."),
+          supervisor_mode: str = typer.Option(None, "--supervisor-mode",
+                                              help="With --tn: the supervisor tested, paper (Algorithm 1) or "
+                                                   "legacy (the authors' code, docs/supervisor.md); default the "
+                                                   "run's own, paper for a run trained without one.")):
     """Final test of a trained run: 30 episodes (seeds 0..580 step 20); writes test.csv and test.json.  A run
     tested already returns its cached test.json (says so; --force re-tests)."""
     from repro.algos import evaluate, runs
@@ -157,6 +161,12 @@ def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."
         raise InputError(f"{run}: training unfinished (manifest status {manifest.get('status')!r}, episode "
                          f"{manifest.get('episodes_done', 0)}): the same repro train command resumes it")
     runs.check_model(run)
+    if supervisor_mode is not None and tn is None:
+        raise InputError("--supervisor-mode needs --tn (the horizon to test under)")
+    from repro.algos.config import SUPERVISOR_MODES
+
+    if supervisor_mode is not None and supervisor_mode not in SUPERVISOR_MODES:
+        raise InputError(f"--supervisor-mode takes {' or '.join(SUPERVISOR_MODES)}, got {supervisor_mode!r}")
     if tn is not None:
         from repro.experiments.horizon_swap import evaluate_with_horizon
 
@@ -164,7 +174,7 @@ def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."
         if horizon is not None and horizon < 1:
             raise InputError(f"--tn takes a horizon >= 1 or 'none', got {tn!r}")
         with _on_interrupt(lambda: "nothing written (--tn writes nothing)"):
-            summary = evaluate_with_horizon(run, horizon)
+            summary = evaluate_with_horizon(run, horizon, supervisor_mode)
     elif runs.is_complete(run) and not force:
         summary = runs.read_test_summary(run)
         _out(f"cached result: {run / runs.TEST_JSON} (--force re-tests)", err)

@@ -15,8 +15,9 @@ from repro.algos import runs
 from repro.algos.config import from_manifest
 
 
-def evaluate_with_horizon(run_dir: Path | str, tn: int | None) -> dict:
-    """Summary (as in test.json) of the run's policy tested with supervisor horizon ``tn`` (None = off)."""
+def evaluate_with_horizon(run_dir: Path | str, tn: int | None, supervisor_mode: str | None = None) -> dict:
+    """Summary (as in test.json) of the run's policy tested with supervisor horizon ``tn`` (None = off) and
+    ``supervisor_mode`` ("paper" | "legacy"; None = the run's own, "paper" for a run trained without one)."""
     from repro.algos.evaluate import (
         STREAM_TEST,
         TEST_SEEDS,
@@ -37,17 +38,20 @@ def evaluate_with_horizon(run_dir: Path | str, tn: int | None) -> dict:
     cfg = from_manifest(mod.TrainConfig, config)
     policy = mod.load_policy(run_dir / runs.MODEL)
     # the run's own env (lanes, w_l, reward, ...) with only the supervisor horizon swapped
-    env = make_train_env(_with_tn(cfg, tn))
+    mode = supervisor_mode or getattr(cfg, "supervisor_mode", "paper")
+    env = make_train_env(_with_tn(cfg, tn, mode))
     rows = evaluate_policy(env, policy, policy_generator(cfg.seed, STREAM_TEST), [(s, None) for s in TEST_SEEDS])
     env.close()
-    return {"run_id": run_dir.name, "trained_tn": cfg.tn, "tested_tn": tn, **summarize_test(rows)}
+    return {"run_id": run_dir.name, "trained_tn": cfg.tn, "tested_tn": tn,
+            "tested_supervisor_mode": mode if tn is not None else None, **summarize_test(rows)}
 
 
-def _with_tn(cfg, tn: int | None):
-    """A copy of ``cfg`` with supervisor horizon ``tn``, without re-validating it (a benchmark's config does
-    not accept a supervisor for training, but its policy may be tested under one)."""
+def _with_tn(cfg, tn: int | None, supervisor_mode: str):
+    """A copy of ``cfg`` with supervisor horizon ``tn`` and mode, without re-validating it (a benchmark's config
+    does not accept a supervisor for training, but its policy may be tested under one)."""
     import copy
 
     out = copy.copy(cfg)
     out.tn = tn
+    out.supervisor_mode = supervisor_mode
     return out
