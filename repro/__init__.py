@@ -4,12 +4,52 @@ On-Ramp Merging in Mixed Traffic" (IEEE T-ITS 2023)."""
 __version__ = "0.1.0"
 
 
+_IMPORT = None  # compiled on first use: the package's module-level imports (column 0, as numba code sees them)
+
+
+def numba_sources(root) -> list:
+    """The package files compiled code can depend on: every module importing numba at module level, and the
+    package modules those import at module level, transitively (a jitted function sees only module globals;
+    function-local imports cannot reach it)."""
+    import re
+    from pathlib import Path
+
+    global _IMPORT
+    if _IMPORT is None:
+        _IMPORT = re.compile(r"^(?:from (repro(?:\.\w+)*) import (?:\(([^)]*)\)|([^\n]*))|import (repro(?:\.\w+)*))",
+                             re.M)
+    root = Path(root)
+
+    def module_file(dotted: str):
+        base = root.parent.joinpath(*dotted.split("."))
+        for path in (base.with_suffix(".py"), base / "__init__.py"):
+            if path.is_file():
+                return path
+        return None
+
+    texts = {path: path.read_text() for path in sorted(root.rglob("*.py"))}
+    todo = [p for p, t in texts.items() if re.search(r"^(?:from numba|import numba)\b", t, re.M)]
+    seen = set(todo)
+    while todo:
+        for m in _IMPORT.finditer(texts[todo.pop()]):
+            module = m.group(1) or m.group(4)
+            names = [n.split("#")[0].split(" as ")[0].strip()
+                     for n in (m.group(2) or m.group(3) or "").replace("\n", ",").split(",")]
+            for dotted in [module] + [f"{module}.{n}" for n in names if n]:
+                path = module_file(dotted)
+                if path is not None and path not in seen:
+                    seen.add(path)
+                    todo.append(path)
+    return sorted(seen)
+
+
 def _numba_cache_dir() -> None:
-    """Key numba's on-disk cache by the package source.
+    """Key numba's on-disk cache by the source compiled code depends on.
 
     numba's ``cache=True`` only checks the file of the cached function itself, not the functions it calls,
     so a kernel compiled against an older ``rules`` or ``dynamics`` would silently survive an edit. A cache
-    directory named after a hash of every source file of the package makes any edit a fresh compile.
+    directory named after a hash of those files (:func:`numba_sources`) makes such an edit a fresh compile,
+    while an edit elsewhere (the CLI, the figures) keeps the compiled kernels.
     """
     import hashlib
     import os
@@ -19,7 +59,7 @@ def _numba_cache_dir() -> None:
         return
     root = Path(__file__).resolve().parent
     digest = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
+    for path in numba_sources(root):
         digest.update(path.relative_to(root).as_posix().encode())
         digest.update(path.read_bytes())
     base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "repro-numba"
