@@ -1,12 +1,14 @@
 """pytest-benchmark cases of the simulator (``tox -e bench``): one policy step of the Hard scene, all-IDLE
-CAVs, on the fast backend (single env and batched), the highway backend and the stock highway-env
-reference.  Episodes that end are reset outside the timed call, so every timed call is one step."""
+CAVs, on the fast backend (single env and batched; and with the safety supervisor at T_n = 8, the
+supervised training loop's step), the highway backend and the stock highway-env reference.  Episodes that
+end are reset outside the timed call, so every timed call is one step."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from repro import envs
 from repro.sim import make_env, make_vec_env
 from repro.sim.highway_stock import StockHighwayMergeEnv
 from repro.sim.rules import IDLE
@@ -41,6 +43,11 @@ def _bench_env(benchmark, env, rounds: int):
 @pytest.mark.benchmark(group="sim-step")
 def test_fast_single_step(benchmark):
     _bench_env(benchmark, make_env(MODE, backend="fast"), rounds=2000)
+
+
+@pytest.mark.benchmark(group="sim-step")
+def test_fast_supervised_step_tn8(benchmark):
+    _bench_env(benchmark, envs.make_env(MODE, backend="fast", tn=8, seed=0), rounds=2000)
 
 
 @pytest.mark.benchmark(group="sim-step")

@@ -339,6 +339,7 @@ def rollout(backend: str = typer.Option("highway", help="fast or highway."),
                                                              "replacements in orange.")):
     """Run one episode and write every vehicle's state and reward per step (debugging, parity work) and/or
     a video of it."""
+    from repro.envs import make_env
     from repro.sim.rollout import rollout as run_rollout
 
     horizon = "run"
@@ -353,11 +354,10 @@ def rollout(backend: str = typer.Option("highway", help="fast or highway."),
         out = Path("rollout.csv")
     out, video = _out_path(out, "--out", is_dir=False), _out_path(video, "--video", is_dir=False)
     if out is not None:
-        console.print(str(run_rollout(backend, mode, seed, make_act(), out, **config)))
+        console.print(str(run_rollout(make_env(mode, backend=backend, **config), seed, make_act(), out)))
     if video is not None:
         from rich.progress import Progress
 
-        from repro.sim import make_env
         from repro.sim.video import episode_video
 
         env = make_env(mode, backend=backend, **config)
@@ -373,7 +373,7 @@ def rollout(backend: str = typer.Option("highway", help="fast or highway."),
 def _rollout_policy(policy: str, seed: int, lanes: int | None, horizon):
     """(fresh-actor factory, make_env config, label) of ``repro rollout --policy``."""
     if policy in ("idle", "random"):
-        config = {"lanes": 1 if lanes is None else lanes, "supervisor": None if horizon == "run" else horizon}
+        config = {"lanes": 1 if lanes is None else lanes, "tn": None if horizon == "run" else horizon}
         return (lambda: policy), config, f"{policy} policy"
     if not Path(policy).is_dir():
         raise InputError(f"unknown policy {policy!r}; choose idle, random or a run directory")
@@ -386,7 +386,7 @@ def _rollout_policy(policy: str, seed: int, lanes: int | None, horizon):
 
     config = env_config(run.cfg)
     if horizon != "run":
-        config["supervisor"] = horizon
+        config["tn"] = horizon
     return (lambda: rollout_actor(run, seed)), config, f"policy {run.path.name}"
 
 

@@ -2,10 +2,10 @@
 
 Traffic modes and densities (reference-code.md §1.2; DECISIONS.md §6 for two through lanes), the CAVs'
 meta-actions (§5.1), the clock (§1.4: 15 Hz simulation, 5 Hz policy, 100 policy steps), the observation
-(§3: ego + 4 neighbours x 5 features; N = 8 with two through lanes, paper §V-G) and the road's geometry
-(§1.1).  ``repro.sim`` builds the road, the rules and the dynamics on these; the light layers (configs,
-evaluation buffers, experiment declarations, the CLI, the figures) read them here without importing the
-simulator.
+(§3: ego + 4 neighbours x 5 features; N = 8 with two through lanes, paper §V-G), the supervisor's modes and
+the road's geometry (§1.1).  ``repro.sim`` builds the road, the rules and the dynamics on these; the light
+layers (configs, evaluation buffers, experiment declarations, the CLI, the figures) read them here without
+importing the simulator.
 """
 
 from __future__ import annotations
@@ -47,6 +47,11 @@ OBS_VEHICLES = 5  # rows of an observation (ego + 4 neighbours), single through 
 OBS_VEHICLES_BY_LANES = {1: OBS_VEHICLES, 2: 8}
 OBS_FEATURES = 5  # presence, x, y, vx, vy
 SCENE_FEATURES = 6  # rows of MergeEnv.scene_state: presence, is_cav, x, y, vx, vy
+
+# --- the safety supervisor --------------------------------------------------------------------------------
+# Its variants (repro.safety): the paper's Algorithm 1 predicted with the simulator (DECISIONS.md §4) and the
+# authors' code with its quirks (reference-code.md §6; docs/supervisor.md, "Legacy mode").
+SUPERVISOR_MODES = ("paper", "legacy")
 
 
 def obs_shape(lanes: int = 1) -> tuple[int, int]:

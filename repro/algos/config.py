@@ -17,12 +17,11 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from repro.algorithms import ALGORITHMS, EVAL_ONLY, TRAINED
-from repro.scenario import DENSITY_BY_LANES, LANE_COUNTS, MAX_CAV_BY_LANES, MODES  # noqa: F401
+from repro.scenario import DENSITY_BY_LANES, LANE_COUNTS, MAX_CAV_BY_LANES, MODES, SUPERVISOR_MODES  # noqa: F401
 
 REWARDS = ("local", "global")
 BACKENDS = ("fast", "highway")
 STORED_ACTIONS = ("executed", "proposed")
-SUPERVISOR_MODES = ("paper", "legacy")  # = repro.sim.env.SUPERVISOR_MODES (a test checks)
 VARIANTS = ("standard", "coded")  # of MAPPO and MAACKTR (DECISIONS.md §5, revised)
 # The fields only standard MAPPO has (Yu et al. 2022), with their defaults; None in a coded config.
 MAPPO_STANDARD_ONLY = {"gae_lambda": 0.95, "epochs": 15, "batch_episodes": 10, "value_clip": 0.2,
@@ -432,9 +431,9 @@ def from_manifest(cls, config: dict):
 
 
 def env_config(cfg) -> dict:
-    """The :func:`repro.sim.make_env` keyword arguments of a run's environment (besides mode and backend): the
+    """The :func:`repro.envs.make_env` keyword arguments of a run's environment (besides mode and backend): the
     one mapping from a config to its env, used by training, evaluation, the test and the replays."""
-    return {"lanes": run_lanes(cfg), "reward": cfg.reward, "w_c": cfg.w_c, "supervisor": cfg.tn,
+    return {"lanes": run_lanes(cfg), "reward": cfg.reward, "w_c": cfg.w_c, "tn": cfg.tn,
             "supervisor_mode": getattr(cfg, "supervisor_mode", "paper"),
             # None: the scenario's default (0 with one through lane: the reward has no r_l)
             "w_l": getattr(cfg, "w_l", None)}

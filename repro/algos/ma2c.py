@@ -291,7 +291,7 @@ class MA2C:
 
 def make_train_env(cfg):
     """The run's environment (:func:`repro.algos.config.env_config`: lanes, reward, supervisor and its mode)."""
-    from repro.sim import make_env
+    from repro.envs import make_env
 
     return make_env(cfg.mode, backend=cfg.backend, **env_config(cfg))
 

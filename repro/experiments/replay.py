@@ -34,12 +34,12 @@ class CachedRun:
         """The run's training environment (reward, w_c, lanes, supervisor and its mode), optionally with another
         traffic ``mode``, supervisor horizon ``tn`` (None = off, "run" = the run's own) or ``backend``."""
         from repro.algos.config import env_config
-        from repro.sim import make_env
+        from repro.envs import make_env
 
         c = self.cfg
         config = env_config(c)
         if tn != "run":
-            config["supervisor"] = tn
+            config["tn"] = tn
         return make_env(mode or c.mode, backend=backend or c.backend, **config)
 
 
@@ -126,7 +126,7 @@ class PreStep:
     """What a policy step starts from: the traffic state, the previous executed actions and the
     environment generator's state (the supervisor's random draws come from it)."""
 
-    state: object  # repro.sim.fast.TrafficState (a copy)
+    state: object  # repro.sim.state.TrafficState (a copy)
     last_executed: object
     rng_state: dict
 

@@ -191,7 +191,7 @@ def _vehicle_conflicts(replay, run, index: int, obstacle):
     def look(env, pre, info):
         if pre is None or hits or not info["interventions"].any():
             return
-        rep = replay.supervisor_report(pre, info["proposed_actions"], env.supervisor_tn)
+        rep = replay.supervisor_report(pre, info["proposed_actions"], env.tn)
         ego = next(i for i in rep.order if rep.interventions[i])
         other = nearest_other(rep.trajectory(ego), ego, rep.conflict[ego], obstacle)
         if other >= 0:

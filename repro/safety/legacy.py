@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from repro.safety.calls import call_info, env_workspace
+from repro.safety.calls import KernelSupervisor
 from repro.sim import dynamics as dyn
 from repro.sim import road, rules
 
@@ -296,7 +296,7 @@ class Workspace:
 
 
 def run_kernel(state, proposed, tn: int, prio_u, gain, ws: Workspace) -> None:
-    """Call :func:`legacy_kernel` on a :class:`~repro.sim.fast.TrafficState` with a workspace (no checks)."""
+    """Call :func:`legacy_kernel` on a :class:`~repro.sim.state.TrafficState` with a workspace (no checks)."""
     legacy_kernel(state.f, state.k, state.n, state.n_cav, proposed, prio_u, gain, 3 * int(tn), ws.fs, ws.ks,
                   ws.traj, ws.tlen, ws.cf, ws.ck, ws.ctraj, ws.mask, ws.out_i, ws.out_f, ws.rep_i, ws.rep_f,
                   ws.slots)
@@ -375,30 +375,15 @@ def decide(state, proposed, tn: int, prio_u, gain, report: bool = False, workspa
     return executed, rep
 
 
-def supervise_step(env, proposed: np.ndarray) -> tuple[np.ndarray, float]:
-    """The legacy supervisor on an env's step: (executed actions int64 (n_cav,), decision time in ms: the
-    random draws and the compiled decision)."""
-    state = env.traffic_state()
-    ws = env_workspace(env, state, env.supervisor_tn, Workspace)
-    t0 = time.perf_counter()
-    prio_u, gain = draw_noise(env.rng, state.n_cav, state.n, state.f.shape[1])
-    run_kernel(state, np.ascontiguousarray(proposed, np.int64), env.supervisor_tn, prio_u, gain, ws)
-    executed = ws.out_i[R_EXEC, :state.n_cav].copy()
-    return executed, (time.perf_counter() - t0) * 1e3
+class LegacySupervisor(KernelSupervisor):
+    """The authors' supervisor as coded (the module doc) of horizon ``tn`` as the env calls it
+    (:class:`repro.sim.env.Supervisor`); reports are :class:`LegacyReport`."""
 
+    mode, workspace_cls, draw = "legacy", Workspace, staticmethod(draw_noise)
 
-def supervise(env, actions, report: bool = False):
-    """As :func:`repro.safety.supervisor.supervise`, legacy mode: (executed, info); with ``report`` the
-    :class:`LegacyReport` in ``info["supervisor_report"]``."""
-    proposed = np.ascontiguousarray(actions, np.int64).reshape(-1)
-    rep = None
-    if report:
-        state = env.traffic_state()
-        ws = env_workspace(env, state, env.supervisor_tn, Workspace)
-        t0 = time.perf_counter()
-        prio_u, gain = draw_noise(env.rng, state.n_cav, state.n, state.f.shape[1])
-        executed, rep = decide(state, proposed, env.supervisor_tn, prio_u, gain, report=True, workspace=ws)
-        ms = (time.perf_counter() - t0) * 1e3
-    else:
-        executed, ms = supervise_step(env, proposed)
-    return executed, call_info(proposed, executed, ms, rep)
+    def _run(self, state, proposed, last_executed, draws, ws):  # the coded predictor reads only the proposals
+        run_kernel(state, np.ascontiguousarray(proposed, np.int64), self.tn, *draws, ws)
+        return ws.out_i[R_EXEC, :state.n_cav].copy()
+
+    def _report(self, state, proposed, last_executed, draws, ws):
+        return decide(state, proposed, self.tn, *draws, report=True, workspace=ws)

@@ -43,8 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from repro.safety import legacy
-from repro.safety.calls import call_info, env_workspace
+from repro.safety.calls import KernelSupervisor
 from repro.sim import dynamics as dyn
 from repro.sim import road, rules
 
@@ -513,6 +512,17 @@ def _rebase(tf, tk, src, dst, inc, dlist, nd, join, phases):
     return src
 
 
+@njit(cache=True, inline="always")
+def _new_base(tf, tk, src, inc, dlist, nd, join, phases, acts, cav_step, base_acts, base_step, n_cav):
+    """The complete prediction just run (tape 1 - src) becomes the base one (:func:`_rebase`), with its CAV
+    actions and crash sub-steps; returns the new base tape index."""
+    src = _rebase(tf, tk, src, 1 - src, inc, dlist, nd, join, phases)
+    for j in range(n_cav):
+        base_acts[j] = acts[j]
+        base_step[j] = cav_step[j]
+    return src
+
+
 @njit(cache=True)
 def decide_kernel(f0, k0, n, n_cav, proposed, last, sigma, gain, nsub, full, fs, ks, tf, tk, iw, mask, out_i,
                   out_f, cand_i, cand_f, joint, traj):
@@ -601,11 +611,8 @@ def decide_kernel(f0, k0, n, n_cav, proposed, last, sigma, gain, nsub, full, fs,
             if step >= 0 and not full:  # a conflict: the margin now (before a rebase rewrites the base tape)
                 margin = _taped_margin(tf, tk, src, 1 - src, inc, in_d, join, n, ego, lane_change, step, fs, ks)
             if ran == nsub and not full:
-                src = _rebase(tf, tk, src, 1 - src, inc, dlist, nd, join, phases)
+                src = _new_base(tf, tk, src, inc, dlist, nd, join, phases, acts, cav_step, base_acts, base_step, n_cav)
                 have_base = True
-                for j in range(n_cav):
-                    base_acts[j] = acts[j]
-                    base_step[j] = cav_step[j]
         cand_i[ego, p, C_STATE] = EVALUATED
         cand_i[ego, p, C_STEP] = step
         cand_f[ego, p] = margin
@@ -635,11 +642,9 @@ def decide_kernel(f0, k0, n, n_cav, proposed, last, sigma, gain, nsub, full, fs,
             if ran > 0 and (best_a < 0 or _beats(s_a, m_a, best_step, best_margin, nsub)):
                 best_a, best_step, best_margin = a, s_a, m_a
                 if ran == nsub and not full:
-                    src = _rebase(tf, tk, src, 1 - src, inc, dlist, nd, join, phases)
+                    src = _new_base(tf, tk, src, inc, dlist, nd, join, phases, acts, cav_step, base_acts, base_step,
+                                    n_cav)
                     have_base = True
-                    for j in range(n_cav):
-                        base_acts[j] = acts[j]
-                        base_step[j] = cav_step[j]
         if step < 0:
             best_a = p  # report mode: a safe proposal stands whatever the candidates' margins
         out_i[R_EXEC, ego] = best_a
@@ -686,7 +691,7 @@ class Workspace:
 
 def run_kernel(state, proposed, last_executed, tn: int, sigma, gain, ws: Workspace, full: bool = False,
                traj=None) -> int:
-    """Call :func:`decide_kernel` on a :class:`~repro.sim.fast.TrafficState` with a workspace (no checks,
+    """Call :func:`decide_kernel` on a :class:`~repro.sim.state.TrafficState` with a workspace (no checks,
     no allocation beyond numba's: the fast path and the benchmark's timed call)."""
     n, n_cav = state.n, state.n_cav
     # whole workspace arrays (the kernel uses the first n / n_cav entries): one layout, one compilation
@@ -789,43 +794,16 @@ def decide(state, proposed, last_executed, tn: int, sigma, gain, report: bool = 
     return executed, rep
 
 
-def supervise_step(env, proposed: np.ndarray) -> tuple[np.ndarray, float]:
-    """The supervisor on an env's step without a report or an info dict: (executed actions int64 (n_cav,),
-    decision time in ms: the random draws and the compiled decision).  ``proposed``: int64 (n_cav,).  An env
-    with ``supervisor_mode == "legacy"`` gets the authors' supervisor (:mod:`repro.safety.legacy`)."""
-    if getattr(env, "supervisor_mode", "paper") == "legacy":
-        return legacy.supervise_step(env, proposed)
-    state = env.traffic_state()
-    ws = env_workspace(env, state, env.supervisor_tn, Workspace)
-    t0 = time.perf_counter()
-    sigma, gain = draw_noise(env.rng, state.n_cav, state.n, state.f.shape[1])
-    run_kernel(state, proposed, np.ascontiguousarray(env.last_executed, np.int64), env.supervisor_tn, sigma, gain,
-               ws)
-    executed = ws.out_i[R_EXEC, :state.n_cav].copy()
-    return executed, (time.perf_counter() - t0) * 1e3
+class PaperSupervisor(KernelSupervisor):
+    """The paper's supervisor (Algorithm 1, DECISIONS.md §4) of horizon ``tn`` as the env calls it
+    (:class:`repro.sim.env.Supervisor`): the env's traffic state, the random draws from ``env.rng``
+    (:func:`draw_noise`), the previous actions ``env.last_executed``; reports are :class:`SupervisorReport`."""
 
+    mode, workspace_cls, draw = "paper", Workspace, staticmethod(draw_noise)
 
-def supervise(env, actions, report: bool = False):
-    """The supervisor as the environment calls it (``MergeEnv._supervise``): the env's traffic state, the
-    randoms drawn from ``env.rng``, horizon ``env.supervisor_tn``, previous actions ``env.last_executed``.
+    def _run(self, state, proposed, last_executed, draws, ws):
+        run_kernel(state, proposed, np.ascontiguousarray(last_executed, np.int64), self.tn, *draws, ws)
+        return ws.out_i[R_EXEC, :state.n_cav].copy()
 
-    Returns (executed actions int64 (n_cav,), info) with info = {"proposed_actions", "executed_actions",
-    "interventions" (bool per CAV), "supervisor_ms"} (+ "supervisor_report" when ``report``).  An env with
-    ``supervisor_mode == "legacy"`` gets the authors' supervisor (:func:`repro.safety.legacy.supervise`, whose
-    report is a :class:`~repro.safety.legacy.LegacyReport`).
-    """
-    if getattr(env, "supervisor_mode", "paper") == "legacy":
-        return legacy.supervise(env, actions, report)
-    proposed = np.ascontiguousarray(actions, np.int64).reshape(-1)
-    rep = None
-    if report:
-        state = env.traffic_state()
-        ws = env_workspace(env, state, env.supervisor_tn, Workspace)
-        t0 = time.perf_counter()
-        sigma, gain = draw_noise(env.rng, state.n_cav, state.n, state.f.shape[1])
-        executed, rep = decide(state, proposed, env.last_executed, env.supervisor_tn, sigma, gain, report=True,
-                               workspace=ws)
-        ms = (time.perf_counter() - t0) * 1e3
-    else:
-        executed, ms = supervise_step(env, proposed)
-    return executed, call_info(proposed, executed, ms, rep)
+    def _report(self, state, proposed, last_executed, draws, ws):
+        return decide(state, proposed, last_executed, self.tn, *draws, report=True, workspace=ws)

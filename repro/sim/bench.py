@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from repro.sim.env import make_env
+from repro.sim import make_env, make_vec_env
 from repro.sim.rules import IDLE
 
 
@@ -57,7 +57,6 @@ def bench_sim(mode: str = "hard", episodes: int = 3, min_seconds: float = 2.0, n
     min(episodes, 3)), the fast backend's single env through ``step`` (with its info dict) and through
     ``advance`` (the training loop's step), its batched throughput, resets/s, and the numba load/compile
     time (paid once per machine: kernels are cached)."""
-    from repro.sim import make_vec_env
     from repro.sim.highway_stock import StockHighwayMergeEnv
 
     seeds = np.arange(episodes)

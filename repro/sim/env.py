@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -27,13 +28,25 @@ from repro.scenario import (  # noqa: F401  (re-exported: the env's clock)
 from repro.sim import dynamics as dyn
 from repro.sim import road, rules
 from repro.sim.scene import Scene, sample_scene
+from repro.sim.state import TrafficState
 
 # Lane-change weight w_l when not given: the single through-lane reward has no r_l (paper Eq. 1), the
 # multiple through-lane one weighs it 2 (DECISIONS.md §6, as coded).
 DEFAULT_W_L = {1: 0.0, 2: 2.0}
-# The safety supervisor's variants: the paper's Algorithm 1 predicted with the simulator (DECISIONS.md §4) and
-# the authors' code with its quirks (reference-code.md §6; docs/supervisor.md, "Legacy mode").
-SUPERVISOR_MODES = ("paper", "legacy")
+
+
+class Supervisor(Protocol):
+    """What an env hands its CAVs' proposed actions to before executing them: the safety supervisor
+    (:mod:`repro.safety` implements it, in its "paper" and "legacy" modes; docs/supervisor.md).  It reads the
+    env only through what :class:`MergeEnv` declares for it: :meth:`MergeEnv.traffic_state`, ``env.rng`` (its
+    random draws) and ``env.last_executed`` (the previous step's executed actions); its scratch is its own."""
+
+    tn: int  # the horizon T_n, in policy steps
+    mode: str  # "paper" | "legacy"
+
+    def step(self, env: MergeEnv, proposed: np.ndarray) -> tuple[np.ndarray, float]:
+        """(executed actions int64 (n_cav,), decision time in ms) for the proposals ``proposed`` (int64
+        (n_cav,)) on the env's current state."""
 
 
 @dataclass(frozen=True)
@@ -72,8 +85,8 @@ class MergeEnv(ABC):
     ``reset(seed=None, scene=None) -> (obs, info)``; ``step(actions) -> (obs, rewards, terminated,
     truncated, info)`` with ``obs`` (n_cav, N, 5) float32 (N = 5 vehicles, 8 with two through lanes) and
     ``rewards`` (n_cav,) the training reward (regional "local" reward, or the global mean with
-    ``reward="global"``).  ``supervisor`` (T_n, None = off) turns the safety supervisor on, in
-    ``supervisor_mode`` "paper" (default) or "legacy" (the authors' code).  ``w_l`` (None = 0 for one
+    ``reward="global"``).  ``supervisor`` (a :class:`Supervisor`, None = off; ``repro.envs.make_env(...,
+    tn=...)`` builds one) replaces unsafe proposals before each step.  ``w_l`` (None = 0 for one
     through lane, 2 for two) weighs the lane-change cost r_l = -1 of a CAV whose executed action is a valid
     LANE_LEFT / LANE_RIGHT.  ``advance(actions)``
     is ``step`` for training loops: the same transition, no info dict (a :class:`StepResult`).
@@ -82,19 +95,14 @@ class MergeEnv(ABC):
     backend: str = ""
 
     def __init__(self, mode: str = "easy", reward: str = "local", w_c: float = 200.0, w_s: float = 1.0,
-                 w_h: float = 4.0, w_m: float = 4.0, supervisor: int | None = None, seed=None,
-                 render_mode: str | None = "rgb_array", lanes: int = 1, w_l: float | None = None,
-                 supervisor_mode: str = "paper"):
+                 w_h: float = 4.0, w_m: float = 4.0, supervisor: Supervisor | None = None, seed=None,
+                 render_mode: str | None = "rgb_array", lanes: int = 1, w_l: float | None = None):
         self.road_spec = road.road_spec(lanes)
         self.lanes = int(lanes)
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
         if reward not in ("local", "global"):
             raise ValueError(f"unknown reward {reward!r}; choose 'local' or 'global'")
-        if supervisor is not None and int(supervisor) < 1:
-            raise ValueError(f"supervisor horizon T_n must be >= 1 policy step, got {supervisor}")
-        if supervisor_mode not in SUPERVISOR_MODES:
-            raise ValueError(f"unknown supervisor_mode {supervisor_mode!r}; choose 'paper' or 'legacy'")
         self.mode = mode
         self.reward_type = reward
         w_l = DEFAULT_W_L[self.lanes] if w_l is None else float(w_l)
@@ -102,8 +110,7 @@ class MergeEnv(ABC):
         self.obs_vehicles = rules.OBS_VEHICLES_BY_LANES[self.lanes]
         self.max_cav = MAX_CAV_BY_LANES[self.lanes][mode]
         self.max_vehicles = MAX_VEHICLES_BY_LANES[self.lanes][mode]
-        self.supervisor_tn = None if supervisor is None else int(supervisor)
-        self.supervisor_mode = supervisor_mode
+        self.supervisor = supervisor
         self.render_mode = render_mode
         self.rng = np.random.default_rng(seed)
         self.steps = 0
@@ -111,7 +118,6 @@ class MergeEnv(ABC):
         self.scene: Scene | None = None
         self.last_executed = np.zeros(0, np.int64)
         self._mask = np.zeros((0, rules.N_ACTIONS), np.bool_)  # the masks the next actions are chosen under
-        self._supervisor = None
         self._result = StepResult()
 
     # --- what a backend provides -----------------------------------------------------------------
@@ -132,6 +138,17 @@ class MergeEnv(ABC):
     @abstractmethod
     def arrays(self) -> tuple:
         """(x, y, heading, speed, lane, crashed, is_cav, speed_index) of all vehicles, CAVs first."""
+
+    @abstractmethod
+    def traffic_state(self) -> TrafficState:
+        """The vehicles in the array layout of :mod:`repro.sim.dynamics`, CAVs first: what the supervisor
+        predicts from (the live state on the fast backend, a snapshot on the highway one; copy it before
+        changing it)."""
+
+    @property
+    def tn(self) -> int | None:
+        """The supervisor's horizon T_n (policy steps), None without a supervisor."""
+        return None if self.supervisor is None else self.supervisor.tn
 
     # --- the shared episode logic ------------------------------------------------------------------
     def reset(self, seed=None, scene: Scene | None = None, n_cav: int | None = None):
@@ -163,9 +180,9 @@ class MergeEnv(ABC):
     def step(self, actions):
         a = self._check_actions(actions)
         proposed = a.copy()
-        sup_info = {}
-        if self.supervisor_tn is not None:
-            a, sup_info = self._supervise(a)
+        ms = None
+        if self.supervisor is not None:
+            a, ms = self.supervisor.step(self, a)
         self.steps += 1
         changed = rules.lane_changes(a, self._mask, self.n_cav) if self.weights.w_l != 0.0 else None
         self._simulate(a, self.steps >= POLICY_STEPS)
@@ -173,7 +190,8 @@ class MergeEnv(ABC):
         obs, info = self._observe(changed)
         info["proposed_actions"] = proposed
         info["executed_actions"] = a.copy()
-        info.update(sup_info)
+        if ms is not None:
+            info["interventions"], info["supervisor_ms"] = a != proposed, ms
         return self._outcome(obs, info)
 
     def advance(self, actions) -> StepResult:
@@ -204,7 +222,7 @@ class MergeEnv(ABC):
         vehicle's limits (``dynamics.COMMAND_ACC_MAX``, ``COMMAND_STEER_MAX``).  HDVs, collisions,
         observation, rewards and termination are those of :meth:`step`; no supervisor (it checks
         meta-actions).  ``info["executed_actions"]`` keeps the last meta-actions (IDLE at the start)."""
-        if self.supervisor_tn is not None:
+        if self.supervisor is not None:
             raise ValueError("step_commands: the safety supervisor checks meta-actions; build the env without it")
         c = np.asarray(commands, np.float64).reshape(-1, 2) if np.size(commands) else np.zeros((0, 2))
         if c.shape[0] != self.n_cav:
@@ -223,11 +241,6 @@ class MergeEnv(ABC):
         reward = info["local_rewards"] if self.reward_type == "local" else np.full(self.n_cav,
                                                                                      info["global_reward"])
         return obs, reward, terminated, False, info
-
-    def _supervise(self, actions):
-        from repro.safety import supervise  # the supervisor works on either backend's arrays
-
-        return supervise(self, actions)
 
     def _observe(self, changed=None):
         """Observation and info of the current state; ``changed``: who changed lanes on the step just
@@ -290,23 +303,3 @@ class MergeEnv(ABC):
     def close(self) -> None:  # noqa: B027 - nothing to release by default; the highway viewer overrides it
         return None
 
-
-def make_env(mode: str = "easy", backend: str = "fast", lanes: int = 1, **config) -> MergeEnv:
-    """The merge scenario on the ``fast`` (numba, default) or ``highway`` (highway-env 1.12.1) backend,
-    with ``lanes`` through lanes (1: the paper's main scenario; 2: the multiple through-lane case of
-    §V-G, DECISIONS.md §6).
-
-    ``config``: ``reward`` ("local" | "global"), ``w_c``, ``w_s``, ``w_h``, ``w_m``, ``w_l`` (lane-change
-    cost; None = 0 for one through lane, 2 for two), ``supervisor`` (T_n policy steps, None = off),
-    ``supervisor_mode`` ("paper" | "legacy"), ``seed``, ``render_mode``.
-    """
-    road.road_spec(lanes)  # ValueError for an unbuilt lane count
-    if backend == "fast":
-        from repro.sim.fast import FastMergeEnv
-
-        return FastMergeEnv(mode, lanes=lanes, **config)
-    if backend == "highway":
-        from repro.sim.highway import HighwayMergeEnv
-
-        return HighwayMergeEnv(mode, lanes=lanes, **config)
-    raise ValueError(f"unknown backend {backend!r}; choose 'fast' or 'highway'")

@@ -1,13 +1,12 @@
 """The fast backend: the merge scenario on arrays (numba), single and batched.
 
 ``FastMergeEnv`` has the same API, observations, rewards, masks and info as the highway backend (the
-shared episode logic of :class:`repro.sim.env.MergeEnv`); its state is a :class:`TrafficState` that the
-safety supervisor clones and steps cheaply.  ``FastVecEnv`` steps many scenes in one compiled call.
+shared episode logic of :class:`repro.sim.env.MergeEnv`); its state is a
+:class:`~repro.sim.state.TrafficState` that the safety supervisor clones and steps cheaply.  ``FastVecEnv``
+steps many scenes in one compiled call.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -17,51 +16,7 @@ from repro.sim import dynamics as dyn
 from repro.sim import road, rules
 from repro.sim.env import DEFAULT_W_L, MergeEnv
 from repro.sim.scene import Scene, sample_scene
-
-
-@dataclass
-class TrafficState:
-    """One scene's vehicles as arrays (see :mod:`repro.sim.dynamics` for the layout)."""
-
-    f: np.ndarray
-    k: np.ndarray
-    n: int
-    n_cav: int
-
-    @classmethod
-    def empty(cls, n_max: int) -> TrafficState:
-        return cls(np.zeros((dyn.NF, n_max)), np.zeros((dyn.NK, n_max), np.int64), 0, 0)
-
-    def clone(self) -> TrafficState:
-        return TrafficState(self.f.copy(), self.k.copy(), self.n, self.n_cav)
-
-    def place(self, scene: Scene, lanes: int = 1) -> None:
-        """Put the scene's vehicles on the road with ``lanes`` through lanes."""
-        v = scene.vehicles
-        self.n, self.n_cav = len(v), scene.n_cav
-        spec = road.road_spec(lanes)
-        lane = np.array([spec.lane_code(s.lane) for s in v], np.int64)
-        s = np.array([s.s for s in v], np.float64)
-        speed = np.array([s.speed for s in v], np.float64)
-        target = np.array([s.speed if s.target_speed is None else s.target_speed for s in v], np.float64)
-        is_cav = np.array([s.kind == "cav" for s in v], np.int64)
-        dyn.place(self.f, self.k, lane, s, speed, target, is_cav)
-
-    def step(self, actions: np.ndarray, stop_on_time: bool = False, gain: np.ndarray | None = None) -> int:
-        """Advance one policy step in place; returns the number of sub-steps simulated."""
-        if gain is None:
-            gain = np.ones((2, self.f.shape[1]))
-        return dyn.policy_step(self.f, self.k, self.n, self.n_cav, np.asarray(actions, np.int64),
-                               stop_on_time, gain)
-
-    def step_commands(self, commands: np.ndarray, stop_on_time: bool = False, gain: np.ndarray | None = None) -> int:
-        """Advance one policy step in place with the CAVs on continuous commands, (n_cav, 2) rows of
-        [acceleration m/s^2, steering rad] held over the sub-steps; returns the sub-steps simulated."""
-        if gain is None:
-            gain = np.ones((2, self.f.shape[1]))
-        c = np.ascontiguousarray(commands, np.float64).reshape(self.n_cav, 2)
-        return dyn.policy_step_commands(self.f, self.k, self.n, self.n_cav, c[:, 0].copy(), c[:, 1].copy(),
-                                        stop_on_time, gain)
+from repro.sim.state import TrafficState
 
 
 class FastMergeEnv(MergeEnv):
@@ -129,14 +84,12 @@ class FastMergeEnv(MergeEnv):
         }
 
     def _advance(self, actions):
-        """The transition of ``step``: (executed actions, proposed, supervisor info or None, terminated by a
-        CAV crash, global reward); the observation, rewards and masks land in the buffers."""
+        """The transition of ``step``: (executed actions, proposed, the supervisor's decision time in ms or None,
+        terminated by a CAV crash, global reward); the observation, rewards and masks land in the buffers."""
         a = self._check_actions(actions)
         proposed, sup = a, None
-        if self.supervisor_tn is not None:
-            from repro.safety.supervisor import supervise_step
-
-            a, sup = supervise_step(self, a)
+        if self.supervisor is not None:
+            a, sup = self.supervisor.step(self, a)
         self.steps += 1
         st = self.state
         crashed, glob = _env_step(st.f, st.k, st.n, st.n_cav, a, self.steps >= POLICY_STEPS, self._gain,

@@ -16,15 +16,14 @@ import numpy as np
 from gymnasium import spaces
 
 from repro.scenario import MAX_CAV_BY_LANES
-from repro.sim import rules
-from repro.sim.env import make_env
+from repro.sim import make_env, rules
 
 
 class MergeGymEnv(gymnasium.Env):
     """``reset(seed=None, options={"scene": Scene, "n_cav": int})``; ``step(action) -> (obs, global
     reward, terminated, truncated, info)``.  Keyword arguments other than ``mode`` and ``backend`` go to
-    :func:`repro.sim.env.make_env` (``lanes``, ``reward``, ``w_c``, ``w_s``, ``w_h``, ``w_m``, ``w_l``,
-    ``supervisor``, ``supervisor_mode``, ``seed``)."""
+    :func:`repro.sim.make_env` (``lanes``, ``reward``, ``w_c``, ``w_s``, ``w_h``, ``w_m``, ``w_l``, ``seed``,
+    ``supervisor``: a supervisor object, e.g. ``repro.safety.make_supervisor(8)``)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
 

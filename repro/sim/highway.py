@@ -32,10 +32,12 @@ from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import Obstacle
 
 from repro.scenario import DT, SUBSTEPS
+from repro.sim import dynamics as dyn
 from repro.sim import road as geo
 from repro.sim import rules
 from repro.sim.env import MergeEnv
 from repro.sim.scene import Scene
+from repro.sim.state import TrafficState
 
 _LINE_TYPES = {"continuous": LineType.CONTINUOUS_LINE, "striped": LineType.STRIPED, "none": LineType.NONE}
 
@@ -482,9 +484,6 @@ class HighwayMergeEnv(MergeEnv):
     def traffic_state(self):
         """A snapshot of the vehicles in the fast backend's array layout (what the safety supervisor
         predicts from; the dynamics of both backends are the same, so are its predictions)."""
-        from repro.sim import dynamics as dyn
-        from repro.sim.fast import TrafficState
-
         vehicles = self.road.vehicles
         state = TrafficState.empty(max(self.max_vehicles + 1, len(vehicles)))
         state.n, state.n_cav = len(vehicles), len(self.cavs)

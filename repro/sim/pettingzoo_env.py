@@ -1,4 +1,5 @@
-"""PettingZoo view of the merge scenario: ``parallel_env(mode="hard", lanes=1, tn=8)``.
+"""PettingZoo view of a merge env: ``MergeParallelEnv(env)``; ``repro.envs.parallel_env(mode="hard", lanes=1,
+tn=8)`` builds one with its env and supervisor.
 
 Multi-agent libraries (BenchMARL, TorchRL, SuperSuit / Stable-Baselines3, RLlib) speak PettingZoo's
 ``ParallelEnv``; this is the :class:`~repro.sim.env.MergeEnv` behind it, nothing re-implemented:
@@ -15,8 +16,8 @@ Multi-agent libraries (BenchMARL, TorchRL, SuperSuit / Stable-Baselines3, RLlib)
 - one episode ends for every agent at once: ``terminations`` at a CAV crash or at the scenario's time
   limit (100 policy steps, terminal as in the authors' code, docs/deviations.md), ``truncations`` only
   when ``max_cycles`` < 100 cuts the episode short;
-- with ``tn`` the safety supervisor (T_n policy steps; ``supervisor_mode`` "paper", the default, or
-  "legacy", the authors' code) replaces unsafe actions; ``infos[agent]`` then
+- with the safety supervisor on the env (``parallel_env(tn=...)``: T_n policy steps; ``supervisor_mode``
+  "paper", the default, or "legacy", the authors' code) unsafe actions are replaced; ``infos[agent]`` then
   tells the ``proposed_action``, the ``executed_action`` and whether it was ``replaced``;
 - ``render()`` returns an RGB frame of highway-env's viewer (``repro.sim.highway.MergeViewer``);
   ``state()`` a global view for centralised critics: every vehicle slot [presence, x/150, y/12, vx/45,
@@ -33,7 +34,7 @@ from pettingzoo import ParallelEnv
 
 from repro.scenario import MAX_CAV_BY_LANES, MAX_VEHICLES_BY_LANES
 from repro.sim import rules
-from repro.sim.env import POLICY_STEPS, make_env
+from repro.sim.env import POLICY_STEPS, MergeEnv
 
 STATE_FEATURES = 6  # presence, x, y, vx, vy (scaled as the observation's ego row), is_cav
 
@@ -43,25 +44,22 @@ def agent_name(i: int) -> str:
 
 
 class MergeParallelEnv(ParallelEnv):
-    """The merge scenario as a PettingZoo ``ParallelEnv`` (see the module doc).  Keyword arguments other
-    than the ones named go to :func:`repro.sim.env.make_env` (``w_c``, ``w_s``, ``w_h``, ``w_m``, ``w_l``)."""
+    """The merge env ``env`` (any backend, with or without its supervisor) as a PettingZoo ``ParallelEnv``
+    (see the module doc); ``max_cycles`` < 100 truncates its episodes."""
 
     metadata = {"name": "repro_merge_v0", "render_modes": ["rgb_array"], "render_fps": 5, "is_parallelizable": True}
 
-    def __init__(self, mode: str = "easy", lanes: int = 1, tn: int | None = None, reward: str = "local",
-                 backend: str = "fast", render_mode: str | None = "rgb_array", max_cycles: int = POLICY_STEPS,
-                 seed: int | None = None, supervisor_mode: str = "paper", **config):
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r} is not supported; use 'rgb_array' or None")
-        self.env = make_env(mode, backend=backend, lanes=lanes, reward=reward, supervisor=tn, seed=seed,
-                            render_mode=render_mode, supervisor_mode=supervisor_mode, **config)
-        self.render_mode = render_mode
+    def __init__(self, env: MergeEnv, max_cycles: int = POLICY_STEPS):
+        if env.render_mode is not None and env.render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {env.render_mode!r} is not supported; use 'rgb_array' or None")
+        self.env = env
+        self.render_mode = env.render_mode
         self.max_cycles = int(max_cycles)
-        self.possible_agents = [agent_name(i) for i in range(MAX_CAV_BY_LANES[self.env.lanes][mode])]
+        self.possible_agents = [agent_name(i) for i in range(MAX_CAV_BY_LANES[env.lanes][env.mode])]
         self.agents: list[str] = []
         self._obs_space = spaces.Box(-np.inf, np.inf, (self.env.obs_vehicles, rules.OBS_FEATURES), np.float32)
         self._act_space = spaces.Discrete(rules.N_ACTIONS)
-        self._max_vehicles = MAX_VEHICLES_BY_LANES[self.env.lanes][mode]
+        self._max_vehicles = MAX_VEHICLES_BY_LANES[env.lanes][env.mode]
         self.state_space = spaces.Box(-np.inf, np.inf, (self._max_vehicles, STATE_FEATURES), np.float32)
 
     # one space object for every agent and call (PettingZoo's requirement; the agents are homogeneous)
@@ -158,10 +156,3 @@ class MergeParallelEnv(ParallelEnv):
                 out[name]["replaced"] = bool(proposed[i] != executed[i])
         return out
 
-
-def parallel_env(mode: str = "easy", lanes: int = 1, tn: int | None = None, **config) -> MergeParallelEnv:
-    """The merge scenario of traffic density ``mode`` on the road with ``lanes`` through lanes, with the
-    safety supervisor of horizon ``tn`` policy steps (None = off), as a PettingZoo ``ParallelEnv``.
-    ``config``: ``supervisor_mode`` ("paper" | "legacy"), ``reward``, ``backend``, ``render_mode``,
-    ``max_cycles``, ``seed``, reward weights."""
-    return MergeParallelEnv(mode, lanes=lanes, tn=tn, **config)

@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 
 from repro.sim import road, rules
-from repro.sim.env import make_env
 
 COLUMNS = ("step", "vehicle", "kind", "x", "y", "heading", "speed", "lane", "crashed", "action", "reward")
 POLICIES = ("idle", "random")
@@ -55,14 +54,13 @@ def actor(policy, seed: int):
     return random_valid
 
 
-def rollout(backend: str, mode: str, seed: int, policy, out: Path, **config) -> Path:
-    """Run one episode of ``mode`` (scene drawn with ``seed``) under ``policy`` (see :func:`actor`) and
-    write it to ``out``.  ``config`` goes to :func:`repro.sim.env.make_env`.  The file is written
-    atomically (temporary file + ``os.replace``).
+def rollout(env, seed: int, policy, out: Path) -> Path:
+    """Run one episode of the merge env ``env`` (a ``MergeEnv``, any backend, with or without its supervisor;
+    scene drawn with ``seed``) under ``policy`` (see :func:`actor`), write it to ``out`` and close the env.  The
+    file is written atomically (temporary file + ``os.replace``).
     """
     act = actor(policy, seed)
     out = Path(out)
-    env = make_env(mode, backend=backend, **config)
     obs, info = env.reset(seed=seed)
     rows = list(_rows(0, env))
     done = False

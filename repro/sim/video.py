@@ -285,5 +285,5 @@ def episode_video(env, act, path: Path | str, seed=None, scene=None, n_cav: int 
                   title: str = "", on_frame=None) -> tuple[Path, list[SubStep]]:
     """Record one episode (:func:`record_episode`) and write its video; returns (path, sub-steps)."""
     subs = record_episode(env, act, seed=seed, scene=scene, n_cav=n_cav)
-    frames = render_frames(subs, env.lanes, env.supervisor_tn, title, on_frame)
+    frames = render_frames(subs, env.lanes, env.tn, title, on_frame)
     return write_video(frames, path), subs

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from repro.algos.evaluate import EpisodeBuffer, obs_shape, policy_generator, run_episode
-from repro.sim import make_env
+from repro.envs import make_env
 
 
 class _StepOnly:
@@ -38,7 +38,7 @@ def test_advance_and_step_loops_agree(mode, lanes, tn, stored):
     for seed in range(3):
         rows, bufs = [], []
         for wrap in (lambda e: e, _StepOnly):
-            env = wrap(make_env(mode, backend="fast", lanes=lanes, supervisor=tn))
+            env = wrap(make_env(mode, backend="fast", lanes=lanes, tn=tn))
             buf = EpisodeBuffer(8, obs=obs_shape(lanes))
             row = run_episode(env, _Uniform(), policy_generator(seed, 1), seed, buffer=buf, stored_action=stored)
             row.pop("supervisor_ms")  # a wall time

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from repro.algos import evaluate, mpc, runs
-from repro.sim import Scene, make_env, road, rules
+from repro.envs import make_env
+from repro.sim import Scene, road, rules
 from repro.sim import dynamics as dyn
 from repro.sim.scene import cav, hdv
 
@@ -78,7 +79,7 @@ def test_step_commands_check_their_input():
         env.step_commands([[0.0, 0.0], [0.0, 0.0]])
     with pytest.raises(ValueError, match="finite"):
         env.step_commands([[np.nan, 0.0]])
-    sup = make_env("easy", supervisor=3)
+    sup = make_env("easy", tn=3)
     sup.reset(scene=Scene((cav(MAIN, 50.0),)))
     with pytest.raises(ValueError, match="supervisor"):
         sup.step_commands([[0.0, 0.0]])

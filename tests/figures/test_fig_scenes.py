@@ -136,7 +136,7 @@ def test_the_report_reproduces_the_env_decisions():
 
     def check(env, pre, info):
         if pre is not None and info["interventions"].any():
-            rep = replay.supervisor_report(pre, info["proposed_actions"], env.supervisor_tn)
+            rep = replay.supervisor_report(pre, info["proposed_actions"], env.tn)
             assert rep.executed.tolist() == info["executed_actions"].tolist()
             seen.append(info["step"])
 

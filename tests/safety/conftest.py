@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from repro.sim import Scene, make_env
+from repro.envs import make_env
+from repro.sim import Scene
 
 _STATES: dict = {}
 
@@ -15,7 +16,7 @@ def collect_states(mode: str, count: int, tn: int, seed: int = 0):
     uniformly random masked policy run under the supervisor with horizon ``tn``."""
     key = (mode, count, tn, seed)
     if key not in _STATES:
-        env = make_env(mode, backend="fast", supervisor=tn)
+        env = make_env(mode, backend="fast", tn=tn)
         rng = np.random.default_rng([seed, 1])
         out, ep = [], 0
         while len(out) < count:
@@ -41,7 +42,7 @@ def scene_env():
     """``scene_env(vehicles, tn=8, last=None)``: a supervised fast env reset to a hand-built scene."""
 
     def make(vehicles, tn: int = 8, last=None, mode: str = "hard"):
-        env = make_env(mode, backend="fast", supervisor=tn, seed=0)
+        env = make_env(mode, backend="fast", tn=tn, seed=0)
         env.reset(scene=Scene(tuple(vehicles)))
         if last is not None:
             env.last_executed = np.asarray(last, np.int64)

@@ -6,13 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from repro.sim import make_env
+from repro.envs import make_env
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_both_backends_take_the_same_decisions(seed):
-    fast = make_env("hard", backend="fast", supervisor=8)
-    highway = make_env("hard", backend="highway", supervisor=8)
+    fast = make_env("hard", backend="fast", tn=8)
+    highway = make_env("hard", backend="highway", tn=8)
     _, info_f = fast.reset(seed=seed)
     _, info_h = highway.reset(seed=seed)
     rng = np.random.default_rng([seed, 3])

@@ -11,8 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from repro.safety import legacy, supervise
-from repro.sim import Scene, make_env
+from repro.envs import make_env
+from repro.safety import legacy
+from repro.sim import Scene
 from repro.sim import dynamics as dyn
 from repro.sim.rules import FASTER, IDLE, LANE_LEFT, LANE_RIGHT, SLOWER
 from repro.sim.scene import cav, hdv
@@ -22,14 +23,14 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _env(vehicles, tn: int = 8, mode: str = "legacy", backend: str = "fast"):
-    env = make_env("hard", backend=backend, supervisor=tn, supervisor_mode=mode, seed=0)
+    env = make_env("hard", backend=backend, tn=tn, supervisor_mode=mode, seed=0)
     env.reset(scene=Scene(tuple(vehicles)))
     return env
 
 
 def _decide(vehicles, proposed, tn: int = 8):
     env = _env(vehicles, tn)
-    executed, info = supervise(env, np.asarray(proposed), report=True)
+    executed, info = env.supervisor.supervise(env, np.asarray(proposed), report=True)
     return env, executed, info["supervisor_report"]
 
 
@@ -69,7 +70,8 @@ def test_ramp_cav_toward_the_obstacle_brakes_where_the_paper_mode_merges():
     rooms = rep.replacements[0][0].rooms
     assert rooms[SLOWER] > rooms[LANE_LEFT] > rooms[IDLE] > 0 > rooms[FASTER]
     assert rooms[IDLE] == pytest.approx(420.0 - (320.0 + 70.0 + 25.0 * 17 / 15), abs=1e-9)  # at the collision point
-    paper, _ = supervise(_env(vehicles, mode="paper"), np.array([IDLE]))
+    env = _env(vehicles, mode="paper")
+    paper, _ = env.supervisor.supervise(env, np.array([IDLE]))
     assert paper.tolist() == [LANE_LEFT]
 
 
@@ -151,7 +153,7 @@ def test_neighbours_crashed_flags_are_reset_after_a_replacement():
     # its flag; then it moves with the command predicted at the first sub-step
     env = _env([cav(AB0, 100.0, 25.0), hdv(AB0, 115.0, 10.0)])
     env.state.k[dyn.CRASHED, 1] = 1
-    executed, info = supervise(env, np.array([IDLE]), report=True)
+    executed, info = env.supervisor.supervise(env, np.array([IDLE]), report=True)
     rep = info["supervisor_report"]
     assert _steps(rep, 0) == [(7, SLOWER)] and executed.tolist() == [SLOWER]
     x = rep.trajectories[1][:, legacy.P_X]
@@ -165,7 +167,7 @@ def test_priority_order_on_a_known_scene():
     env = _env(vehicles)
     rng_copy = np.random.Generator(np.random.PCG64())
     rng_copy.bit_generator.state = env.rng.bit_generator.state
-    _, info = supervise(env, np.full(3, IDLE), report=True)
+    _, info = env.supervisor.supervise(env, np.full(3, IDLE), report=True)
     rep = info["supervisor_report"]
     h = 0.5 * np.log(np.array([60.0, 60.0, 15.0]) / 30.0)
     np.testing.assert_allclose(rep.headway_term, h, rtol=0, atol=1e-12)
@@ -198,7 +200,7 @@ def test_draws_come_from_the_env_generator_in_a_fixed_order_and_count():
     for proposed in ([SLOWER, IDLE], [FASTER, FASTER]):
         env = _env(vehicles)
         start = env.rng.bit_generator.state
-        executed, _ = supervise(env, np.array(proposed))
+        executed, _ = env.supervisor.supervise(env, np.array(proposed))
         states.append(env.rng.bit_generator.state)
         ref = np.random.Generator(np.random.PCG64())
         ref.bit_generator.state = start
@@ -208,7 +210,7 @@ def test_draws_come_from_the_env_generator_in_a_fixed_order_and_count():
 
 
 def _play(backend, seed, steps=100, lanes=1):
-    env = make_env("hard", backend=backend, supervisor=8, supervisor_mode="legacy", lanes=lanes)
+    env = make_env("hard", backend=backend, tn=8, supervisor_mode="legacy", lanes=lanes)
     _, info = env.reset(seed=seed)
     rng = np.random.default_rng([seed, 3])
     log = []
@@ -250,10 +252,9 @@ def test_same_seed_same_decisions_and_replacements_are_valid(lanes):
 # --- config, run ids, CLI, index, evaluation ---------------------------------------------------------------
 def test_config_field_and_hash_rule():
     from repro.algos import runs
-    from repro.algos.config import LATER_FIELDS, SUPERVISOR_MODES, TrainConfig
-    from repro.sim.env import SUPERVISOR_MODES as ENV_MODES
+    from repro.algos.config import LATER_FIELDS, TrainConfig
 
-    assert SUPERVISOR_MODES == ENV_MODES and LATER_FIELDS["supervisor_mode"] == "paper"
+    assert LATER_FIELDS["supervisor_mode"] == "paper"
     paper = TrainConfig(tn=8)
     assert paper.supervisor_mode == "paper" and "supervisor_mode" not in runs.semantic_config(paper)
     assert runs.run_id(TrainConfig(tn=8, supervisor_mode="paper")) == runs.run_id(paper)
@@ -269,7 +270,7 @@ def test_config_field_and_hash_rule():
         TrainConfig(tn=8, supervisor_mode="coded")
     assert "supervisor_mode" in str(e.value) and "'paper' or 'legacy'" in str(e.value) and "\n" not in str(e.value)
     with pytest.raises(ValueError, match="supervisor_mode"):
-        make_env("easy", supervisor=3, supervisor_mode="authors")
+        make_env("easy", tn=3, supervisor_mode="authors")
 
 
 def test_every_cached_run_keeps_its_id_and_name():
@@ -295,9 +296,9 @@ def test_a_run_config_maps_to_its_env_with_its_mode():
     assert from_manifest(TrainConfig, base).supervisor_mode == "paper"
     cfg = from_manifest(TrainConfig, {**base, "supervisor_mode": "legacy"})
     kw = env_config(cfg)
-    assert kw["supervisor"] == 8 and kw["supervisor_mode"] == "legacy"
+    assert kw["tn"] == 8 and kw["supervisor_mode"] == "legacy"
     env = make_env(cfg.mode, backend=cfg.backend, **kw)
-    assert (env.supervisor_tn, env.supervisor_mode) == (8, "legacy")
+    assert (env.tn, env.supervisor.mode) == (8, "legacy") and isinstance(env.supervisor, legacy.LegacySupervisor)
 
 
 def test_cli_option(capsys):
@@ -336,8 +337,8 @@ def test_a_legacy_run_trains_and_is_tested_in_its_own_mode(tmp_path, monkeypatch
     from repro.safety import supervisor
 
     calls = []
-    real = legacy.supervise_step
-    monkeypatch.setattr(legacy, "supervise_step", lambda env, a: calls.append(1) or real(env, a))
+    real = legacy.LegacySupervisor.step
+    monkeypatch.setattr(legacy.LegacySupervisor, "step", lambda self, env, a: calls.append(1) or real(self, env, a))
 
     def paper_kernel(*args, **kwargs):
         raise AssertionError("the paper-mode supervisor ran for a legacy run")

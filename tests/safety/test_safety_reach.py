@@ -6,9 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from repro.envs import make_env
 from repro.safety import draw_noise
 from repro.safety import supervisor as S
-from repro.sim import Scene, VehicleSpec, make_env
+from repro.sim import Scene, VehicleSpec
 from repro.sim import dynamics as dyn
 from repro.sim.rules import FASTER, IDLE, SLOWER
 
@@ -26,7 +27,7 @@ def _fast_and_full(st, proposed, last, tn, sigma, gain, ws):
 
 
 def _state(vehicles, tn=3):
-    env = make_env("hard", backend="fast", supervisor=tn, seed=0)
+    env = make_env("hard", backend="fast", tn=tn, seed=0)
     env.reset(scene=Scene(tuple(vehicles)))
     return env, env.traffic_state()
 
@@ -130,12 +131,12 @@ def test_env_draws_and_decisions_equal_the_full_prediction(monkeypatch, mode, tn
     def full_step(env, proposed):
         state = env.traffic_state()
         sigma, gain = draw_noise(env.rng, state.n_cav, state.n, state.f.shape[1])
-        executed, _ = S.decide(state, proposed, env.last_executed, env.supervisor_tn, sigma, gain, report=True)
+        executed, _ = S.decide(state, proposed, env.last_executed, env.tn, sigma, gain, report=True)
         return executed, 0.0
 
-    fast_env = make_env(mode, backend="fast", supervisor=tn)
-    full_env = make_env(mode, backend="fast", supervisor=tn)
-    fast_step = S.supervise_step
+    fast_env = make_env(mode, backend="fast", tn=tn)
+    full_env = make_env(mode, backend="fast", tn=tn)
+    monkeypatch.setattr(full_env.supervisor, "step", full_step)
     for seed in range(6):
         _, info = fast_env.reset(seed=seed)
         full_env.reset(seed=seed)
@@ -143,9 +144,7 @@ def test_env_draws_and_decisions_equal_the_full_prediction(monkeypatch, mode, tn
         while True:
             a = np.array([rng.choice(np.flatnonzero(r)) for r in info["action_mask"]])
             obs, rew, term, _, info = fast_env.step(a)
-            monkeypatch.setattr(S, "supervise_step", full_step)
             obs2, rew2, term2, _, info2 = full_env.step(a)
-            monkeypatch.setattr(S, "supervise_step", fast_step)
             np.testing.assert_array_equal(info["executed_actions"], info2["executed_actions"])
             np.testing.assert_array_equal(obs, obs2)
             np.testing.assert_array_equal(rew, rew2)

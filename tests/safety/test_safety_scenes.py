@@ -4,16 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from repro.safety import draw_noise, supervise
+from repro.envs import make_env
+from repro.safety import draw_noise
 from repro.safety.supervisor import SIGMA_STD
-from repro.sim import VehicleSpec, make_env
+from repro.sim import VehicleSpec
 from repro.sim.rules import FASTER, IDLE, LANE_LEFT, SLOWER
 
 AB0, BC0, BC1 = ("a", "b", 0), ("b", "c", 0), ("b", "c", 1)
 
 
 def _decide(env, proposed):
-    executed, info = supervise(env, np.asarray(proposed), report=True)
+    executed, info = env.supervisor.supervise(env, np.asarray(proposed), report=True)
     return executed, info["supervisor_report"]
 
 
@@ -113,7 +114,7 @@ def test_noise_draw_order():
 
 
 def _play(mode, tn, seed, steps=60):
-    env = make_env(mode, backend="fast", supervisor=tn)
+    env = make_env(mode, backend="fast", tn=tn)
     _, info = env.reset(seed=seed)
     rng = np.random.default_rng([seed, 5])
     log = []
@@ -135,7 +136,7 @@ def test_env_integration_and_determinism():
         np.testing.assert_array_equal(e1, e2)
         assert s1 == s2
     # the info the learners and the evaluation read
-    env = make_env("hard", backend="fast", supervisor=3)
+    env = make_env("hard", backend="fast", tn=3)
     _, info = env.reset(seed=2)
     a = np.full(env.n_cav, IDLE)
     _, _, _, _, info = env.step(a)
@@ -147,7 +148,7 @@ def test_env_integration_and_determinism():
 
 
 def test_without_a_supervisor_nothing_changes():
-    env = make_env("hard", backend="fast")  # supervisor=None
+    env = make_env("hard", backend="fast")  # tn=None
     _, info = env.reset(seed=4)
     rng_state = env.rng.bit_generator.state
     rng = np.random.default_rng(9)

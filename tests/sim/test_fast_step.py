@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from repro.sim import Scene, VehicleSpec, make_env
+from repro.envs import make_env
+from repro.sim import Scene, VehicleSpec
 from repro.sim.rules import IDLE, LANE_LEFT
 
 CASES = [("hard", 1, None, "local"), ("hard", 1, 8, "local"), ("easy", 1, 3, "global"), ("medium", 2, None, "local"),
@@ -21,8 +22,8 @@ def _policy(seed):
 
 @pytest.mark.parametrize("mode,lanes,tn,reward", CASES)
 def test_advance_equals_step(mode, lanes, tn, reward):
-    env_s = make_env(mode, backend="fast", lanes=lanes, supervisor=tn, reward=reward)
-    env_a = make_env(mode, backend="fast", lanes=lanes, supervisor=tn, reward=reward)
+    env_s = make_env(mode, backend="fast", lanes=lanes, tn=tn, reward=reward)
+    env_a = make_env(mode, backend="fast", lanes=lanes, tn=tn, reward=reward)
     for seed in range(8):
         obs_s, info = env_s.reset(seed=seed)
         obs_a, info_a = env_a.reset(seed=seed)
@@ -55,7 +56,7 @@ def test_advance_equals_step(mode, lanes, tn, reward):
 
 
 def test_step_info_matches_the_highway_backend():
-    fast, hw = make_env("medium", backend="fast", supervisor=3), make_env("medium", backend="highway", supervisor=3)
+    fast, hw = make_env("medium", backend="fast", tn=3), make_env("medium", backend="highway", tn=3)
     for env in (fast, hw):
         env.reset(seed=3)
     a = np.full(fast.n_cav, IDLE)
@@ -95,7 +96,7 @@ def test_returned_arrays_are_not_overwritten_by_later_steps():
 def test_bigger_hand_built_scenes_fit():
     # more CAVs than the mode samples (6 in hard): the buffers grow with the scene
     cavs = tuple(VehicleSpec("cav", ("a", "b", 0), 10.0 + 30.0 * i, 25.0) for i in range(8))
-    env = make_env("hard", backend="fast", supervisor=3)
+    env = make_env("hard", backend="fast", tn=3)
     obs, info = env.reset(scene=Scene(cavs))
     assert obs.shape == (8, 5, 5) and info["action_mask"].shape == (8, 5)
     r = env.advance(np.full(8, IDLE))
@@ -103,7 +104,7 @@ def test_bigger_hand_built_scenes_fit():
 
 
 def test_invalid_actions_change_nothing():
-    env = make_env("hard", backend="fast", supervisor=8)
+    env = make_env("hard", backend="fast", tn=8)
     env.reset(seed=0)
     before = (env.state.f.copy(), env.state.k.copy(), env.rng.bit_generator.state, env.steps)
     for bad in (np.full(env.n_cav, 5), np.full(env.n_cav, -1), np.full(env.n_cav + 1, IDLE)):

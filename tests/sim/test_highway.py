@@ -13,7 +13,8 @@ from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.controller import ControlledVehicle
 
-from repro.sim import Scene, make_env, road, rules
+from repro.envs import make_env
+from repro.sim import Scene, road, rules
 from repro.sim.gym_env import MergeGymEnv
 from repro.sim.highway import HighwayMergeEnv, MergeCAV, MergeHDV, render_state
 from repro.sim.rollout import COLUMNS, rollout
@@ -209,8 +210,8 @@ def test_hdv_merges_by_mobil():
 
 def test_traffic_state_snapshot_and_supervisor_on_this_backend():
     """The supervisor predicts from ``traffic_state()``; on this backend it decides as on the fast one."""
-    fast = make_env("hard", backend="fast", supervisor=3)
-    hw = make_env("hard", backend="highway", supervisor=3)
+    fast = make_env("hard", backend="fast", tn=3)
+    hw = make_env("hard", backend="highway", tn=3)
     _, info = fast.reset(seed=1)
     hw.reset(seed=1)
     n = hw.n
@@ -236,9 +237,9 @@ def test_same_seed_same_scene_and_rollout(tmp_path):
     assert a.reset(seed=11)[0].tolist() == b.reset(seed=11)[0].tolist()
     assert a.scene == b.scene
     assert a.reset(seed=12)[1] is not None and a.scene != b.scene
-    p1 = rollout("highway", "easy", 3, "random", tmp_path / "a.csv")
-    p2 = rollout("highway", "easy", 3, "random", tmp_path / "b.csv")
-    p3 = rollout("highway", "easy", 4, "random", tmp_path / "c.csv")
+    p1 = rollout(make_env("easy", backend="highway"), 3, "random", tmp_path / "a.csv")
+    p2 = rollout(make_env("easy", backend="highway"), 3, "random", tmp_path / "b.csv")
+    p3 = rollout(make_env("easy", backend="highway"), 4, "random", tmp_path / "c.csv")
     assert p1.read_bytes() == p2.read_bytes()
     assert p1.read_bytes() != p3.read_bytes()
 
@@ -247,13 +248,13 @@ def test_no_global_random_state_is_used(tmp_path):
     np.random.seed(1)
     random.seed(1)
     np_state, py_state = np.random.get_state()[1].copy(), random.getstate()
-    rollout("highway", "hard", 2, "random", tmp_path / "r.csv")
+    rollout(make_env("hard", backend="highway"), 2, "random", tmp_path / "r.csv")
     assert (np.random.get_state()[1] == np_state).all() and random.getstate() == py_state
 
 
 # --- rollout CSV -----------------------------------------------------------------------------------
 def test_rollout_csv(tmp_path):
-    out = rollout("highway", "medium", 5, "idle", tmp_path / "sub" / "idle.csv")
+    out = rollout(make_env("medium", backend="highway"), 5, "idle", tmp_path / "sub" / "idle.csv")
     assert [p.name for p in (tmp_path / "sub").iterdir()] == ["idle.csv"]  # no temporary file left
     with open(out, newline="") as f:
         rows = list(csv.DictReader(f))
@@ -277,14 +278,14 @@ def test_rollout_csv(tmp_path):
 def test_rollout_is_the_same_on_both_backends(tmp_path):
     """Same formulas in the same order: the two backends write byte-identical rollouts."""
     for seed in (0, 1):
-        a = rollout("highway", "hard", seed, "random", tmp_path / f"h{seed}.csv")
-        b = rollout("fast", "hard", seed, "random", tmp_path / f"f{seed}.csv")
+        a = rollout(make_env("hard", backend="highway"), seed, "random", tmp_path / f"h{seed}.csv")
+        b = rollout(make_env("hard", backend="fast"), seed, "random", tmp_path / f"f{seed}.csv")
         assert a.read_bytes() == b.read_bytes()
 
 
 def test_rollout_rejects_unknown_policy(tmp_path):
     with pytest.raises(ValueError, match="policy"):
-        rollout("highway", "easy", 0, "greedy", tmp_path / "x.csv")
+        rollout(make_env("easy", backend="highway"), 0, "greedy", tmp_path / "x.csv")
 
 
 # --- gymnasium ---------------------------------------------------------------------------------------

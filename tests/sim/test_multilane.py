@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from repro.safety import supervise
-from repro.sim import Scene, make_env, make_vec_env, road, rules
+from repro.envs import make_env
+from repro.sim import Scene, make_vec_env, road, rules
 from repro.sim.rules import FASTER, IDLE, LANE_LEFT, LANE_RIGHT, SLOWER
 from repro.sim.scene import (
     DENSITY_MULTI,
@@ -236,9 +236,9 @@ def test_vec_env_lane_change_cost_matches_the_env():
 # --- the supervisor on two through lanes ----------------------------------------------------------------
 def test_supervisor_replaces_a_lane_change_into_a_vehicle_alongside():
     scene = Scene([cav(AB0, 100.0), cav(AB1, 140.0), hdv(AB1, 101.0)])
-    env = make_env("easy", lanes=2, supervisor=3, seed=0)
+    env = make_env("easy", lanes=2, tn=3, seed=0)
     env.reset(scene=scene)
-    executed, info = supervise(env, np.array([LANE_RIGHT, IDLE]), report=True)
+    executed, info = env.supervisor.supervise(env, np.array([LANE_RIGHT, IDLE]), report=True)
     rep = info["supervisor_report"]
     assert executed.tolist() == [IDLE, IDLE] and rep.conflict == [9, None]
     assert rep.candidate_conflict[0].tolist() == [-2, -1, 9, -1, -1]  # LEFT invalid; IDLE/FASTER/SLOWER safe
@@ -252,9 +252,9 @@ def test_lane_change_margin_sees_the_target_lane():
     """Past x = 220 the slots of an a-b-1 ego look at the ramp; a LANE_LEFT's margin still counts the
     vehicles on a-b-0, the lane it changes to (DECISIONS.md §4: current and target lanes)."""
     scene = Scene([cav(AB1, 240.0), hdv(AB0, 241.5), hdv(JK, 40.0)])
-    env = make_env("easy", lanes=2, supervisor=3, seed=1)
+    env = make_env("easy", lanes=2, tn=3, seed=1)
     env.reset(scene=scene)
-    executed, info = supervise(env, np.array([LANE_LEFT]), report=True)
+    executed, info = env.supervisor.supervise(env, np.array([LANE_LEFT]), report=True)
     rep = info["supervisor_report"]
     assert rep.conflict[0] is not None and executed[0] != LANE_LEFT
     assert rep.margins[0, LANE_LEFT] < 2.0  # |dx| to the HDV on a-b-0 (the ramp HDV is 200 m behind)

@@ -14,7 +14,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from repro.sim import Scene, VehicleSpec, make_env
+from repro.envs import make_env
+from repro.sim import Scene, VehicleSpec
 from repro.sim.rules import FASTER, IDLE, LANE_LEFT, LANE_RIGHT, N_ACTIONS, SLOWER
 
 POS_TOL, REW_TOL = 1e-6, 1e-9
@@ -65,12 +66,12 @@ def assert_same_step(fast, highway, out_f, out_h, where: str) -> None:
 
 
 def run_pair(mode: str, stream: str, seed: int | None = None, scene: Scene | None = None,
-             max_steps: int = 100, lanes: int = 1, supervisor: int | None = None) -> int:
-    fast = make_env(mode, backend="fast", lanes=lanes, supervisor=supervisor)
-    highway = make_env(mode, backend="highway", lanes=lanes, supervisor=supervisor)
+             max_steps: int = 100, lanes: int = 1, tn: int | None = None) -> int:
+    fast = make_env(mode, backend="fast", lanes=lanes, tn=tn)
+    highway = make_env(mode, backend="highway", lanes=lanes, tn=tn)
     obs_f, info_f = fast.reset(seed=seed, scene=scene)
     obs_h, info_h = highway.reset(seed=seed, scene=scene)
-    where = f"{mode}/{stream}/seed={seed}/lanes={lanes}/tn={supervisor} reset"
+    where = f"{mode}/{stream}/seed={seed}/lanes={lanes}/tn={tn} reset"
     assert_same_step(fast, highway, (obs_f, info_f["local_rewards"], False, False, info_f),
                      (obs_h, info_h["local_rewards"], False, False, info_h), where)
     act = _policy(stream, 0 if seed is None else seed)
@@ -238,7 +239,7 @@ def test_multi_lane_parity_seeded_subset(mode, stream):
 
 @pytest.mark.parametrize("mode", MODES)
 def test_multi_lane_parity_with_supervisor(mode):
-    run_pair(mode, "random", seed=5, lanes=2, supervisor=8)
+    run_pair(mode, "random", seed=5, lanes=2, tn=8)
 
 
 @pytest.mark.parametrize("case", range(0, len(MULTI_SCENES), 4))
@@ -282,11 +283,11 @@ def test_multi_lane_parity_seeded_full(mode, stream):
     for seed in range(100, 112):  # 12 seeds x 3 modes x 3 streams = 108 episodes
         run_pair(mode, stream, seed=seed, lanes=2)
     for seed in range(200, 203):  # and supervised
-        run_pair(mode, stream, seed=seed, lanes=2, supervisor=8)
+        run_pair(mode, stream, seed=seed, lanes=2, tn=8)
 
 
 @pytest.mark.slow
 def test_multi_lane_parity_hand_built_full():
     for _label, stream, scene in MULTI_SCENES:
         run_pair("hard", stream, scene=scene, lanes=2)
-        run_pair("hard", stream, scene=scene, lanes=2, supervisor=5)
+        run_pair("hard", stream, scene=scene, lanes=2, tn=5)

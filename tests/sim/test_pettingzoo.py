@@ -10,8 +10,9 @@ with warnings.catch_warnings():  # pettingzoo.test imports its deprecated enviro
     warnings.simplefilter("ignore", DeprecationWarning)
     from pettingzoo.test import parallel_api_test
 
-from repro.sim import make_env, rules
-from repro.sim.pettingzoo_env import MergeParallelEnv, parallel_env
+from repro.envs import make_env, parallel_env
+from repro.sim import rules
+from repro.sim.pettingzoo_env import MergeParallelEnv
 from repro.sim.road import BC0, BC1, LANES
 from repro.sim.scene import MAX_CAV_BY_LANES, MAX_VEHICLES_BY_LANES, Scene, cav, hdv
 
@@ -72,7 +73,7 @@ def test_global_reward_and_two_lanes():
 
 def test_supervisor_replacements_are_in_the_infos():
     pz = parallel_env("hard", tn=8)
-    ref = make_env("hard", supervisor=8)
+    ref = make_env("hard", tn=8)
     _, infos = pz.reset(seed=1)
     ref.reset(seed=1)
     rng = np.random.default_rng(5)
@@ -94,7 +95,7 @@ def test_supervisor_replacements_are_in_the_infos():
 def test_crash_terminates_every_agent():
     # a CAV at 30 m/s 10 m before the obstacle that closes the merge section
     scene = Scene((cav(("b", "c", 1), 88.0, 30.0, 30.0), cav(("b", "c", 0), 20.0, 25.0)))
-    pz = MergeParallelEnv("easy")
+    pz = MergeParallelEnv(make_env("easy"))  # the view of any merge env
     pz.reset(options={"scene": scene})
     for _ in range(5):
         _, rew, term, trunc, infos = pz.step(dict.fromkeys(pz.agents, rules.IDLE))

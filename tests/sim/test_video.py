@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from repro.sim import make_env, rules, video
+from repro.envs import make_env
+from repro.sim import rules, video
 from repro.sim.env import POLICY_STEPS, SUBSTEPS
 from repro.sim.rollout import actor
 from repro.sim.scene import Scene, cav, hdv
@@ -30,7 +31,7 @@ def test_replay_covers_every_substep_of_an_episode():
 
 
 def test_both_backends_give_the_same_substeps():
-    subs = [video.record_episode(make_env("hard", backend=b, supervisor=8), actor("random", 2), seed=2)
+    subs = [video.record_episode(make_env("hard", backend=b, tn=8), actor("random", 2), seed=2)
             for b in ("fast", "highway")]
     assert len(subs[0]) == len(subs[1])
     for a, b in zip(*subs, strict=True):
