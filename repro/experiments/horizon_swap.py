@@ -55,3 +55,61 @@ def _with_tn(cfg, tn: int | None, supervisor_mode: str):
     out.tn = tn
     out.supervisor_mode = supervisor_mode
     return out
+
+
+# --- the supervisor alone: Table II's unsupervised bs policies under every horizon --------------------------
+SUPERVISOR_ALONE_CSV = "supervisor_alone.csv"  # in the data directory
+SUPERVISOR_ALONE_COLUMNS = ("run_id", "mode", "seed", "supervisor_mode", "tested_tn", "episodes", "collision_rate",
+                            "avg_speed", "interventions_mean")
+
+
+def supervisor_alone(data_dir: Path | str, supervisor_modes=("paper", "legacy"), progress=None) -> Path:
+    """Test each of Table II's bs runs (no supervisor in training; Hard with curriculum) under every Table II
+    horizon and each supervisor mode, into ``<data_dir>/supervisor_alone.csv`` (one row per run x mode x
+    horizon; rewritten atomically after every row, rows already there are kept, so an interrupted pass
+    resumes).  ``progress(done, total)`` is called after each row."""
+    import csv
+    import io
+
+    from repro.experiments import registry
+    from repro.experiments.cache import Cache, atomic_write_text
+
+    data_dir = Path(data_dir)
+    cache = Cache(data_dir)
+    bs_runs = [cache.find(s) for g in registry.get("table2").groups if g.label == "bs" for s in g.specs]
+    missing = sum(rec is None or rec.status != "complete" for rec in bs_runs)
+    if missing:
+        raise ValueError(f"supervisor_alone: Table II's bs runs are not all complete ({missing} missing)")
+    path = data_dir / SUPERVISOR_ALONE_CSV
+    rows = {}
+    if path.is_file():
+        for r in csv.DictReader(io.StringIO(path.read_text())):
+            rows[(r["run_id"], r["supervisor_mode"], int(r["tested_tn"]))] = r
+    todo = [(rec, m, tn) for m in supervisor_modes for tn in registry.T_N for rec in bs_runs]
+    for k, (rec, m, tn) in enumerate(todo):
+        key = (rec.path.name, m, tn)
+        if key not in rows:
+            s = evaluate_with_horizon(rec.path, tn, m)
+            rows[key] = {"run_id": rec.path.name, "mode": rec.config["mode"], "seed": rec.config["seed"],
+                         "supervisor_mode": m, "tested_tn": tn, "episodes": s["episodes"],
+                         "collision_rate": repr(s["collision_rate"]["mean"]), "avg_speed": repr(s["avg_speed"]["mean"]),
+                         "interventions_mean": repr(s["interventions_mean"])}
+            buf = io.StringIO()
+            w = csv.DictWriter(buf, fieldnames=SUPERVISOR_ALONE_COLUMNS, lineterminator="\n")
+            w.writeheader()
+            for key_ in sorted(rows, key=lambda t: (t[1], t[2], t[0])):
+                w.writerow({c: rows[key_][c] for c in SUPERVISOR_ALONE_COLUMNS})
+            atomic_write_text(path, buf.getvalue())
+        if progress:
+            progress(k + 1, len(todo))
+    return path
+
+
+if __name__ == "__main__":  # python -m repro.experiments.horizon_swap [DATA_DIR]: the pass of docs/reproduction.md
+    import sys
+
+    from repro.experiments.specs import default_data_dir
+
+    out = supervisor_alone(sys.argv[1] if len(sys.argv) > 1 else default_data_dir("full"),
+                           progress=lambda k, n: print(f"{k}/{n}", end="\r", flush=True))
+    print(out)

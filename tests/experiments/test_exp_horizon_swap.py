@@ -61,3 +61,36 @@ def test_the_supervisor_mode_is_swapped_with_the_horizon(monkeypatch):
     assert seen[-1] == (8, "legacy") and out["tested_supervisor_mode"] == "legacy"
     assert evaluate_with_horizon(run, tn=None)["tested_supervisor_mode"] is None
     assert seen[-1][0] is None
+
+
+def _supervisor_alone_rows():
+    import pandas as pd
+
+    from repro.experiments.horizon_swap import SUPERVISOR_ALONE_CSV
+
+    path = DATA / SUPERVISOR_ALONE_CSV
+    if not path.is_file():
+        pytest.skip(f"{path} not committed")
+    return pd.read_csv(path)
+
+
+def test_supervisor_alone_covers_every_bs_run_mode_and_horizon():
+    from repro.experiments import registry
+    from repro.experiments.horizon_swap import SUPERVISOR_ALONE_COLUMNS
+
+    df = _supervisor_alone_rows()
+    assert tuple(df.columns) == SUPERVISOR_ALONE_COLUMNS and (df.episodes == 30).all()
+    bs = {g.mode for g in registry.get("table2").groups if g.label == "bs"}
+    assert set(df["mode"]) == bs and df.groupby(["supervisor_mode", "tested_tn"]).size().eq(3 * len(bs)).all()
+    assert set(df.supervisor_mode) == {"paper", "legacy"} and set(df.tested_tn) == set(registry.T_N)
+
+
+@pytest.mark.slow
+def test_supervisor_alone_rows_are_re_derived():
+    """One committed row per supervisor mode, recomputed: the Hard bs run of seed 0 at T_n = 8."""
+    df = _supervisor_alone_rows()
+    for mode in ("paper", "legacy"):
+        row = df[(df.supervisor_mode == mode) & (df.tested_tn == 8) & (df["mode"] == "hard") & (df.seed == 0)].iloc[0]
+        ours = evaluate_with_horizon(DATA / "runs" / row.run_id, 8, mode)
+        assert (ours["collision_rate"]["mean"], ours["avg_speed"]["mean"], ours["interventions_mean"]) == \
+            (row.collision_rate, row.avg_speed, row.interventions_mean), mode
