@@ -111,7 +111,7 @@ def train(cfg, run_dir: Path = typer.Option(None, "--run-dir", help="Run directo
                                                                     "the checkout).")):
     """Train MA2C (the paper's baseline, optionally with the safety supervisor) or a MARL benchmark (MAA2C,
     MAPPO, MAACKTR); resumes an interrupted run from its last checkpoint (every --eval-every episodes)."""
-    from repro.algos import runs
+    from repro import runs
     from repro.algos.evaluate import algo_module
 
     if cfg.w_c < 0:
@@ -126,7 +126,7 @@ def train(cfg, run_dir: Path = typer.Option(None, "--run-dir", help="Run directo
 
 
 def _train_saved(run_dir: Path, cfg) -> str:
-    from repro.algos import runs
+    from repro import runs
     from repro.errors import DamagedFileError
 
     try:  # the checkpoint itself: the manifest is written just after it
@@ -154,7 +154,8 @@ def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."
                                                    "run's own, paper for a run trained without one.")):
     """Final test of a trained run: 30 episodes (seeds 0..580 step 20); writes test.csv and test.json.  A run
     tested already returns its cached test.json (says so; --force re-tests)."""
-    from repro.algos import evaluate, runs
+    from repro import runs
+    from repro.algos import evaluate
 
     manifest = _run_manifest(run)
     if not runs.is_trained(run):
@@ -186,7 +187,7 @@ def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."
 
 
 def _run_manifest(run: Path) -> dict:
-    from repro.algos import runs
+    from repro import runs
 
     if not run.exists():
         raise InputError(f"{run} is not a run directory (no such directory)")
@@ -224,9 +225,10 @@ def sweep(artifact: str = typer.Argument(..., help=f"Artifact id, a comma list o
 
 def _sweep_saved(ids, budget: str, data_dir: Path | None, algos) -> str:
     from repro.experiments import sweep as sweeps
+    from repro.runs import RunStatus
 
     planned, _ = sweeps.plan(ids, budget, data_dir, algos=algos)
-    done = sum(p.status == "complete" for p in planned)
+    done = sum(p.status is RunStatus.COMPLETE for p in planned)
     where = data_dir if data_dir is not None else sweeps.default_data_dir(budget)
     return (f"{done} of {len(planned)} runs complete in {where} (INDEX.csv rewritten); the same command resumes "
             "the others from their last checkpoints")

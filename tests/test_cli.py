@@ -14,8 +14,7 @@ from pathlib import Path
 import pytest
 
 import repro
-from repro import paths
-from repro.algos import runs
+from repro import paths, runs
 from repro.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]

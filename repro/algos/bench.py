@@ -27,7 +27,7 @@ def bench_train(modes, tns, episodes: int = 500, seed: int = 0, backend: str = "
     """One row per (mode, tn): episodes_per_s, steps_per_s, projected_full_run_min (20,000 episodes) and
     the ratios to the unsupervised row of the same mode (see the module doc).
     ``algo``: ma2c or a benchmark (maa2c, mappo, maacktr: ``tns`` must be [None])."""
-    from repro.algos import runs
+    from repro import runs
     from repro.algos.config import config_class
     from repro.algos.evaluate import algo_module
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from repro.algorithms import ALGORITHMS, EVAL_ONLY, TRAINED
+from repro.runs import LATER_FIELDS
 from repro.scenario import DENSITY_BY_LANES, LANE_COUNTS, MAX_CAV_BY_LANES, MODES, SUPERVISOR_MODES  # noqa: F401
 
 REWARDS = ("local", "global")
@@ -26,12 +27,6 @@ VARIANTS = ("standard", "coded")  # of MAPPO and MAACKTR (DECISIONS.md §5, revi
 # The fields only standard MAPPO has (Yu et al. 2022), with their defaults; None in a coded config.
 MAPPO_STANDARD_ONLY = {"gae_lambda": 0.95, "epochs": 15, "batch_episodes": 10, "value_clip": 0.2,
                        "entropy_coef": 0.01, "value_coef": 1.0, "adam_eps": 1e-5, "huber_delta": 10.0}
-# Fields added after the first cached runs, with the value every run made before they existed implicitly had:
-# a field is hashed only when it differs from that value, so those runs keep their ids (this is a frozen
-# hashing rule, independent of the fields' current defaults).  The benchmarks' runs made before the variants
-# existed are "coded", and a coded config leaves every standard-only field None.
-LATER_FIELDS = {"stored_action": "executed", "lanes": 1, "w_l": None, "variant": "coded", "supervisor_mode": "paper",
-                **dict.fromkeys(MAPPO_STANDARD_ONLY)}
 LANES = LANE_COUNTS  # through lanes of the scenarios built
 # Evaluation episode i runs i + offset CAVs, the offset being the density's lowest CAV count.
 EVAL_CAV_OFFSET_BY_LANES = {lanes: {m: d[m][0][0] for m in MODES} for lanes, d in DENSITY_BY_LANES.items()}

@@ -37,7 +37,7 @@ import torch
 from numba import njit
 from torch import nn
 
-from repro.algos import runs
+from repro import runs
 from repro.algos.config import TrainConfig, env_config, run_lanes
 from repro.algos.evaluate import (
     STREAM_EVAL,
@@ -414,7 +414,7 @@ def _train(cfg, run_dir, manifest, learner_cls, progress, stop_after, fresh=True
         manifest.update(episodes_done=done, wall_time_s=round(wall, 3),
                         steps_per_s=round(steps_done / wall, 1) if wall > 0 else None)
         if final:
-            manifest.update(status="complete", finished=runs.utc_now())
+            manifest.update(status=runs.RunStatus.COMPLETE, finished=runs.utc_now())
         runs.atomic_write_json(run_dir / runs.MANIFEST, manifest)
 
     last_eval = float(np.mean(eval_rows["return"][-cfg.eval_episodes:])) if eval_rows["return"] else None

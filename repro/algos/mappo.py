@@ -240,7 +240,7 @@ def _step(optimizer: torch.optim.Optimizer, loss: torch.Tensor, module: nn.Modul
 # --- 5. updates and training loop ---------------------------------------------------------------------------
 def _check_parent_variant(cfg: TrainConfig) -> None:
     """A curriculum parent must be of the same variant: the two variants' critics differ."""
-    from repro.algos import runs
+    from repro import runs
 
     if cfg.init_from is None:
         return

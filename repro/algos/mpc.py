@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from repro.algos import runs
+from repro import runs
 from repro.algos.config import MPCConfig as TrainConfig
 
 STREAM_TEST = 3  # = repro.algos.evaluate.STREAM_TEST
@@ -181,7 +181,7 @@ def train(cfg: TrainConfig, run_dir, progress: bool = True, stop_after: int | No
     if runs.is_trained(run_dir):
         return run_dir
     manifest = runs.new_manifest(cfg)
-    manifest.update(status="complete", eval_only=True, finished=runs.utc_now())
+    manifest.update(status=runs.RunStatus.COMPLETE, eval_only=True, finished=runs.utc_now())
     runs.atomic_write_json(run_dir / runs.MANIFEST, manifest)
     return run_dir
 

@@ -1,8 +1,8 @@
 """The paper's experiments as data, and the machinery that makes and checks them.
 
 - ``registry``: one declaration per artifact of the paper's §V (runs needed, how it is drawn);
-- ``specs``: ``RunSpec`` (a TrainConfig as hashable data, curriculum parent included) and the budgets;
-- ``ids``: RunSpec -> TrainConfig -> run id, as ``repro.algos.runs`` names run directories;
+- ``specs``: ``RunSpec`` (a run's config as hashable data, curriculum parent included, named and identified
+  as ``repro.runs`` names run directories) and the budgets;
 - ``sweep``: idempotent ``run_one`` and the sweep over local (process pool) or Ray launchers;
 - ``cache``: torch-free reading of the run cache, ``INDEX.csv``;
 - ``stats``: smoothing, mean +- std over seeds, stratified bootstrap CIs;

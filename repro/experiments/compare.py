@@ -18,6 +18,7 @@ from pathlib import Path
 from repro.experiments import registry
 from repro.experiments.paper_numbers import CLAIMS, NOTES, TABLE_CELLS, TOLERANCE, Claim
 from repro.experiments.specs import SEEDS, default_data_dir
+from repro.runs import RunStatus
 
 DISCUSSION_MARKER = "<!-- Discussion: written by hand; `repro compare` regenerates only what is above. -->"
 METRIC = {"collision_rate": "collision rate", "avg_speed": "avg. speed (m/s)",
@@ -31,7 +32,7 @@ def table_results(data_dir: Path, budget: str = "full") -> dict:
     out = {}
     for tid in ("table1", "table2", "table3", "tableS2"):
         art = registry.get(tid)
-        found = find_runs(art, budget, data_dir, allow_partial=True, need="complete")
+        found = find_runs(art, budget, data_dir, allow_partial=True, need=RunStatus.COMPLETE)
         df = table_frame(art, found)  # same bootstrap as the tables, so the CIs agree
         declared = declared_seeds(art)
         for row in df.itertuples(index=False):
@@ -50,7 +51,8 @@ def curve_finals_for(artifact_ids, data_dir: Path, budget: str = "full") -> dict
     out = {}
     for aid in sorted(artifact_ids):
         art = registry.get(aid)
-        df = curve_frame(art, find_runs(art, budget, data_dir, allow_partial=True, need="trained", running=False))
+        df = curve_frame(art, find_runs(art, budget, data_dir, allow_partial=True, need=RunStatus.TRAINED,
+                                        running=False))
         for (mode, series), g in df.groupby(["panel", "series"], sort=False):
             out[(aid, mode, series)] = (float(g["mean"].iloc[-1]), int(g["n_seeds"].iloc[-1]))
     return out
@@ -159,7 +161,7 @@ def compare(data_dir: Path | str | None = None, out: Path | str | None = None, b
     """Write the scorecard to ``out`` (default: the checkout's docs/reproduction.md) and return its path; the
     data directory must hold a run cache."""
     from repro import paths
-    from repro.experiments.cache import atomic_write_text
+    from repro.runs import atomic_write_text
 
     data_dir = paths.cached_data_dir(data_dir if data_dir is not None else default_data_dir(budget))
     out = Path(out) if out is not None else paths.local("docs/reproduction.md")

@@ -18,7 +18,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from repro.algos import runs
+from repro import runs
 
 EPISODES = 6  # replayed test episodes per run, the first a warm-up: 500 timed calls
 COMPARED = ("n_cav", "return", "avg_speed", "crashed", "steps", "merged", "interventions")
@@ -118,7 +118,7 @@ def artifact_runs(artifact_id: str, data_dir: Path | str) -> list[Path]:
     cache = Cache(data_dir)
     dirs = []
     for spec in registry.get(artifact_id).specs():
-        rec = cache.complete(spec) if spec.tn is not None else None
+        rec = cache.complete(spec) if spec.config.tn is not None else None
         if rec is not None:
             dirs.append(rec.path)
     return dirs

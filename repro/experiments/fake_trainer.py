@@ -1,6 +1,6 @@
 """Test helpers: a fake trainer that writes structurally valid run directories in milliseconds.
 
-``FakeTrainer`` follows the run-directory contract of repro.algos (manifest.json, train.csv.gz, evals.csv,
+``FakeTrainer`` follows the run contract (``repro.runs``: manifest.json, train.csv.gz, evals.csv, model.pt,
 test.csv, test.json) with synthetic numbers drawn from the spec, so the sweep's scheduling and every figure
 and table can be tested without training. Module-level and picklable: it also runs in the process pool.
 """
@@ -12,14 +12,15 @@ import hashlib
 import json
 from pathlib import Path
 
-from repro.experiments import ids
+from repro import runs
 from repro.experiments.sweep import Trainer
+from repro.runs import RunStatus
 
 TEST_EPISODES = 30
 
 
 def _digest(spec) -> str:
-    return hashlib.sha1(repr(spec.key()).encode()).hexdigest()[:10]
+    return hashlib.sha1(spec.run_id.encode()).hexdigest()[:10]
 
 
 class FakeTrainer(Trainer):
@@ -35,32 +36,19 @@ class FakeTrainer(Trainer):
     def __eq__(self, other):
         return isinstance(other, FakeTrainer) and (self.fail, self.calls) == (other.fail, other.calls)
 
-    def run_id(self, spec, data_dir) -> str:
-        return ids.run_id(spec)
-
-    def status(self, run_dir) -> str:
-        run_dir = Path(run_dir)
-        m = run_dir / "manifest.json"
-        if not m.exists():
-            return "new"
-        trained = json.loads(m.read_text()).get("status") == "complete"
-        if trained:
-            return "complete" if (run_dir / "test.json").exists() else "trained"
-        return "partial"
-
     def run(self, spec, data_dir, record_episode: bool = False) -> str:
         data_dir = Path(data_dir)
         for s in spec.lineage():
             d = self.run_dir(s, data_dir)
             st = self.status(d)
-            if st in ("new", "partial"):
+            if st in (RunStatus.NEW, RunStatus.RUNNING):
                 if s.name in self.fail:
                     raise RuntimeError(f"fake failure of {s.name}")
                 if self.calls is not None:
                     with open(self.calls, "a") as f:
                         f.write(d.name + "\n")
                 write_fake_run(d, s, self.run_dir(s.parent, data_dir) if s.parent else None)
-            elif st == "trained":
+            elif st is RunStatus.TRAINED:
                 write_fake_test(d, s)
         d = self.run_dir(spec, data_dir)
         if record_episode:
@@ -70,10 +58,11 @@ class FakeTrainer(Trainer):
 
 def _quality(spec) -> float:
     """A made-up 'how good' in [0, 1] so fake curves differ by config in the direction the paper says."""
-    q = 0.6 if spec.reward == "local" else 0.3
-    q += 0.2 if spec.tn is not None else 0.0
+    cfg = spec.config
+    q = 0.6 if cfg.reward == "local" else 0.3
+    q += 0.2 if cfg.tn is not None else 0.0
     q += 0.1 if spec.parent is not None else 0.0
-    q -= {"easy": 0.0, "medium": 0.1, "hard": 0.2}.get(spec.mode, 0.0)
+    q -= {"easy": 0.0, "medium": 0.1, "hard": 0.2}.get(cfg.mode, 0.0)
     return min(max(q, 0.05), 1.0)
 
 
@@ -84,33 +73,35 @@ def write_fake_run(run_dir: Path, spec, parent_dir: Path | None = None, episodes
 
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
+    cfg = spec.config
     rng = np.random.default_rng(int(_digest(spec), 16) % 2**32)
-    n_ep = spec.episodes if episodes_done is None else episodes_done
+    n_ep = cfg.episodes if episodes_done is None else episodes_done
     q = _quality(spec)
     ep = np.arange(n_ep)
-    prog = 1 - np.exp(-ep / max(spec.episodes / 4, 1))
+    prog = 1 - np.exp(-ep / max(cfg.episodes / 4, 1))
     speed = 18 + 6 * q * prog + rng.normal(0, 0.5, n_ep)
     pd.DataFrame({"episode": ep, "n_cav": rng.integers(1, 4, n_ep), "steps": 100, "return": 60 * q * prog,
                   "avg_speed": speed, "crashed": rng.random(n_ep) < 0.1 * (1 - q), "merged": True,
                   "interventions": 0, "loss": 0.0, "entropy": 1.0}
-                 ).to_csv(run_dir / "train.csv.gz", index=False)
+                 ).to_csv(run_dir / runs.TRAIN_CSV, index=False)
     rows = []
-    if spec.eval_every > 0:
-        for k, te in enumerate(range(spec.eval_every, n_ep + 1, spec.eval_every)):
-            p = 1 - np.exp(-te / max(spec.episodes / 4, 1))
-            for i, s in enumerate((0, 20, 40)[: spec.eval_episodes]):
+    if cfg.eval_every > 0:
+        for k, te in enumerate(range(cfg.eval_every, n_ep + 1, cfg.eval_every)):
+            p = 1 - np.exp(-te / max(cfg.episodes / 4, 1))
+            for i, s in enumerate((0, 20, 40)[: cfg.eval_episodes]):
                 rows.append({"train_episode": te, "eval_index": k, "seed": s, "n_cav": i + 1,
                              "return": 70 * q * p + rng.normal(0, 3), "avg_speed": 18 + 6 * q * p,
                              "crashed": False, "steps": 100, "merged": True, "interventions": 0})
-    pd.DataFrame(rows, columns=["train_episode", "eval_index", "seed", "n_cav", "return", "avg_speed",
-                                "crashed", "steps", "merged", "interventions"]
-                 ).to_csv(run_dir / "evals.csv", index=False)
-    trained = n_ep >= spec.episodes
-    cfg = dataclasses.asdict(ids.train_config(spec, run_dir.parent.parent))  # every field, as a real manifest has
-    manifest = {"run_id": run_dir.name, "name": spec.name, "config": cfg, "config_hash": _digest(spec),
-                "seed": spec.seed, "status": "complete" if trained else "running", "episodes_done": n_ep,
+    pd.DataFrame(rows, columns=list(runs.EVAL_COLUMNS)).to_csv(run_dir / runs.EVALS_CSV, index=False)
+    trained = n_ep >= cfg.episodes
+    if trained:
+        (run_dir / runs.MODEL).write_bytes(b"")  # a placeholder: the readers only need it to exist
+    manifest = {"run_id": run_dir.name, "name": spec.name, "config_hash": _digest(spec), "seed": cfg.seed,
+                # every field, as a real manifest has
+                "config": dataclasses.asdict(spec.train_config(run_dir.parent.parent)),
+                "status": RunStatus.COMPLETE if trained else RunStatus.RUNNING, "episodes_done": n_ep,
                 "wall_time_s": 1.0, "steps_per_s": 1000.0}
-    (run_dir / "manifest.json").write_text(json.dumps(manifest, indent=1))
+    (run_dir / runs.MANIFEST).write_text(json.dumps(manifest, indent=1))
     if trained and test:
         write_fake_test(run_dir, spec)
     return run_dir
@@ -128,10 +119,10 @@ def write_fake_test(run_dir: Path, spec) -> None:
                        "return": 60 * q + rng.normal(0, 5, n), "avg_speed": 19 + 6 * q + rng.normal(0, 1, n),
                        "crashed": crashed, "steps": np.where(crashed, 50, 100), "merged": ~crashed,
                        "interventions": 0})
-    df.to_csv(Path(run_dir) / "test.csv", index=False)
-    if spec.tn:  # what the decision-time pass records (repro.experiments.decision_time)
-        ms = 0.01 * spec.tn + 0.01 * rng.random()
-        (Path(run_dir) / "timing.json").write_text(json.dumps(
+    df.to_csv(Path(run_dir) / runs.TEST_CSV, index=False)
+    if spec.config.tn:  # what the decision-time pass records (repro.experiments.decision_time)
+        ms = 0.01 * spec.config.tn + 0.01 * rng.random()
+        (Path(run_dir) / runs.TIMING).write_text(json.dumps(
             {"decision_time": {"supervisor_ms_median": ms, "sim_step_ms_median": 0.1, "ratio": ms / 0.1}}))
 
     def ci(x):
@@ -139,7 +130,7 @@ def write_fake_test(run_dir: Path, spec) -> None:
 
     summary = {"episodes": n, "collision_rate": ci(df.crashed.astype(float)), "avg_speed": ci(df.avg_speed),
                "return": ci(df["return"]), "merge_rate": float(df.merged.mean())}
-    (Path(run_dir) / "test.json").write_text(json.dumps(summary, indent=1))
+    (Path(run_dir) / runs.TEST_JSON).write_text(json.dumps(summary, indent=1))
 
 
 def write_fake_policy_episode(run_dir: Path) -> None:
@@ -154,7 +145,7 @@ def write_fake_policy_episode(run_dir: Path) -> None:
             y = 0.0 if v % 2 == 0 or x > 320 else 4.0
             rows.append({"step": step, "vehicle": v, "is_cav": int(cav), "x": x, "y": y, "speed": 20.0 + v,
                          "lane": 0, "crashed": 0, "action": 1 if cav and step else -1})
-    pd.DataFrame(rows).to_csv(Path(run_dir) / "policy_episode.csv", index=False)
+    pd.DataFrame(rows).to_csv(Path(run_dir) / runs.POLICY_EPISODE, index=False)
 
 
 def fake_cache(data_dir: Path, artifact_ids, budget="smoke", missing=(), partial=()) -> FakeTrainer:
@@ -170,7 +161,7 @@ def fake_cache(data_dir: Path, artifact_ids, budget="smoke", missing=(), partial
         d = t.run_dir(s, data_dir)
         parent = t.run_dir(s.parent, data_dir) if s.parent else None
         if s.name in partial:
-            write_fake_run(d, s, parent, episodes_done=s.episodes // 2, test=False)
+            write_fake_run(d, s, parent, episodes_done=s.config.episodes // 2, test=False)
         else:
             write_fake_run(d, s, parent)
             if registry.needs_policy_episode(s):

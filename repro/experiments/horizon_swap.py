@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from repro.algos import runs
+from repro import runs
 from repro.algos.config import from_manifest
 
 
@@ -72,12 +72,13 @@ def supervisor_alone(data_dir: Path | str, supervisor_modes=("paper", "legacy"),
     import io
 
     from repro.experiments import registry
-    from repro.experiments.cache import Cache, atomic_write_text
+    from repro.experiments.cache import Cache
+    from repro.runs import RunStatus, atomic_write_text
 
     data_dir = Path(data_dir)
     cache = Cache(data_dir)
     bs_runs = [cache.find(s) for g in registry.get("table2").groups if g.label == "bs" for s in g.specs]
-    missing = sum(rec is None or rec.status != "complete" for rec in bs_runs)
+    missing = sum(rec is None or rec.status is not RunStatus.COMPLETE for rec in bs_runs)
     if missing:
         raise ValueError(f"supervisor_alone: Table II's bs runs are not all complete ({missing} missing)")
     path = data_dir / SUPERVISOR_ALONE_CSV

@@ -17,7 +17,7 @@ import json
 import sys
 from pathlib import Path
 
-from repro.algos import runs
+from repro import runs
 
 
 def _cut_columns(text: str, names) -> tuple[str, dict]:
@@ -88,7 +88,7 @@ def migrate(data_dir: Path | str) -> list[str]:
     changed = []
     for d in sorted(runs_dir.iterdir()) if runs_dir.is_dir() else []:
         m = runs.read_manifest(d) if (d / runs.MANIFEST).is_file() else None
-        if m is None or m.get("status") != "complete":
+        if m is None or m.get("status") != runs.RunStatus.COMPLETE:
             continue
         if any([migration(d) for migration in MIGRATIONS]):
             changed.append(d.name)

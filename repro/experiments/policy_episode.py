@@ -8,15 +8,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from repro import runs
+
 COLUMNS = ("step", "vehicle", "is_cav", "x", "y", "speed", "lane", "crashed", "action")
-FILE = "policy_episode.csv"
 
 
 def record_policy_episode(run_dir: Path | str, seed: int = 0, n_cav: int | None = None) -> Path:
     import numpy as np
     import torch
 
-    from repro.algos import evaluate, ma2c, runs
+    from repro.algos import evaluate, ma2c
     from repro.algos.config import TrainConfig, from_manifest
 
     run_dir = Path(run_dir)
@@ -47,4 +48,4 @@ def record_policy_episode(run_dir: Path | str, seed: int = 0, n_cav: int | None 
         if terminated or truncated:
             break
     env.close()
-    return runs.atomic_write_csv(run_dir / FILE, cols, COLUMNS)
+    return runs.atomic_write_csv(run_dir / runs.POLICY_EPISODE, cols, COLUMNS)

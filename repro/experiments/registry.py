@@ -10,8 +10,10 @@ Table I's w_c = 200 column and the curriculum parent of Fig. 9's Hard run.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cache
 
 from repro import algorithms
+from repro.algos.config import TrainConfig
 from repro.experiments.errors import NotBuildableError, UnknownArtifactError
 from repro.experiments.specs import SEEDS, Budget, RunSpec, topological
 from repro.scenario import MODES
@@ -62,33 +64,33 @@ class Artifact:
 
     @property
     def algos(self) -> tuple[str, ...]:
-        return tuple(dict.fromkeys(s.algo for s in topological(self.specs())))
+        return tuple(dict.fromkeys(s.config.algo for s in topological(self.specs())))
 
 
 # --- spec builders ------------------------------------------------------------------------------
+# cached: artifacts share runs, so a declaration repeated across them is the same spec, built once
+@cache
 def bs(mode: str, seed: int, *, reward: str = "local", w_c: float = 200.0, tn: int | None = None,
        curriculum: bool = False, stored_action: str = "proposed", lanes: int = 1,
        supervisor_mode: str = "paper") -> RunSpec:
     """The paper's baseline MA2C (+ supervisor T_n); Hard with curriculum starts from the same Medium run.
-    ``stored_action`` other than the default (DECISIONS.md §3), ``lanes`` other than 1 (the multiple
-    through-lane scenario, §V-G) and the authors' supervisor (``supervisor_mode="legacy"``, docs/supervisor.md)
-    are pinned as TrainConfig overrides."""
+    ``stored_action`` (DECISIONS.md §3), ``lanes`` (the multiple through-lane scenario, §V-G) and
+    ``supervisor_mode`` (the authors' supervisor "legacy", docs/supervisor.md) are TrainConfig fields like the
+    others."""
     parent = bs("medium", seed, reward=reward, w_c=w_c, tn=tn, stored_action=stored_action, lanes=lanes,
                 supervisor_mode=supervisor_mode) if curriculum and mode == "hard" else None
-    extra = (("lanes", lanes),) if lanes != 1 else ()
-    # "proposed" is TrainConfig's default (DECISIONS.md §3); without a supervisor both rules are one
-    extra += (("stored_action", stored_action),) if stored_action != "proposed" and tn is not None else ()
-    extra += (("supervisor_mode", supervisor_mode),) if supervisor_mode != "paper" and tn is not None else ()
-    return RunSpec(algo="ma2c", mode=mode, seed=seed, reward=reward, w_c=float(w_c), tn=tn, parent=parent,
-                   extra=extra)
+    # without a supervisor both learning rules are one and no supervisor mode acts: the config keeps its defaults
+    supervised = {"stored_action": stored_action, "supervisor_mode": supervisor_mode} if tn is not None else {}
+    return RunSpec(TrainConfig(mode=mode, seed=seed, reward=reward, w_c=float(w_c), tn=tn, lanes=lanes, **supervised),
+                   parent)
 
 
+@cache
 def benchmark(algo: str, mode: str, seed: int, variant: str = "standard") -> RunSpec:
-    """A MARL benchmark run (DECISIONS.md §5: global reward, no supervisor, from scratch); MAPPO's and MAACKTR's
-    variant is pinned as an override, so their run names say which ("standard" is also their configs' default,
-    the run ids are the same either way)."""
-    extra = (("variant", variant),) if algo in VARIANT_BENCHMARKS else ()
-    return RunSpec(algo=algo, mode=mode, seed=seed, reward="global", extra=extra)
+    """A MARL benchmark run (DECISIONS.md §5: global reward, no supervisor, from scratch); MAPPO and MAACKTR
+    have a ``variant`` (DECISIONS.md §5, revised), the other algorithms none."""
+    variants = {"variant": variant} if algo in VARIANT_BENCHMARKS else {}
+    return RunSpec(algorithms.get(algo).config_class()(mode=mode, seed=seed, reward="global", **variants))
 
 
 def seeds(builder, seed_list: tuple[int, ...] = SEEDS, **kw) -> tuple[RunSpec, ...]:
@@ -282,6 +284,6 @@ def artifact_specs(artifact: Artifact, budget: str | Budget = "full") -> list[Ru
 
 def needs_policy_episode(spec: RunSpec) -> bool:
     """Whether a policy figure (Fig. 15) draws this run, at whatever budget it was scaled to."""
-    b = Budget("spec", spec.episodes, spec.eval_every, spec.eval_episodes)
-    return any(s.with_budget(b) == spec
+    b = Budget("spec", spec.config.episodes, spec.config.eval_every, spec.config.eval_episodes)
+    return any(s.config.algo == spec.config.algo and s.with_budget(b) == spec  # (an MPC spec's budget fits no other)
                for a in ARTIFACTS.values() if a.metric == "policy" for s in a.specs())

@@ -50,8 +50,7 @@ class CachedRun:
 
 def load_run(run_dir: Path | str) -> CachedRun:
     """The run in ``run_dir`` (ValueError if it is not a trained run of a policy-based algorithm)."""
-    from repro import algorithms
-    from repro.algos import runs
+    from repro import algorithms, runs
     from repro.algos.config import from_manifest
 
     run_dir = Path(run_dir)
@@ -67,8 +66,7 @@ def load_run(run_dir: Path | str) -> CachedRun:
 def _load_policy(run_dir: Path, algo: str):
     import torch
 
-    from repro import algorithms
-    from repro.algos import runs
+    from repro import algorithms, runs
 
     mod = algorithms.get(algo).load_module()
     if algo == "ma2c":  # the acting weights straight from the state dict (see _Weights)
@@ -121,7 +119,8 @@ def test_episode(run: CachedRun, index: int) -> tuple[int, PolicyActor]:
     import pandas as pd
     import torch
 
-    from repro.algos import evaluate, runs
+    from repro import runs
+    from repro.algos import evaluate
 
     test = pd.read_csv(run.path / runs.TEST_CSV)
     if not 0 <= index < len(test):
@@ -156,7 +155,7 @@ def replay_test_episode(run: CachedRun, index: int, on_step) -> dict:
     import numpy as np
     import pandas as pd
 
-    from repro.algos import runs
+    from repro import runs
 
     test = pd.read_csv(run.path / runs.TEST_CSV)
     log = action_log_path(run.path, index)
@@ -199,7 +198,7 @@ def action_log_path(run_dir: Path, index: int) -> Path:
 
 def write_action_log(path: Path, actions: list) -> Path:
     """One row per policy step: the step and every CAV's proposed action (integers, so the bytes are exact)."""
-    from repro.algos import runs
+    from repro import runs
 
     n = len(actions[0]) if actions else 0
     lines = [",".join(["step", *(f"cav_{i}" for i in range(n))])]

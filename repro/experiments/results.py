@@ -20,9 +20,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from repro.experiments import registry
-from repro.experiments.cache import Cache, RunRecord
+from repro.experiments.cache import Cache
 from repro.experiments.errors import MissingRunsError, NotBuildableError
 from repro.experiments.specs import RunSpec, default_data_dir, get_budget
+from repro.runs import RunRecord, RunStatus
 
 SMOOTH_WINDOW = 10
 CURVE_COLUMNS = ["panel", "series", "epoch", "mean", "std", "n_seeds"]
@@ -64,10 +65,10 @@ def _default_or_none(budget: str) -> Path | None:
 
 
 def find_runs(art: registry.Artifact, budget="full", data_dir=None, allow_partial=False,
-              need="complete", running: bool | None = None) -> Found:
+              need=RunStatus.COMPLETE, running: bool | None = None) -> Found:
     """Look up every group's runs; raise ``MissingRunsError`` unless all are there or ``allow_partial``.
 
-    ``need``: "trained" for training curves, "complete" (trained and tested) for tables.  ``running``:
+    ``need``: ``RunStatus.TRAINED`` for training curves, ``COMPLETE`` (trained and tested) for tables.  ``running``:
     also return unfinished runs for curves (default: with ``allow_partial``, to watch a sweep); numbers
     that are committed (scorecard, tolerance checks) pass False so they depend on finished runs only.
     """
@@ -76,14 +77,14 @@ def find_runs(art: registry.Artifact, budget="full", data_dir=None, allow_partia
     data_dir = Path(data_dir) if data_dir is not None else default_data_dir(budget)
     cache = Cache(data_dir)
     out = Found()
-    ok = {"complete"} if need == "complete" else {"complete", "trained"}
+    ok = {RunStatus.COMPLETE} if need == RunStatus.COMPLETE else {RunStatus.COMPLETE, RunStatus.TRAINED}
     for g in art.groups:
         recs = []
         for spec in g.specs:
             spec = spec.with_budget(budget)
             out.total += 1
             r = cache.find(spec)
-            if r is not None and (r.status in ok or (running and need != "complete")):
+            if r is not None and (r.status in ok or (running and need != RunStatus.COMPLETE)):
                 recs.append(r)
             if r is None or r.status not in ok:
                 out.missing.append(spec.name)
@@ -152,8 +153,8 @@ def distinct_seed_tests(tests) -> list:
     """The test frames of the seeds that played distinct test episodes (first of each identical set)."""
     import pandas as pd
 
-    from repro.algos.runs import TEST_COLUMNS
     from repro.experiments.stats import distinct_outcomes
+    from repro.runs import TEST_COLUMNS
 
     keys = [pd.util.hash_pandas_object(t[[c for c in TEST_COLUMNS if c in t.columns]], index=False)
             .to_numpy().tobytes() for t in tests]
@@ -165,8 +166,8 @@ def table_frame(art: registry.Artifact, found: Found, n_boot: int = 10_000):
     import numpy as np
     import pandas as pd
 
-    from repro.algos.runs import read_timing
     from repro.experiments.stats import hierarchical_bootstrap_ci, zero_event_upper_bound
+    from repro.runs import read_timing
 
     rows = []
     for g in art.groups:
@@ -178,7 +179,7 @@ def table_frame(art: registry.Artifact, found: Found, n_boot: int = 10_000):
                    "ci_high": np.nan, "upper_bound_0_events": np.nan, "n_seeds": len(recs),
                    "n_distinct_seed_outcomes": len(distinct), "n_episodes": 0, "seed_means": ""}
             if metric in TIMING_METRICS:
-                if g.specs[0].tn is None:
+                if g.specs[0].config.tn is None:
                     continue  # no supervisor, no decision time ("-" in the paper)
                 vals = [(read_timing(r.path).get("decision_time") or {}).get(TIMING_METRICS[metric])
                         for r in recs]

@@ -19,9 +19,11 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from repro import runs
+
 # Columns of test.csv that measure wall-clock time (machine- and load-dependent): never compared.
 TIMING_COLUMNS = ("supervisor_ms",)
-TESTED_FILES = ("test.csv", "test.json")
+TESTED_FILES = (runs.TEST_CSV, runs.TEST_JSON)
 
 
 @dataclass
@@ -72,7 +74,6 @@ def fresh_rows(run_dir: Path, seeds=None) -> list[dict]:
 
 def rows_csv(rows: list[dict]) -> str:
     """test.csv's text of episode rows, written as ``repro.algos.evaluate.write_test`` writes it."""
-    from repro.algos import runs
 
     return runs.csv_text({k: [r[k] for r in rows] for k in runs.TEST_COLUMNS}, runs.TEST_COLUMNS)
 
@@ -80,7 +81,7 @@ def rows_csv(rows: list[dict]) -> str:
 def retest(run_dir: Path | str, seeds=None) -> Retest:
     """Re-test a cached run (all test episodes, or those of ``seeds``) and compare with its test.csv."""
     run_dir = Path(run_dir)
-    cached = (run_dir / "test.csv").read_text()
+    cached = (run_dir / runs.TEST_CSV).read_text()
     rows = fresh_rows(run_dir, seeds)
     return Retest(run_dir.name, len(rows), differences(cached, rows_csv(rows)))
 
@@ -89,7 +90,7 @@ def retest(run_dir: Path | str, seeds=None) -> Retest:
 def tested_runs(data_dir: Path) -> list[Path]:
     """The cache's run directories with a final test (test.csv) and a manifest, sorted by run id."""
     runs_dir = Path(data_dir) / "runs"
-    return sorted(d for d in runs_dir.iterdir() if (d / "test.csv").is_file() and (d / "manifest.json").is_file())
+    return sorted(d for d in runs_dir.iterdir() if (d / runs.TEST_CSV).is_file() and (d / runs.MANIFEST).is_file())
 
 
 def _shadow_links(run_dir: Path, shadow_dir: Path) -> None:
@@ -101,11 +102,11 @@ def _shadow_links(run_dir: Path, shadow_dir: Path) -> None:
 
 def _retest_into(run_dir: Path, shadow_dir: Path) -> Retest:
     """Re-test one run; write its fresh test.csv / test.json into the shadow run directory."""
-    from repro.algos import evaluate, runs
+    from repro.algos import evaluate
 
     rows = fresh_rows(run_dir)
     evaluate.write_test(shadow_dir, runs.read_manifest(run_dir), rows)
-    return Retest(run_dir.name, len(rows), differences((run_dir / "test.csv").read_text(), rows_csv(rows)))
+    return Retest(run_dir.name, len(rows), differences((run_dir / runs.TEST_CSV).read_text(), rows_csv(rows)))
 
 
 def retest_cache(data_dir: Path | str, shadow: Path | str, jobs: int = 1, progress: bool = True) -> list[Retest]:

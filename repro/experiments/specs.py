@@ -1,19 +1,24 @@
 """Run specifications: the experiment grid as plain, hashable data (no torch import).
 
-A ``RunSpec`` carries the fields of ``repro.algos.ma2c.TrainConfig`` that the paper's artifacts vary;
-every other hyperparameter keeps the TrainConfig default. A curriculum run names its parent ``RunSpec``
-(``parent``); the sweep turns that into ``TrainConfig.init_from`` = the parent's run directory. Two
-artifacts that declare equal specs share one run.
+A ``RunSpec`` holds the config of one run (its algorithm's config class, ``repro.algos.config``: every field
+a declaration does not set keeps that class's default) and, for a curriculum run, its parent ``RunSpec``
+(``parent``); ``train_config`` turns the parent into the config's ``init_from`` = the parent's run directory
+under a data directory.  Its name and run id are the run contract's (``repro.runs``).  Two artifacts that
+declare equal specs share one run.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
-from repro.algorithms import EVAL_ONLY
+from repro import algorithms, runs
+
+if TYPE_CHECKING:
+    from repro.algos.config import RunConfig
 
 SEEDS = (0, 2000, 2021)
 
@@ -51,65 +56,50 @@ def default_data_dir(budget: str | Budget) -> Path:
     return paths.data_dir() if name == "full" else paths.local("runs") / name
 
 
-# The TrainConfig fields a spec pins (everything else stays at the TrainConfig default).
-KEY_FIELDS = ("algo", "mode", "seed", "reward", "w_c", "tn", "episodes", "eval_every", "eval_episodes",
-              "backend")
-
-
 @dataclass(frozen=True)
 class RunSpec:
-    algo: str = "ma2c"
-    mode: str = "easy"
-    seed: int = 0
-    reward: str = "local"
-    w_c: float = 200.0
-    tn: int | None = None
-    episodes: int = BUDGETS["full"].episodes
-    eval_every: int = BUDGETS["full"].eval_every
-    eval_episodes: int = BUDGETS["full"].eval_episodes
-    backend: str = "fast"
+    """One run of the grid: its config (``init_from`` None: a curriculum parent is ``parent``) and its parent.
+
+    Hashable by value although configs are not (they are plain mutable dataclasses): never mutate a spec's
+    config, make a new spec (``dataclasses.replace``)."""
+
+    config: RunConfig
     parent: RunSpec | None = None
-    # further TrainConfig overrides as sorted (name, value) pairs, e.g. (("masking", False),)
-    extra: tuple[tuple[str, Any], ...] = field(default=())
+
+    def __post_init__(self):
+        if self.config.init_from is not None:
+            raise ValueError("a RunSpec's curriculum parent is its parent spec, not the config's init_from")
+
+    def __hash__(self):
+        return hash((type(self.config), tuple(vars(self.config).values()), self.parent))
+
+    def train_config(self, data_dir: Path | str = Path("data")) -> RunConfig:
+        """A copy of the config to train: ``init_from`` = the parent's run directory under ``data_dir``."""
+        parent_dir = None if self.parent is None else str(Path(data_dir) / "runs" / self.parent.run_id)
+        return dataclasses.replace(self.config, init_from=parent_dir)
+
+    @cached_property
+    def run_id(self) -> str:
+        """The run directory's name (``repro.runs.run_id``: independent of the data directory)."""
+        return runs.run_id(self.train_config())
 
     @property
     def name(self) -> str:
-        """Human-readable label (not the run id, which also hashes every hyperparameter)."""
-        parts = [self.algo, self.mode, self.reward, f"wc{self.w_c:g}"]
-        if self.tn is not None:
-            parts.append(f"tn{self.tn}")
-        if self.parent is not None:
-            parts.append("cl")
-        parts += [f"{k}{v}" for k, v in self.extra]
-        parts.append(f"s{self.seed}")
-        return "-".join(parts)
+        """The run's readable name (``repro.runs.run_name``: the run id without its hash)."""
+        return runs.run_name(self.train_config())
 
     def with_budget(self, budget: str | Budget) -> RunSpec:
         b = get_budget(budget)
         parent = self.parent.with_budget(b) if self.parent is not None else None
-        if self.algo in EVAL_ONLY:
-            return dataclasses.replace(self, parent=parent, episodes=0)
-        return dataclasses.replace(self, parent=parent, episodes=b.episodes, eval_every=b.eval_every,
-                                   eval_episodes=b.eval_episodes)
-
-    def key(self) -> tuple:
-        """Identity used to find this run among cached manifests without computing the run id."""
-        own = tuple(_norm(k, getattr(self, k)) for k in KEY_FIELDS)
-        return own + (tuple(sorted(self.extra)), self.parent.key() if self.parent is not None else None)
+        config = self.config
+        if not algorithms.get(self.config.algo).eval_only:  # an evaluation-only run trains no episodes at any budget
+            config = dataclasses.replace(config, episodes=b.episodes, eval_every=b.eval_every,
+                                         eval_episodes=b.eval_episodes)
+        return RunSpec(config, parent)
 
     def lineage(self) -> list[RunSpec]:
         """Ancestors first, then this spec."""
         return (self.parent.lineage() if self.parent is not None else []) + [self]
-
-
-def _norm(name: str, value):
-    if value is None:
-        return None
-    if name == "w_c":
-        return float(value)
-    if name in ("seed", "tn", "episodes", "eval_every", "eval_episodes"):
-        return int(value)
-    return str(value)
 
 
 def topological(specs) -> list[RunSpec]:

@@ -23,13 +23,16 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from repro import algorithms
-from repro.experiments import ids, registry
-from repro.experiments.cache import Cache, read_json, write_index
+from repro import algorithms, runs
+from repro.experiments import registry
+from repro.experiments.cache import Cache, write_index
 from repro.experiments.errors import ReproUsageError
 from repro.experiments.specs import RunSpec, default_data_dir, get_budget
+from repro.runs import RunStatus
 
-POLICY_EPISODE = "policy_episode.csv"
+# A planned run's status besides the RunStatus values: complete, but a policy figure (Fig. 15) also needs
+# its recorded episode (runs.POLICY_EPISODE)
+TESTED = "tested"
 _THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
@@ -68,37 +71,27 @@ def stop_pool(pool) -> None:
 class Trainer:
     """Turns specs into complete run directories through repro.algos (train, then test_run)."""
 
-    def run_id(self, spec: RunSpec, data_dir: Path) -> str:
-        return ids.run_id(spec)
-
     def run_dir(self, spec: RunSpec, data_dir: Path) -> Path:
-        return Path(data_dir) / "runs" / self.run_id(spec, data_dir)
+        return Path(data_dir) / "runs" / spec.run_id
 
-    def status(self, run_dir: Path) -> str:
-        """"complete" (trained + tested), "trained", "partial" (started) or "new"."""
-        from repro.algos import runs
-
-        if runs.is_complete(run_dir):
-            return "complete"
-        if runs.is_trained(run_dir):
-            return "trained"
-        return "partial" if (Path(run_dir) / "manifest.json").exists() else "new"
+    def status(self, run_dir: Path) -> RunStatus:
+        return runs.run_status(run_dir)
 
     def run(self, spec: RunSpec, data_dir: Path, record_episode: bool = False) -> str:
         """Idempotent: train if not trained (resuming), test if not tested; returns the run id.
         ``record_episode``: also write policy_episode.csv (one test episode, for Fig. 15)."""
-        from repro.algos import evaluate, runs
+        from repro.algos import evaluate
 
         data_dir = Path(data_dir)
         for s in spec.lineage():  # parents first; a no-op for finished ones
-            mod = algorithms.get(s.algo).load_module()
+            mod = algorithms.get(s.config.algo).load_module()
             d = self.run_dir(s, data_dir)
             if not runs.is_trained(d):
-                mod.train(ids.train_config(s, data_dir), d, progress=False)
+                mod.train(s.train_config(data_dir), d, progress=False)
             if not runs.is_complete(d):
                 evaluate.test_run(d, progress=False)  # dispatches to the algorithm's own test if it has one
         d = self.run_dir(spec, data_dir)
-        if record_episode and not (d / POLICY_EPISODE).exists():
+        if record_episode and not (d / runs.POLICY_EPISODE).exists():
             from repro.experiments.policy_episode import record_policy_episode
 
             record_policy_episode(d)
@@ -257,7 +250,7 @@ class RayLauncher:
 class PlannedRun:
     spec: RunSpec
     run_id: str
-    status: str  # before the sweep: complete | trained | partial | new
+    status: str  # before the sweep: a RunStatus, or TESTED
 
 
 @dataclass
@@ -288,13 +281,14 @@ def plan(artifact_ids="all", budget="full", data_dir: Path | str | None = None,
         if unknown:
             raise ValueError(f"unknown algo(s) {', '.join(sorted(unknown))}; "
                              f"choose from {', '.join(algorithms.ALGORITHMS)}")
-        specs = [s for s in specs if s.algo in algos]
+        specs = [s for s in specs if s.config.algo in algos]
     out = []
     for s in specs:
         d = trainer.run_dir(s, data_dir)
         status = trainer.status(d)
-        if status == "complete" and registry.needs_policy_episode(s) and not (d / POLICY_EPISODE).exists():
-            status = "tested"  # complete, but Fig. 15 also needs its recorded episode
+        if status is RunStatus.COMPLETE and registry.needs_policy_episode(s) and \
+                not (d / runs.POLICY_EPISODE).exists():
+            status = TESTED
         out.append(PlannedRun(s, d.name, status))
     return out, [msg for _, msg in skipped]
 
@@ -314,7 +308,7 @@ def sweep(artifact_ids: Iterable[str] | str = "all", budget: str = "full", jobs:
     result = SweepResult(planned, skipped_artifacts=skipped, data_dir=data_dir)
     for msg in skipped:
         console.print(f"[yellow]skipping[/] {msg}")
-    todo = [p for p in planned if p.status != "complete"]
+    todo = [p for p in planned if p.status is not RunStatus.COMPLETE]
     n_done = len(planned) - len(todo)
     console.print(f"{len(planned)} runs ({get_budget(budget).name} budget) in {data_dir}: {n_done} complete, "
                   f"{len(todo)} to do")
@@ -360,8 +354,8 @@ def _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s)
     running: dict[RunSpec, int] = {}  # spec -> progress task
     failed: set[RunSpec] = set()
     # ETA in training episodes still to do (resumed runs count only their remaining episodes)
-    base_eps = {p.spec: min(_episodes_done(data_dir, p.run_id), p.spec.episodes) for p in todo}
-    left = {p.spec: max(p.spec.episodes - base_eps[p.spec], 1) for p in todo}
+    base_eps = {p.spec: min(_episodes_done(data_dir, p.run_id), p.spec.config.episodes) for p in todo}
+    left = {p.spec: max(p.spec.config.episodes - base_eps[p.spec], 1) for p in todo}
 
     # runs with many descendants first, so curriculum chains do not end up alone on the last core
     n_desc = {p.spec: sum(1 for q in todo if p.spec in q.spec.lineage()[:-1]) for p in todo}
@@ -381,7 +375,7 @@ def _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s)
                     failed.add(s)
                     result.blocked.append(pending.pop(s).run_id)
                 elif len(running) < launcher.capacity:
-                    running[s] = bar.add_task(f"  {s.name}", total=max(s.episodes, 1))
+                    running[s] = bar.add_task(f"  {s.name}", total=max(s.config.episodes, 1))
                     pending.pop(s)
                     launcher.submit(s)
             if not running:
@@ -411,7 +405,7 @@ def _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s)
 
 
 def _episodes_done(data_dir: Path, run_id: str) -> int:
-    m = read_json(Path(data_dir) / "runs" / run_id / "manifest.json") or {}
+    m = runs.peek_manifest(Path(data_dir) / "runs" / run_id) or {}
     return int(m.get("episodes_done") or 0)
 
 
@@ -439,7 +433,7 @@ def cached_status(artifact_ids="all", budget="full", data_dir=None) -> dict[str,
     out = {}
     for s in registry.runs_for([a.id for a in arts], budget):
         r = cache.find(s)
-        out[s.name] = r.status if r else "new"
+        out[s.name] = r.status if r else RunStatus.NEW
     return out
 
 

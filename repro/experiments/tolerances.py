@@ -178,7 +178,7 @@ def rewrite(artifact_id: str, data_dir: Path | str | None = None, path: Path | s
     at = text.find("[[bound]]")
     header = text[:at] if at >= 0 else text
     keep = [b for b in load(path) if b.artifact != art.id] if at >= 0 else []
-    from repro.experiments.cache import atomic_write_text
+    from repro.runs import atomic_write_text
 
     atomic_write_text(path, header + to_toml(keep + new))
     return new

@@ -13,9 +13,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from repro import runs
 from repro.experiments import registry
 from repro.experiments.errors import MissingRunsError, NotBuildableError, ReproUsageError, UnknownArtifactError
 from repro.experiments.specs import default_data_dir
+from repro.runs import RunStatus
 
 __all__ = ["Built", "MissingRunsError", "NotBuildableError", "build", "figure", "figure_list",
            "print_figure_list", "table"]
@@ -89,14 +91,14 @@ def figure(n, budget: str = "full", out: Path | None = None, allow_partial: bool
     elif art.metric == "aggregate":
         from repro.figures import aggregate
 
-        found = find_runs(art, budget, data_dir, allow_partial, need="complete")
+        found = find_runs(art, budget, data_dir, allow_partial, need=RunStatus.COMPLETE)
         missing = found.missing
         df = aggregate.aggregate_frame(art, found)
 
         def render(d, plt):
             return aggregate.draw(art, d, plt)
     else:
-        found = find_runs(art, budget, data_dir, allow_partial, need="trained")
+        found = find_runs(art, budget, data_dir, allow_partial, need=RunStatus.TRAINED)
         missing = found.missing
         df = curve_frame(art, found)
 
@@ -117,9 +119,9 @@ def _policy_episode(art, budget, data_dir, allow_partial):
 
     from repro.experiments.results import find_runs, sweep_command
 
-    found = find_runs(art, budget, data_dir, allow_partial=False, need="complete")
+    found = find_runs(art, budget, data_dir, allow_partial=False, need=RunStatus.COMPLETE)
     rec = next(iter(found.records.values()))[0]
-    f = rec.path / "policy_episode.csv"
+    f = rec.path / runs.POLICY_EPISODE
     if not f.exists():
         raise MissingRunsError(art.id, [f"{rec.run_id}/{f.name}"], 1, sweep_command(art.id, budget, data_dir),
                                data_dir)
@@ -136,7 +138,7 @@ def table(n, budget: str = "full", out: Path | None = None, allow_partial: bool 
     if art.kind != "table":
         raise UnknownArtifactError(f"{art.id} is a figure; use figure()")
     out, data_dir = _paths(budget, out, data_dir)
-    found = find_runs(art, budget, data_dir, allow_partial, need="complete")
+    found = find_runs(art, budget, data_dir, allow_partial, need=RunStatus.COMPLETE)
     if art.metric == "aggregate":  # IQM and probability of improvement over runs (rliable)
         from repro.figures import aggregate as writer
 
@@ -189,7 +191,8 @@ def figure_list(budget: str = "full", data_dir: Path | None = None) -> list[Arti
     out = []
     for a in registry.ARTIFACTS.values():
         specs = [s.with_budget(budget) for s in a.specs()]
-        ok = {"complete"} if a.kind == "table" or a.metric in TESTED_METRICS else {"complete", "trained"}
+        ok = {RunStatus.COMPLETE} if a.kind == "table" or a.metric in TESTED_METRICS else \
+            {RunStatus.COMPLETE, RunStatus.TRAINED}
         k = sum(1 for s in specs if (r := cache.find(s)) is not None and r.status in ok)
         n = len(specs)
         if a.source == "analytic":

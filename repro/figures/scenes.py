@@ -23,6 +23,7 @@ import numpy as np
 
 from repro.experiments import registry
 from repro.figures.style import palette
+from repro.runs import RunStatus
 
 SCENE_METRICS = ("scene", "conflict", "scenario_settings")
 VIEW = (270.0, 470.0)  # the merge area of the authors' videos (600 px at 3 px/m around x = 370)
@@ -47,7 +48,7 @@ def build(art: registry.Artifact, budget: str, data_dir):
 def _run_dir(art, budget, data_dir):
     from repro.experiments.results import find_runs
 
-    found = find_runs(art, budget, data_dir, allow_partial=False, need="complete")
+    found = find_runs(art, budget, data_dir, allow_partial=False, need=RunStatus.COMPLETE)
     return next(iter(found.records.values()))[0].path
 
 
@@ -166,7 +167,7 @@ def find_conflict(run_dir):
     test whose predicted collision is with another vehicle (ValueError if there is none)."""
     import pandas as pd
 
-    from repro.algos import runs
+    from repro import runs
     from repro.experiments import replay
     from repro.sim import road
 

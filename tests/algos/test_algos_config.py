@@ -59,7 +59,7 @@ def test_bad_input_is_a_one_line_value_error(kwargs, words):
 
 
 def test_multi_lane_fields():
-    from repro.algos import runs
+    from repro import runs
     from repro.algos.evaluate import eval_schedule
 
     assert eval_schedule("hard", 3, lanes=2) == [(0, 6), (20, 7), (40, 8)]

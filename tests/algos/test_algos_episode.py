@@ -66,7 +66,7 @@ def test_buffer_can_store_the_proposal_instead():
 
 def test_stored_action_option_keeps_existing_run_ids():
     from repro.algos.config import TrainConfig
-    from repro.algos.runs import config_hash, run_id
+    from repro.runs import config_hash, run_id
 
     base = TrainConfig(mode="medium", seed=0)
     assert base.stored_action == "proposed"  # the default (DECISIONS.md §3, revised)

@@ -8,7 +8,8 @@ import pandas as pd
 import pytest
 import torch
 
-from repro.algos import evaluate, runs
+from repro import runs
+from repro.algos import evaluate
 from repro.algos.ma2c import TrainConfig, init_network, train
 
 EPISODES, EVAL_EVERY = 300, 100

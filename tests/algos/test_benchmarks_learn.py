@@ -8,7 +8,8 @@ import pytest
 import torch
 from algo_test_helpers import hand_buffer
 
-from repro.algos import evaluate, maacktr, mappo, runs
+from repro import runs
+from repro.algos import evaluate, maacktr, mappo
 from repro.algos.config import MAACKTRConfig, MAPPOConfig
 from repro.algos.evaluate import STREAM_TEST, TEST_SEEDS, evaluate_policy, policy_generator
 

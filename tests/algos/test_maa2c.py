@@ -9,7 +9,8 @@ import pytest
 import torch
 from algo_test_helpers import same
 
-from repro.algos import evaluate, ma2c, maa2c, runs
+from repro import runs
+from repro.algos import evaluate, ma2c, maa2c
 from repro.algos.config import MAA2CConfig
 from repro.algos.evaluate import EpisodeBuffer, policy_generator, run_episode
 from repro.cli import main
@@ -175,13 +176,13 @@ def test_config_defaults_and_errors():
 
 
 def test_benchmark_specs_resolve_to_exact_run_ids():
-    from repro.experiments import ids, registry
+    from repro.experiments import registry
 
     for algo in registry.BENCHMARKS:
         spec = registry.benchmark(algo, "easy", 0)
-        cfg = ids.train_config(spec)
+        cfg = spec.train_config()
         assert cfg is not None and cfg.algo == algo and cfg.reward == "global" and cfg.tn is None
-        assert ids.run_id(spec) == runs.run_id(cfg)
+        assert spec.run_id == runs.run_id(cfg)
         assert type(cfg) is evaluate.algo_module(algo).TrainConfig
 
 

@@ -8,7 +8,8 @@ import torch
 from algo_test_helpers import hand_buffer as shared_hand_buffer
 from algo_test_helpers import same
 
-from repro.algos import evaluate, maa2c, maacktr, runs
+from repro import runs
+from repro.algos import evaluate, maa2c, maacktr
 from repro.algos.config import MAACKTRConfig
 from repro.algos.evaluate import EpisodeBuffer
 

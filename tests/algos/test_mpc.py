@@ -8,7 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from repro.algos import evaluate, mpc, runs
+from repro import runs
+from repro.algos import evaluate, mpc
 from repro.envs import make_env
 from repro.sim import Scene, road, rules
 from repro.sim import dynamics as dyn
@@ -203,10 +204,10 @@ def test_decisions_are_deterministic_and_the_seed_only_drives_the_prediction_noi
 
 # --- config and run directory --------------------------------------------------------------------------------------
 def test_config_accepts_the_registry_spec_and_rejects_training_fields():
-    from repro.experiments import ids, registry
+    from repro.experiments import registry
 
     spec = registry.benchmark("mpc", "hard", 2000).with_budget("full")
-    cfg = ids.train_config(spec)
+    cfg = spec.train_config()
     assert isinstance(cfg, mpc.TrainConfig) and cfg.episodes == 0 and cfg.reward == "global"
     assert runs.run_name(cfg) == "mpc-hard-global-wc200-s2000"
     for bad in ({"tn": 8}, {"episodes": 10}, {"backend": "highway"}, {"horizon": 0}, {"init_from": "x"},

@@ -27,7 +27,8 @@ def committed_run():
 def committed_config():
     """``committed_config(run, **changes)``: the run's config as its manifest records it
     (``repro.algos.config.from_manifest``), with ``changes``; a curriculum parent is this checkout's copy."""
-    from repro.algos import evaluate, runs
+    from repro import runs
+    from repro.algos import evaluate
 
     def get(run: Path, **changes):
         manifest = runs.read_manifest(run)

@@ -5,8 +5,7 @@ import csv
 import json
 from pathlib import Path
 
-from repro import algorithms
-from repro.algos import runs
+from repro import algorithms, runs
 from repro.algos.config import from_manifest
 
 DATA = Path(__file__).resolve().parents[2] / "data"

@@ -67,8 +67,8 @@ def test_committed_scorecard_matches_the_cache():
 def test_scorecard_ignores_unfinished_runs(tmp_path):
     # what is committed must not depend on runs a sweep is still training (a clean clone has none)
     finished, running = tmp_path / "finished", tmp_path / "running"
-    fake_cache(finished, ["fig9"], budget="smoke", missing=("ma2c-hard-local-wc200-cl-s0",))
-    fake_cache(running, ["fig9"], budget="smoke", partial=("ma2c-hard-local-wc200-cl-s0",))
+    fake_cache(finished, ["fig9"], budget="smoke", missing=("ma2c-hard-local-wc200-s0-cur",))
+    fake_cache(running, ["fig9"], budget="smoke", partial=("ma2c-hard-local-wc200-s0-cur",))
     assert compare.scorecard(running, "smoke") == compare.scorecard(finished, "smoke")
     assert "(2/3 seeds)" in compare.scorecard(running, "smoke")
 

@@ -3,7 +3,8 @@
 import pandas as pd
 import pytest
 
-from repro.algos import evaluate, runs
+from repro import runs
+from repro.algos import evaluate
 from repro.algos.ma2c import TrainConfig, train
 from repro.experiments import decision_time
 

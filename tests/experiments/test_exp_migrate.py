@@ -4,7 +4,7 @@ import json
 
 import pandas as pd
 
-from repro.algos import runs
+from repro import runs
 from repro.experiments.migrate import migrate, move_wall_clock_columns
 
 TEST_ROWS = [{"seed": 20 * i, "n_cav": 2 + i % 2, "return": 10.0 / (i + 3), "avg_speed": 25.0 + i / 7,

@@ -11,8 +11,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from repro import runs
 from repro.algorithms import WITH_VARIANTS as VARIANT_ALGOS
-from repro.algos import runs
 from repro.algos.config import CONFIGS, from_manifest
 
 DATA = Path(__file__).resolve().parents[2] / "data"

@@ -4,11 +4,11 @@ import dataclasses
 
 import pytest
 
-from repro.algos import runs
+from repro import runs
 from repro.algos.config import TrainConfig
-from repro.experiments import ids, registry
+from repro.experiments import registry
 from repro.experiments.errors import NotBuildableError, UnknownArtifactError
-from repro.experiments.specs import SEEDS, Budget, topological
+from repro.experiments.specs import SEEDS, Budget, RunSpec, topological
 
 
 def runs_of(*artifact_ids):
@@ -27,10 +27,10 @@ def test_every_paper_artifact_is_declared():
 def test_stored_action_supplement_shares_the_proposed_runs_with_table2():
     supp, table2 = runs_of("tableS1"), runs_of("table2")
     assert len(supp) == 18 and len(supp - table2) == 9  # the 9 executed-action runs (Medium parents incl.)
-    assert all(dict(s.extra).get("stored_action") == "executed" for s in supp - table2)
+    assert all(s.config.stored_action == "executed" for s in supp - table2)
     # DECISIONS.md §3: every supervised run of the paper's artifacts stores the proposal (TrainConfig's default)
     for art in ("table2", "fig11", "fig12", "fig13", "fig14", "table3", "fig15", "fig16"):
-        assert all("stored_action" not in dict(s.extra) for s in runs_of(art))
+        assert all(getattr(s.config, "stored_action", "proposed") == "proposed" for s in runs_of(art))
 
 
 def test_run_counts_and_sharing():
@@ -48,7 +48,7 @@ def test_run_counts_and_sharing():
     assert len(runs_of("fig13") - before) == 90 + 7 * 3
     assert len(runs_of("table3") - before) == 90 + 21 + 3  # + MPC: one evaluation per density
     assert runs_of("fig15") <= before
-    mpc = {s for s in runs_of("table3") if s.algo == "mpc"}
+    mpc = {s for s in runs_of("table3") if s.config.algo == "mpc"}
     assert runs_of("tableS4") == runs_of("figS4") == runs_of("table3") - mpc
     assert len(runs_of("tableS3") - runs_of("table3")) == 18  # the coded runs; the standard ones are Table III's
     # + stored-action supplement, fig16, coded benchmarks
@@ -58,13 +58,13 @@ def test_run_counts_and_sharing():
 def test_table2_as_coded_is_the_legacy_supervisor_at_every_horizon():
     table2, coded = runs_of("table2"), runs_of("tableS2")
     legacy = coded - table2
-    assert len(legacy) == 72 and coded & table2 == {s for s in table2 if s.tn is None}  # bs is shared
-    assert all(dict(s.extra)["supervisor_mode"] == "legacy" and s.tn in registry.T_N for s in legacy)
-    assert all(s.parent in legacy for s in legacy if s.mode == "hard")  # Hard from the legacy Medium run
+    assert len(legacy) == 72 and coded & table2 == {s for s in table2 if s.config.tn is None}  # bs is shared
+    assert all(s.config.supervisor_mode == "legacy" and s.config.tn in registry.T_N for s in legacy)
+    assert all(s.parent in legacy for s in legacy if s.config.mode == "hard")  # Hard from the legacy Medium run
     t2 = {(g.mode, g.label) for g in registry.get("table2").groups}
     assert {(g.mode, g.label) for g in registry.get("tableS2").groups} == t2  # the same cells
-    child = next(s for s in legacy if s.mode == "hard" and s.tn == 8 and s.seed == 0)
-    cfg = ids.train_config(child, "data")
+    child = next(s for s in legacy if s.config.mode == "hard" and s.config.tn == 8 and s.config.seed == 0)
+    cfg = child.train_config("data")
     assert cfg.supervisor_mode == "legacy" and cfg.stored_action == "proposed"
     assert runs.run_id(cfg).startswith("ma2c-hard-local-wc200-tn8-legacy-store-proposed-s0-cur-")
 
@@ -79,30 +79,30 @@ def test_curriculum_parents_are_the_medium_runs_with_same_config_and_seed():
     for aid in ("fig9", "fig11", "table3"):
         for g in registry.get(aid).groups:
             for s in g.specs:
-                if s.algo != "ma2c":
+                if s.config.algo != "ma2c":
                     assert s.parent is None  # benchmarks start from scratch
                     continue
                 if aid == "fig9" and g.label == "bs":
                     assert s.parent is None
                     continue
-                if s.mode != "hard":
+                if s.config.mode != "hard":
                     assert s.parent is None
                     continue
                 p = s.parent
-                assert p is not None and p.mode == "medium" and p.parent is None
-                assert (p.seed, p.reward, p.w_c, p.tn) == (s.seed, s.reward, s.w_c, s.tn)
+                assert p is not None and p.config.mode == "medium" and p.parent is None
+                assert dataclasses.replace(p.config, mode="hard") == s.config  # the same config but for the mode
     # fig8 and table1 are from scratch
     assert all(s.parent is None for a in ("fig8", "table1") for s in registry.get(a).specs())
 
 
 def test_seeds_and_budgets():
     for g in registry.get("table2").groups:
-        assert tuple(s.seed for s in g.specs) == SEEDS
+        assert tuple(s.config.seed for s in g.specs) == SEEDS
     smoke = registry.runs_for(["fig9"], "smoke")
-    assert all(s.episodes == 400 and s.eval_every == 200 for s in smoke)
-    assert all(s.parent.episodes == 400 for s in smoke if s.parent)
+    assert all(s.config.episodes == 400 and s.config.eval_every == 200 for s in smoke)
+    assert all(s.parent.config.episodes == 400 for s in smoke if s.parent)
     full = registry.runs_for(["fig9"], "full")
-    assert all(s.episodes == 20000 and s.eval_every == 200 and s.eval_episodes == 3 for s in full)
+    assert all(s.config.episodes == 20000 and s.config.eval_every == 200 and s.config.eval_episodes == 3 for s in full)
 
 
 def test_runs_for_is_topological_and_unique():
@@ -116,16 +116,17 @@ def test_runs_for_is_topological_and_unique():
 
 def test_run_ids_match_the_training_api():
     specs = registry.runs_for(["fig11", "table1", "fig8"], "full")
-    rids = [ids.run_id(s) for s in specs]
+    rids = [s.run_id for s in specs]
     assert len(set(rids)) == len(specs)
-    child = next(s for s in specs if s.parent is not None and s.tn == 8)
-    cfg = ids.train_config(child, "somewhere")
-    assert isinstance(cfg, TrainConfig)
-    assert cfg.init_from == f"somewhere/runs/{ids.run_id(child.parent)}"
-    assert runs.run_id(cfg) == ids.run_id(child)
+    child = next(s for s in specs if s.parent is not None and s.config.tn == 8)
+    cfg = child.train_config("somewhere")
+    assert isinstance(cfg, TrainConfig) and child.config.init_from is None  # a copy: the spec keeps its config
+    assert cfg.init_from == f"somewhere/runs/{child.parent.run_id}"
+    assert runs.run_id(cfg) == child.run_id
     # the id does not depend on where the data lives
-    assert runs.run_id(ids.train_config(child, "/elsewhere")) == ids.run_id(child)
-    assert ids.run_id(child).startswith("ma2c-hard-local-wc200-tn8-store-proposed-s0-cur-")
+    assert runs.run_id(child.train_config("/elsewhere")) == child.run_id
+    assert child.run_id.startswith("ma2c-hard-local-wc200-tn8-store-proposed-s0-cur-")
+    assert child.run_id == f"{child.name}-{runs.config_hash(cfg)}"  # one name: the run's
     # every other TrainConfig field keeps its default
     defaults = TrainConfig()
     for f in dataclasses.fields(TrainConfig):
@@ -167,15 +168,13 @@ def test_headline_comparison_has_10_seeds_of_the_standard_benchmarks():
     for aid in ("table3", "fig13", "fig14", "tableS4", "figS4"):
         for g in registry.get(aid).groups:
             want = SEEDS[:1] if g.label == "MPC" else registry.HEADLINE_SEEDS
-            assert tuple(s.seed for s in g.specs) == want, (aid, g.label)
-            assert all(dict(s.extra).get("variant", "standard") == "standard" for s in g.specs)
+            assert tuple(s.config.seed for s in g.specs) == want, (aid, g.label)
+            assert all(getattr(s.config, "variant", "standard") == "standard" for s in g.specs)
     assert registry.get("tableS4").reference == registry.get("figS4").reference == "bs + T_n=8"
     assert {g.label for g in registry.get("tableS4").groups} == {"bs + T_n=8", "MAA2C", "MAPPO", "MAACKTR"}
     easy = {g.label: g.specs for g in registry.get("table3").groups if g.mode == "easy"}
-    assert ids.run_id(easy["MAPPO"][0]).startswith("mappo-easy-global-wc200-standard-s0-")
-    assert easy["MAACKTR"][0].name == "maacktr-easy-global-wc200-variantstandard-s0"
-    unpinned = dataclasses.replace(easy["MAPPO"][0], extra=())  # the config's default: the same run
-    assert ids.run_id(unpinned) == ids.run_id(easy["MAPPO"][0])
+    assert easy["MAPPO"][0].run_id.startswith("mappo-easy-global-wc200-standard-s0-")
+    assert easy["MAACKTR"][0].name == "maacktr-easy-global-wc200-standard-s0"
 
 
 def test_variant_supplement_pins_the_coded_runs_to_their_cached_ids():
@@ -183,9 +182,29 @@ def test_variant_supplement_pins_the_coded_runs_to_their_cached_ids():
     assert {label for _, label in groups} == {"MAPPO (coded)", "MAPPO (standard)", "MAACKTR (coded)",
                                              "MAACKTR (standard)"}
     for specs in groups.values():
-        assert tuple(s.seed for s in specs) == SEEDS
+        assert tuple(s.config.seed for s in specs) == SEEDS
     # the run ids of the committed cache (data/INDEX.csv): the coded variant is today's code, same hash
-    assert ids.run_id(groups[("easy", "MAPPO (coded)")][0]) == "mappo-easy-global-wc200-s0-9e007627"
-    assert ids.run_id(groups[("hard", "MAACKTR (coded)")][2]) == "maacktr-hard-global-wc200-s2021-1b405180"
+    assert groups[("easy", "MAPPO (coded)")][0].run_id == "mappo-easy-global-wc200-s0-9e007627"
+    assert groups[("hard", "MAACKTR (coded)")][2].run_id == "maacktr-hard-global-wc200-s2021-1b405180"
     table3 = {(g.mode, g.label): g.specs for g in registry.get("table3").groups}
     assert groups[("medium", "MAPPO (standard)")] == table3[("medium", "MAPPO")][:3]  # shared runs
+
+
+def test_a_spec_has_its_runs_one_name():
+    specs = registry.runs_for(list(registry.ARTIFACTS), "full")
+    for s in specs:
+        cfg = s.train_config()
+        assert s.name == runs.run_name(cfg) and s.run_id == f"{s.name}-{runs.config_hash(cfg)}"
+        assert s.name.endswith("-cur") == (s.parent is not None)  # the committed run ids' curriculum suffix
+    assert len({s.name for s in specs}) == len(specs)  # a name tells the grid's runs apart (missing-run messages)
+
+
+def test_a_spec_holds_its_config_by_value():
+    a = registry.bs("hard", 0, tn=8, curriculum=True)
+    b = RunSpec(TrainConfig(mode="hard", tn=8), RunSpec(TrainConfig(mode="medium", tn=8)))  # declared apart
+    assert a == b and hash(a) == hash(b) and a.config is not b.config and len({a, b}) == 1
+    assert registry.bs("hard", 0, tn=8, curriculum=True, stored_action="executed") != a
+    assert registry.bs("easy", 0, stored_action="executed") == registry.bs("easy", 0)  # no supervisor: one rule
+    assert a.with_budget("smoke").config.episodes == 400 and a.config.episodes == 20000  # a new spec, a new config
+    with pytest.raises(ValueError, match="parent spec"):
+        RunSpec(TrainConfig(init_from="data/runs/x"))

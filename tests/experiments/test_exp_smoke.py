@@ -3,8 +3,7 @@
 import pandas as pd
 import pytest
 
-from repro import figures
-from repro.algos import runs
+from repro import figures, runs
 from repro.experiments.specs import Budget
 from repro.experiments.sweep import sweep
 

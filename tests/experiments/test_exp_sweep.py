@@ -7,9 +7,8 @@ import os
 
 import pytest
 
-from repro import algorithms
-from repro.algos import runs
-from repro.experiments import ids, registry
+from repro import algorithms, runs
+from repro.experiments import registry
 from repro.experiments.cache import INDEX_COLUMNS
 from repro.experiments.errors import NotBuildableError
 from repro.experiments.fake_trainer import FakeTrainer, fake_cache, write_fake_run
@@ -37,7 +36,7 @@ def test_dry_run_lists_the_plan_and_writes_nothing(tmp_path):
     assert all(pos[p.spec.parent] < pos[p.spec] for p in res.plan if p.spec.parent)
     # the real trainer names runs with the training API's ids
     planned, _ = plan(["fig9"], "smoke", tmp_path)
-    assert [p.run_id for p in planned] == [ids.run_id(p.spec) for p in planned]
+    assert [p.run_id for p in planned] == [p.spec.run_id for p in planned]
 
 
 def test_sweep_then_rerun_trains_nothing(tmp_path):
@@ -86,12 +85,12 @@ def test_a_failed_run_loses_nothing_and_blocks_only_its_children(tmp_path):
 
 def test_partial_and_untested_runs_are_resumed(tmp_path):
     t = FakeTrainer()
-    (spec,) = [s for s in registry.runs_for(["fig9"], "smoke") if s.mode == "hard" and s.parent is None][:1]
+    (spec,) = [s for s in registry.runs_for(["fig9"], "smoke") if s.config.mode == "hard" and s.parent is None][:1]
     d = t.run_dir(spec, tmp_path)
     write_fake_run(d, spec, episodes_done=200, test=False)
-    assert t.status(d) == "partial"
+    assert t.status(d) == "running"  # started, not finished: training again resumes it
     planned, _ = plan(["fig9"], "smoke", tmp_path, trainer=t)
-    assert {p.run_id: p.status for p in planned}[d.name] == "partial"
+    assert {p.run_id: p.status for p in planned}[d.name] == "running"
     res = sweep(["fig9"], budget="smoke", data_dir=tmp_path, trainer=t, progress=False)
     assert res.ok and t.status(d) == "complete"
 
@@ -121,7 +120,7 @@ def test_unbuildable_artifact_fails_before_training(tmp_path, monkeypatch):
     assert not tmp_path.joinpath("runs").exists()
     res = sweep("all", budget="smoke", data_dir=tmp_path, dry_run=True, progress=False)
     assert any(m.startswith("fig13") for m in res.skipped_artifacts)
-    assert {p.spec.algo for p in res.plan} == set(algorithms.ALGORITHMS)  # table3 still needs every one
+    assert {p.spec.config.algo for p in res.plan} == set(algorithms.ALGORITHMS)  # table3 still needs every one
 
 
 def test_run_one_trains_tests_and_is_idempotent(tmp_path):
@@ -130,8 +129,8 @@ def test_run_one_trains_tests_and_is_idempotent(tmp_path):
     spec = spec.with_budget(TINY)
     rid = run_one(spec, tmp_path)
     d = tmp_path / "runs" / rid
-    assert rid == ids.run_id(spec) and runs.is_complete(d)
-    parent = tmp_path / "runs" / ids.run_id(spec.parent)
+    assert rid == spec.run_id and runs.is_complete(d)
+    parent = tmp_path / "runs" / spec.parent.run_id
     assert runs.is_complete(parent)
     manifest = runs.read_manifest(d)
     assert manifest["config"]["init_from"] == str(parent) and manifest["config"]["episodes"] == 10
@@ -157,7 +156,7 @@ def test_limit_threads(monkeypatch):
 
 def test_only_some_algorithms(tmp_path):
     planned, _ = plan(["table3"], "smoke", tmp_path, FakeTrainer(), algos=["mpc"])
-    assert len(planned) == 3 and {p.spec.algo for p in planned} == {"mpc"}  # deterministic: one per density
+    assert len(planned) == 3 and {p.spec.config.algo for p in planned} == {"mpc"}  # deterministic: one per density
     planned, _ = plan(["fig9"], "smoke", tmp_path, FakeTrainer(), algos=["ma2c"])
     assert len(planned) == 9  # the curriculum parents come along (same algorithm)
     with pytest.raises(ValueError, match="unknown algo"):

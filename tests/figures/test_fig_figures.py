@@ -56,11 +56,11 @@ def test_missing_runs_name_the_runs_and_the_command(tmp_path):
 
 def test_allow_partial_draws_what_exists(tmp_path):
     fake_cache(tmp_path / "data", ["fig9"], budget="smoke", missing=("ma2c-hard-local-wc200-s0",),
-               partial=("ma2c-hard-local-wc200-cl-s2021",))
+               partial=("ma2c-hard-local-wc200-s2021-cur",))
     with pytest.raises(MissingRunsError, match="2 of 6 runs missing"):
         figures.figure(9, budget="smoke", data_dir=tmp_path / "data", out=tmp_path)
     built = figures.figure(9, budget="smoke", data_dir=tmp_path / "data", out=tmp_path, allow_partial=True)
-    assert sorted(built.missing) == ["ma2c-hard-local-wc200-cl-s2021", "ma2c-hard-local-wc200-s0"]
+    assert sorted(built.missing) == ["ma2c-hard-local-wc200-s0", "ma2c-hard-local-wc200-s2021-cur"]
     df = pd.read_csv(tmp_path / "fig09.csv")
     assert set(df.groupby("series").n_seeds.first()) == {2, 3}  # the half-trained run is drawn too
     status = {s.id: s.status for s in figures.figure_list("smoke", tmp_path / "data")}

@@ -27,7 +27,7 @@ def test_scene_figures_are_declared():
     for aid, metric in (("fig1", "scene"), ("fig5", "conflict"), ("fig7", "scenario_settings")):
         assert registry.get(aid).metric == metric and registry.get(aid).kind == "figure"
     assert registry.get("fig7").source == "analytic"
-    assert registry.get("fig5").specs()[-1].tn == 8 and registry.get("fig1").specs()[-1].tn is None
+    assert registry.get("fig5").specs()[-1].config.tn == 8 and registry.get("fig1").specs()[-1].config.tn is None
     # no new runs: the scene figures draw runs other artifacts already need
     others = {s for a in registry.ARTIFACTS if a not in ("fig1", "fig5") for s in registry.get(a).specs()}
     assert set(registry.get("fig1").specs()) | set(registry.get("fig5").specs()) <= others

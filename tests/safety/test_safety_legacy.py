@@ -251,10 +251,10 @@ def test_same_seed_same_decisions_and_replacements_are_valid(lanes):
 
 # --- config, run ids, CLI, index, evaluation ---------------------------------------------------------------
 def test_config_field_and_hash_rule():
-    from repro.algos import runs
-    from repro.algos.config import LATER_FIELDS, TrainConfig
+    from repro import runs
+    from repro.algos.config import TrainConfig
 
-    assert LATER_FIELDS["supervisor_mode"] == "paper"
+    assert runs.LATER_FIELDS["supervisor_mode"] == "paper"
     paper = TrainConfig(tn=8)
     assert paper.supervisor_mode == "paper" and "supervisor_mode" not in runs.semantic_config(paper)
     assert runs.run_id(TrainConfig(tn=8, supervisor_mode="paper")) == runs.run_id(paper)
@@ -274,7 +274,7 @@ def test_config_field_and_hash_rule():
 
 
 def test_every_cached_run_keeps_its_id_and_name():
-    from repro.algos import runs
+    from repro import runs
     from repro.algos.config import CONFIGS, from_manifest
 
     checked = 0
@@ -331,7 +331,8 @@ def test_index_has_a_supervisor_mode_column(tmp_path):
 
 
 def test_a_legacy_run_trains_and_is_tested_in_its_own_mode(tmp_path, monkeypatch):
-    from repro.algos import evaluate, runs
+    from repro import runs
+    from repro.algos import evaluate
     from repro.algos.config import TrainConfig
     from repro.algos.ma2c import train
     from repro.safety import supervisor

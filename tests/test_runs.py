@@ -1,15 +1,17 @@
-"""Run ids, config hashes, atomic writes and run-directory status."""
+"""The run contract (repro.runs): run ids, config hashes, atomic writes, run-directory status, the record."""
 
 import dataclasses
 import gzip
+import io
 import json
 import os
 
 import pytest
 
-from repro.algos import runs
-from repro.algos.config import TrainConfig
+from repro import runs
+from repro.algos.config import MPCConfig, TrainConfig
 from repro.errors import DamagedFileError
+from repro.runs import RunRecord, RunStatus
 
 
 def test_run_name_is_readable():
@@ -88,6 +90,88 @@ def test_status_helpers(tmp_path):
     assert runs.is_trained(d) and not runs.is_complete(d)
     (d / runs.TEST_JSON).write_text("{}")
     assert runs.is_complete(d)
+
+
+def _statuses(d):
+    """The status of ``d`` as each reader sees it: the trainer and sweep, the cache's record, INDEX.csv."""
+    from repro.experiments.cache import index_rows
+
+    record = RunRecord.read(d)
+    rows = index_rows(d.parent.parent)
+    return runs.run_status(d), RunStatus.NEW if record is None else record.status, \
+        rows[0]["status"] if rows else RunStatus.NEW
+
+
+def test_one_status_vocabulary_for_every_reader(tmp_path):
+    d = tmp_path / "runs" / "r"
+    assert _statuses(d) == (RunStatus.NEW,) * 3
+    m = runs.new_manifest(TrainConfig(episodes=5))  # written when training starts
+    runs.atomic_write_json(d / runs.MANIFEST, m)
+    assert _statuses(d) == (RunStatus.RUNNING,) * 3 and m["status"] == "running"
+    runs.atomic_write_json(d / runs.MANIFEST, m | {"status": RunStatus.COMPLETE})
+    assert _statuses(d) == (RunStatus.RUNNING,) * 3  # finished, but its model is missing: not trained
+    (d / runs.MODEL).write_bytes(b"x")
+    assert _statuses(d) == (RunStatus.TRAINED,) * 3
+    (d / runs.TEST_JSON).write_text("{}")
+    assert _statuses(d) == (RunStatus.COMPLETE,) * 3
+    assert [str(s) for s in RunStatus] == ["new", "running", "trained", "complete"]  # the words on disk and shown
+
+
+def test_an_evaluation_only_run_is_trained_without_a_model(tmp_path):
+    d = tmp_path / "runs" / "mpc"
+    m = runs.new_manifest(MPCConfig(mode="easy"))
+    runs.atomic_write_json(d / runs.MANIFEST, m | {"status": RunStatus.COMPLETE, "eval_only": True})
+    assert _statuses(d) == (RunStatus.TRAINED,) * 3
+
+
+def test_a_listing_skips_an_unreadable_manifest_the_trainer_names_it(tmp_path):
+    (tmp_path / runs.MANIFEST).write_text("{\"run_id\": ")
+    assert runs.peek_manifest(tmp_path) is None and RunRecord.read(tmp_path) is None
+    with pytest.raises(DamagedFileError):
+        runs.run_status(tmp_path)
+
+
+def test_the_record_reads_the_run_files(tmp_path):
+    cfg = TrainConfig(mode="easy", episodes=5, init_from="/elsewhere/runs/parent-0123abcd")
+    runs.atomic_write_json(tmp_path / runs.MANIFEST, runs.new_manifest(cfg))
+    r = RunRecord.read(tmp_path)
+    assert r.run_id == runs.run_id(cfg) and r.config["mode"] == "easy" and r.parent_id == "parent-0123abcd"
+    assert r.test_summary() is None and r.evals().empty and list(r.train_log(["episode"]).columns) == ["episode"]
+    runs.atomic_write_csv(tmp_path / runs.EVALS_CSV, {c: [1] for c in runs.EVAL_COLUMNS}, runs.EVAL_COLUMNS)
+    runs.atomic_write_json(tmp_path / runs.TEST_JSON, {"episodes": 30})
+    assert list(r.evals().columns) == list(runs.EVAL_COLUMNS) and r.test_summary() == {"episodes": 30}
+
+
+@pytest.mark.parametrize("crash", ["write", "fsync", "replace"])
+def test_a_crash_while_writing_leaves_the_old_file_and_no_partial_file(tmp_path, monkeypatch, crash):
+    p = tmp_path / "INDEX.csv"
+    runs.atomic_write_text(p, "old\n")
+
+    def die(*args, **kwargs):
+        raise KeyboardInterrupt  # the process is stopped (a crash: BaseException, not an Exception)
+
+    if crash == "write":  # half the bytes reach the temp file, then the process dies
+        class HalfWritten(io.FileIO):
+            def write(self, data):
+                super().write(data[: len(data) // 2])
+                die()
+
+        monkeypatch.setattr(os, "fdopen", lambda fd, mode: HalfWritten(fd, mode))
+    else:
+        monkeypatch.setattr(os, crash, die)
+    with pytest.raises(KeyboardInterrupt):
+        runs.atomic_write_text(p, "new content\n" * 100)
+    monkeypatch.undo()
+    assert p.read_text() == "old\n" and [q.name for q in tmp_path.iterdir()] == ["INDEX.csv"]
+
+
+def test_the_written_bytes_are_synced_before_they_replace_the_file(tmp_path, monkeypatch):
+    order = []
+    real_fsync, real_replace = os.fsync, os.replace
+    monkeypatch.setattr(os, "fsync", lambda fd: (order.append("fsync"), real_fsync(fd))[1])
+    monkeypatch.setattr(os, "replace", lambda a, b: (order.append("replace"), real_replace(a, b))[1])
+    runs.atomic_write_bytes(tmp_path / "m.json", b"{}")
+    assert order == ["fsync", "replace"] and oct((tmp_path / "m.json").stat().st_mode & 0o777) == "0o644"
 
 
 # --- damaged files, provenance, the training lock ----------------------------------------------------------

@@ -1,8 +1,12 @@
-"""The run directory: one training run and everything measured on it.
+"""The run contract: one run directory, its files, its manifest, its status, its name, and how it is read.
 
-This is the contract with the artifact pipeline (``repro.experiments``); the names are fixed:
+Everything that writes or reads a run directory goes through this module: training and testing
+(``repro.algos``), the sweep, the cache and ``INDEX.csv`` (``repro.experiments``), the figures and the CLI.
+It imports neither torch nor numpy at module level (the readers and the CLI start without them).  The file
+names are fixed (committed runs use them):
 
-- ``manifest.json``  who/what/where: run id, config, config hash, status "running" | "complete",
+- ``manifest.json``  who/what/where: run id, config, config hash, training status (:class:`RunStatus`:
+  "running" until training finishes, then "complete"),
   versions, git sha, machine, episodes done, wall time, steps/s, created/finished timestamps, and
   ``segments``: one entry per training start or resume (the episode it started from, its git sha, whether
   the package source differed from that commit, package versions), so a run trained partly by later code
@@ -16,6 +20,7 @@ This is the contract with the artifact pipeline (``repro.experiments``); the nam
   ``"eval_only": true``);
 - ``checkpoint.pt``  model, optimiser, generator state, episodes done and the rows so far (for resuming);
 - ``test.csv`` / ``test.json``  the final test (:data:`TEST_COLUMNS`; written by ``repro.algos.evaluate``);
+- ``policy_episode.csv``  one recorded test episode (only the runs a policy figure draws, Fig. 15);
 - ``timing.json``    wall-clock measurements only (:data:`WALL_CLOCK_METRICS` of the training, evaluation and
   test episodes, the decision-time pass of ``repro.experiments.decision_time``). Every other file is a
   deterministic function of the config: the same run repeated on the same machine gives the same bytes.
@@ -29,7 +34,13 @@ training stops); a second process training the same run stops with an error inst
 A run is identified by ``run_id(cfg) = f"{run_name(cfg)}-{config_hash(cfg)}"``: a readable name plus
 8 hex digits of the SHA-256 of the canonical JSON of every config field, where ``init_from`` (the
 curriculum parent's directory) is replaced by the parent's run id (its directory name), so the hash
-does not depend on where the data lives.  Every file is written atomically (temp file + ``os.replace``).
+does not depend on where the data lives.  Every file is written atomically (temp file + fsync +
+``os.replace``: :func:`atomic_write_bytes`), so a reader or a crash never sees half a file.
+
+A run's status (:func:`run_status`, :attr:`RunRecord.status`) is one of :class:`RunStatus`, from its files
+alone: new (no manifest), running (training started and not finished: in progress, or interrupted, and
+training again resumes it), trained (manifest "complete" and model.pt written, or an evaluation-only run),
+complete (trained and tested: test.json written).
 """
 
 from __future__ import annotations
@@ -45,6 +56,8 @@ import os
 import platform
 import subprocess
 import tempfile
+from dataclasses import dataclass
+from enum import StrEnum
 from pathlib import Path
 
 from repro.errors import DamagedFileError, ReproUsageError, first_line
@@ -57,7 +70,7 @@ CHECKPOINT = "checkpoint.pt"
 TEST_CSV = "test.csv"
 TEST_JSON = "test.json"
 LOCK = ".lock"
-
+POLICY_EPISODE = "policy_episode.csv"
 TIMING = "timing.json"
 
 EPISODE_METRICS = ("return", "avg_speed", "crashed", "steps", "merged", "interventions", "supervisor_ms")
@@ -72,11 +85,58 @@ EVAL_COLUMNS = ("train_episode", "eval_index", "seed", "n_cav", "return", "avg_s
 TEST_COLUMNS = ("seed", "n_cav", "return", "avg_speed", "crashed", "steps", "merged", "interventions")
 
 
+
+# --- status -----------------------------------------------------------------------------------------
+class RunStatus(StrEnum):
+    """Where a run stands (the module docstring says how each is read from the files).  The manifest's
+    ``status`` field holds RUNNING or COMPLETE: the training's own state."""
+
+    NEW = "new"
+    RUNNING = "running"
+    TRAINED = "trained"
+    COMPLETE = "complete"
+
+
+def status_of(manifest: dict | None, run_dir) -> RunStatus:
+    """The status of ``run_dir`` given its manifest (None: there is none); an evaluation-only run (the MPC,
+    ``"eval_only": true``) has no model.pt."""
+    if manifest is None:
+        return RunStatus.NEW
+    run_dir = Path(run_dir)
+    if manifest.get("status") != RunStatus.COMPLETE or not (manifest.get("eval_only") is True
+                                                            or (run_dir / MODEL).is_file()):
+        return RunStatus.RUNNING
+    return RunStatus.COMPLETE if (run_dir / TEST_JSON).is_file() else RunStatus.TRAINED
+
+
+def run_status(run_dir) -> RunStatus:
+    """The status of ``run_dir`` (``DamagedFileError`` when its manifest is unreadable)."""
+    return status_of(read_manifest(run_dir), run_dir)
+
+
+def is_trained(run_dir) -> bool:
+    """Training finished (trained or complete)."""
+    return run_status(run_dir) in (RunStatus.TRAINED, RunStatus.COMPLETE)
+
+
+def is_complete(run_dir) -> bool:
+    """Trained and tested."""
+    return run_status(run_dir) is RunStatus.COMPLETE
+
+
 # --- identity ---------------------------------------------------------------------------------------
+# Fields added after the first cached runs, with the value every run made before they existed implicitly had:
+# a field is hashed only when it differs from that value, so those runs keep their ids.  This is a frozen
+# hashing rule, independent of the fields' current defaults: the benchmarks' runs made before the variants
+# existed are "coded", and a coded MAPPO config leaves every standard-only field None.  A field added to a
+# config later joins this list, or every cached run of that config changes its id.
+LATER_FIELDS = {"stored_action": "executed", "lanes": 1, "w_l": None, "variant": "coded", "supervisor_mode": "paper",
+                **dict.fromkeys(("gae_lambda", "epochs", "batch_episodes", "value_clip", "entropy_coef",
+                                 "value_coef", "adam_eps", "huber_delta"))}
+
+
 def semantic_config(cfg) -> dict:
     """Every config field, with ``init_from`` reduced to the parent's run id (its directory name)."""
-    from repro.algos.config import LATER_FIELDS
-
     d = dataclasses.asdict(cfg)
     for key, default in LATER_FIELDS.items():
         if key in d and d[key] == default:
@@ -124,7 +184,9 @@ def run_id(cfg) -> str:
 
 # --- atomic writes ------------------------------------------------------------------------------------
 def atomic_write_bytes(path, data: bytes) -> Path:
-    """Write ``data`` to a temp file beside ``path``, then ``os.replace`` it into place."""
+    """Write ``data`` to a temp file beside ``path``, fsync it, then ``os.replace`` it into place: the one
+    writer of run files and ``INDEX.csv`` (after a crash ``path`` holds the old bytes or the new, never a part,
+    and no temp file is left)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -265,7 +327,7 @@ def _git(*args: str) -> str | None:
     return out.stdout if out.returncode == 0 else None
 
 
-_PACKAGE_DIR = Path(__file__).resolve().parents[1]  # repro/
+_PACKAGE_DIR = Path(__file__).resolve().parent  # repro/
 
 
 def git_sha() -> str | None:
@@ -311,7 +373,7 @@ def new_manifest(cfg) -> dict:
         "config": dataclasses.asdict(cfg),
         "config_hash": config_hash(cfg),
         "seed": cfg.seed,
-        "status": "running",
+        "status": RunStatus.RUNNING,
         "versions": versions(),
         "git_sha": git_sha(),
         "machine": machine(),
@@ -326,6 +388,16 @@ def new_manifest(cfg) -> dict:
 
 # --- reading ------------------------------------------------------------------------------------------
 _RESTORE = "restore it (git checkout) or delete the run directory to start the run over"
+
+
+def peek_manifest(run_dir) -> dict | None:
+    """The run's manifest, or None when there is none or it is unreadable (a listing of the cache skips a
+    foreign directory instead of failing on it)."""
+    try:
+        manifest = json.loads((Path(run_dir) / MANIFEST).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    return manifest if isinstance(manifest, dict) else None
 
 
 def read_manifest(run_dir) -> dict | None:
@@ -425,14 +497,50 @@ def read_own_manifest(run_dir, cfg) -> dict | None:
     return manifest
 
 
-def is_trained(run_dir) -> bool:
-    """Training finished: manifest status "complete" and model.pt present (an evaluation-only algorithm,
-    the MPC, has no model: its manifest says ``"eval_only": true``)."""
-    m = read_manifest(run_dir)
-    return m is not None and m.get("status") == "complete" and (m.get("eval_only") is True
-                                                                 or (Path(run_dir) / MODEL).is_file())
+@dataclass
+class RunRecord:
+    """A run directory as the readers see it (figures, tables, ``INDEX.csv``): its manifest and its files."""
 
+    run_id: str
+    path: Path
+    manifest: dict
 
-def is_complete(run_dir) -> bool:
-    """Trained and tested (test.json present)."""
-    return is_trained(run_dir) and (Path(run_dir) / TEST_JSON).is_file()
+    @classmethod
+    def read(cls, run_dir) -> RunRecord | None:
+        """The record of ``run_dir``, or None when it holds no readable manifest (:func:`peek_manifest`)."""
+        manifest = peek_manifest(run_dir)
+        return None if manifest is None else cls(manifest.get("run_id", Path(run_dir).name), Path(run_dir), manifest)
+
+    @property
+    def config(self) -> dict:
+        return self.manifest.get("config", {})
+
+    @property
+    def status(self) -> RunStatus:
+        return status_of(self.manifest, self.path)
+
+    @property
+    def parent_id(self) -> str | None:
+        p = self.config.get("init_from")
+        return Path(str(p)).name if p else None
+
+    def test_summary(self) -> dict | None:
+        f = self.path / TEST_JSON
+        return json.loads(f.read_text()) if f.exists() else None
+
+    def test_episodes(self):
+        import pandas as pd
+
+        return pd.read_csv(self.path / TEST_CSV)
+
+    def evals(self):
+        import pandas as pd
+
+        f = self.path / EVALS_CSV
+        return pd.read_csv(f) if f.exists() else pd.DataFrame()
+
+    def train_log(self, columns=None):
+        import pandas as pd
+
+        f = self.path / TRAIN_CSV
+        return pd.read_csv(f, usecols=columns) if f.exists() else pd.DataFrame(columns=columns or [])
