@@ -10,12 +10,12 @@ action the CAV executed at that step and its per-agent reward; HDV rows leave ``
 from __future__ import annotations
 
 import csv
-import os
-import tempfile
+import io
 from pathlib import Path
 
 import numpy as np
 
+from repro import runs
 from repro.sim import road, rules
 
 COLUMNS = ("step", "vehicle", "kind", "x", "y", "heading", "speed", "lane", "crashed", "action", "reward")
@@ -57,7 +57,7 @@ def actor(policy, seed: int):
 def rollout(env, seed: int, policy, out: Path) -> Path:
     """Run one episode of the merge env ``env`` (a ``MergeEnv``, any backend, with or without its supervisor;
     scene drawn with ``seed``) under ``policy`` (see :func:`actor`), write it to ``out`` and close the env.  The
-    file is written atomically (temporary file + ``os.replace``).
+    file is written atomically (repro.runs.atomic_write_text).
     """
     act = actor(policy, seed)
     out = Path(out)
@@ -69,16 +69,8 @@ def rollout(env, seed: int, policy, out: Path) -> Path:
         rows.extend(_rows(env.steps, env, info["executed_actions"], info["agent_rewards"]))
     env.close()
 
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            writer = csv.writer(f)
-            writer.writerow(COLUMNS)
-            writer.writerows(rows)
-        os.replace(tmp, out)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return out
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\r\n")  # csv's default line ending, as the file always had
+    writer.writerow(COLUMNS)
+    writer.writerows(rows)
+    return runs.atomic_write_text(out, buf.getvalue())

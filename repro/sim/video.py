@@ -16,13 +16,13 @@ for the 3 sub-steps of that policy step and named in the caption.
 
 from __future__ import annotations
 
-import os
-import tempfile
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from repro import runs
 from repro.scenario import DT, POLICY_STEPS, SIM_FREQUENCY, SUBSTEPS
 from repro.sim import dynamics as dyn
 from repro.sim import road, rules
@@ -232,7 +232,7 @@ def gif_durations(n: int, fps: float) -> list[int]:
     return [int(d) * 10 for d in np.diff(ends)]
 
 
-def _write_gif(frames: list[np.ndarray], path: str, fps: float) -> None:
+def _write_gif(frames: list[np.ndarray], path, fps: float) -> None:
     """A looping GIF of ``frames`` with one shared palette (:func:`indexed_colors`).  Written with Pillow
     directly: imageio's GIF path quantises every frame on its own, and passing it a palette is quadratic
     in Pillow; imageio writes the MP4s."""
@@ -258,27 +258,21 @@ def write_video(frames: list[np.ndarray], path: Path | str, fps: float = SIM_FRE
         raise ValueError(f"video file must end in {' or '.join(VIDEO_FORMATS)}, got {path.name!r}")
     if not frames:
         raise ValueError("no frames to write")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=suffix)
-    os.close(fd)
-    try:
-        if suffix == ".gif":
-            _write_gif(frames, tmp, fps)
-        else:
-            try:
-                import imageio_ffmpeg  # noqa: F401
-            except ImportError:
-                raise ValueError("writing .mp4 needs imageio-ffmpeg (pip install 'repro[video]'); "
-                                 "or write a .gif") from None
-            import imageio.v3 as iio
+    if suffix == ".gif":
+        buf = io.BytesIO()
+        _write_gif(frames, buf, fps)
+        data = buf.getvalue()
+    else:
+        try:
+            import imageio_ffmpeg  # noqa: F401
+        except ImportError:
+            raise ValueError("writing .mp4 needs imageio-ffmpeg (pip install 'repro[video]'); "
+                             "or write a .gif") from None
+        import imageio.v3 as iio
 
-            iio.imwrite(tmp, np.stack(frames), extension=".mp4", plugin="FFMPEG", fps=fps, macro_block_size=16)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+        data = iio.imwrite("<bytes>", np.stack(frames), extension=".mp4", plugin="FFMPEG", fps=fps,
+                           macro_block_size=16)
+    return runs.atomic_write_bytes(path, data)
 
 
 def episode_video(env, act, path: Path | str, seed=None, scene=None, n_cav: int | None = None,
