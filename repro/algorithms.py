@@ -25,11 +25,6 @@ class Algorithm:
     variants: bool = False  # standard / coded implementations (DECISIONS.md §5, revised)
     colour: int | None = None
 
-    def config_class(self):
-        from repro.algos import config
-
-        return getattr(config, self.config)
-
     def load_module(self):
         return importlib.import_module(self.module)
 

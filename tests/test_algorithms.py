@@ -10,7 +10,7 @@ from repro.experiments import registry
 @pytest.mark.parametrize("name", list(algorithms.ALGORITHMS))
 def test_each_entry_names_its_config_and_module(name):
     a = algorithms.ALGORITHMS[name]
-    cls = a.config_class()
+    cls = config.config_class(name)
     assert cls.ALGO == name if hasattr(cls, "ALGO") else cls().algo == name
     mod = a.load_module()
     assert hasattr(mod, "test_run" if a.eval_only else "train")

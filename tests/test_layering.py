@@ -36,7 +36,6 @@ LAYERS = {
 # it; an entry that is no longer a cycle fails the test so that it is not forgotten.
 KNOWN_CYCLES = [
     {"repro.algos.evaluate", "repro.algos.ma2c"},  # evaluate.load_run_policy -> ma2c.make_train_env
-    {"repro.algorithms", "repro.algos.config"},  # Algorithm.config_class imports the configs module
 ]
 
 

@@ -410,9 +410,9 @@ CONFIGS = {name: globals()[ALGORITHMS[name].config] for name in TRAINED}
 
 
 def config_class(algo: str):
-    """The config class of ``algo`` (ValueError naming the choices otherwise)."""
-    _check(algo in CONFIGS, f"unknown algo {algo!r}; choose one of {', '.join(CONFIGS)}")
-    return CONFIGS[algo]
+    """The config class of ``algo``, evaluation-only ones included (ValueError naming the choices otherwise)."""
+    _check(algo in ALGORITHMS, f"unknown algo {algo!r}; choose one of {', '.join(ALGORITHMS)}")
+    return globals()[ALGORITHMS[algo].config]
 
 
 def from_manifest(cls, config: dict):

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from functools import cache
 
 from repro import algorithms
-from repro.algos.config import TrainConfig
+from repro.algos.config import TrainConfig, config_class
 from repro.experiments.errors import NotBuildableError, UnknownArtifactError
 from repro.experiments.specs import SEEDS, Budget, RunSpec, topological
 from repro.scenario import MODES
@@ -90,7 +90,7 @@ def benchmark(algo: str, mode: str, seed: int, variant: str = "standard") -> Run
     """A MARL benchmark run (DECISIONS.md §5: global reward, no supervisor, from scratch); MAPPO and MAACKTR
     have a ``variant`` (DECISIONS.md §5, revised), the other algorithms none."""
     variants = {"variant": variant} if algo in VARIANT_BENCHMARKS else {}
-    return RunSpec(algorithms.get(algo).config_class()(mode=mode, seed=seed, reward="global", **variants))
+    return RunSpec(config_class(algo)(mode=mode, seed=seed, reward="global", **variants))
 
 
 def seeds(builder, seed_list: tuple[int, ...] = SEEDS, **kw) -> tuple[RunSpec, ...]:

@@ -51,7 +51,7 @@ class CachedRun:
 def load_run(run_dir: Path | str) -> CachedRun:
     """The run in ``run_dir`` (ValueError if it is not a trained run of a policy-based algorithm)."""
     from repro import algorithms, runs
-    from repro.algos.config import from_manifest
+    from repro.algos.config import config_class, from_manifest
 
     run_dir = Path(run_dir)
     manifest = runs.read_manifest(run_dir)
@@ -60,7 +60,7 @@ def load_run(run_dir: Path | str) -> CachedRun:
     algo = algorithms.get(manifest["config"]["algo"])
     if algo.eval_only:
         raise ValueError(f"{run_dir}: a {algo.name} run has no policy network to act with")
-    return CachedRun(run_dir, from_manifest(algo.config_class(), manifest["config"]))
+    return CachedRun(run_dir, from_manifest(config_class(algo.name), manifest["config"]))
 
 
 def _load_policy(run_dir: Path, algo: str):

@@ -5,8 +5,8 @@ import csv
 import json
 from pathlib import Path
 
-from repro import algorithms, runs
-from repro.algos.config import from_manifest
+from repro import runs
+from repro.algos.config import config_class, from_manifest
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 
@@ -17,7 +17,7 @@ def test_every_committed_run_id_is_recomputed_equal():
     wrong = []
     for row in rows:
         manifest = json.loads((DATA / "runs" / row["run_id"] / runs.MANIFEST).read_text())
-        cfg = from_manifest(algorithms.get(manifest["config"]["algo"]).config_class(), manifest["config"])
+        cfg = from_manifest(config_class(manifest["config"]["algo"]), manifest["config"])
         if runs.run_id(cfg) != row["run_id"] or manifest["run_id"] != row["run_id"]:
             wrong.append(row["run_id"])
     assert not wrong, wrong
