@@ -24,9 +24,11 @@ sigma for each CAV in index order, then [acceleration, steering] factors per HDV
 The fast path takes the same decisions as predicting every candidate in full (tests/safety pin this)
 with exact shortcuts: an ego that no vehicle (nor the obstacle) can reach within the horizon -- a bound
 from the speed limits of the dynamics, :func:`reach_bounds` -- keeps its proposal without a prediction
-(so does an ego already crashed, which cannot conflict); a prediction whose joint CAV actions equal those
-of the last complete one is not re-run; a prediction is computed incrementally from the last complete
-one, re-simulating only the vehicles its changed actions can reach (:func:`rollout`); a proposal's safety
+(so does an ego already crashed, which cannot conflict); a prediction whose joint CAV actions give the state
+the last complete one had after its meta-actions (equal actions, or another action with the same effect, e.g.
+FASTER at the top speed level for IDLE: :func:`_same_meta_action`) is not re-run; a prediction is computed
+incrementally from the last complete one, re-simulating only the vehicles its changed actions can reach
+(:func:`rollout`); a proposal's safety
 margin is computed (from the taped prediction) only when it conflicts; a candidate's prediction stops as
 soon as it can no longer beat the best candidate so far.  None of them draws or skips a random number:
 the draws are made before the decision, whatever it finds.  ``decide(..., report=True)`` predicts everything in full
@@ -305,6 +307,17 @@ _COLLIDE_F, _COLLIDE_K = (dyn.V,), (dyn.CRASHED,)
 
 
 @njit(cache=True, inline="always")
+def _same_meta_action(f0, k0, tf, tk, b, j, a) -> bool:
+    """Whether CAV j's meta-action ``a`` on the start state gives what the prediction taped in tape b has at
+    phase 0 (after its meta-actions; ``apply_meta_action`` writes only the target lane, speed index and target
+    speed).  A prediction is a function of that state, so a CAV whose action differs from the taped one but
+    gives the same state (e.g. FASTER at the top speed level instead of IDLE) follows the taped prediction."""
+    tl, idx, ts = dyn._meta_action(a, f0[dyn.X, j], f0[dyn.Y, j], f0[dyn.V, j], k0[dyn.TLANE, j], k0[dyn.SIDX, j],
+                                   f0[dyn.TSPEED, j])
+    return tl == tk[b, 0, dyn.TLANE, j] and idx == tk[b, 0, dyn.SIDX, j] and ts == tf[b, 0, dyn.TSPEED, j]
+
+
+@njit(cache=True, inline="always")
 def _untape(fs, ks, tf, tk, b, p, j, fields_f, fields_k):
     """Vehicle j's ``fields`` := phase p of tape b."""
     for r in fields_f:
@@ -369,7 +382,9 @@ def rollout(f0, k0, n, n_cav, acts, gain, nsub, ego, fs, ks, tf, tk, src, dst, i
         cav_step[i] = -1
     nd = 0
     for j in range(n):
-        d = not inc or (j < n_cav and acts[j] != base_acts[j])
+        # re-simulated: the CAVs whose meta-action gives another state than the base prediction's
+        d = not inc or (j < n_cav and acts[j] != base_acts[j] and
+                        not _same_meta_action(f0, k0, tf, tk, src, j, acts[j]))
         in_d[j] = d
         join[j] = 0
         if d:
@@ -582,7 +597,7 @@ def decide_kernel(f0, k0, n, n_cav, proposed, last, sigma, gain, nsub, full, fs,
         same = have_base and not full
         if same:
             for j in range(n_cav):
-                if base_acts[j] != acts[j]:
+                if base_acts[j] != acts[j] and not _same_meta_action(f0, k0, tf, tk, src, j, acts[j]):
                     same = False
                     break
         if same:

@@ -8,7 +8,9 @@ import pytest
 
 from repro.safety import draw_noise
 from repro.safety import supervisor as S
+from repro.sim import VehicleSpec
 from repro.sim import dynamics as dyn
+from repro.sim.rules import FASTER, IDLE, SPEED_LEVELS
 
 
 @pytest.mark.parametrize("mode", ["easy", "hard"])
@@ -92,3 +94,42 @@ def test_fast_path_equals_full_simulation(states, tn):
             fast = ws.out_i[[S.R_EXEC, S.R_CONFLICT], :nc].copy()
             S.run_kernel(st, a, last, tn, sigma, gain, ws, full=True)
             np.testing.assert_array_equal(fast, ws.out_i[[S.R_EXEC, S.R_CONFLICT], :nc])
+
+
+
+def test_actions_with_the_same_meta_action_state_share_a_prediction(scene_env):
+    """FASTER at the top speed level gives the state IDLE gives: a CAV proposing it after executing IDLE is
+    not re-simulated (the second-checked CAV's proposal reuses the first prediction), and the decisions and
+    conflicts are the full prediction's."""
+    top = float(SPEED_LEVELS[-1])
+    env = scene_env([VehicleSpec("cav", ("a", "b", 0), 60.0, top), VehicleSpec("cav", ("a", "b", 0), 80.0, top),
+                     VehicleSpec("hdv", ("a", "b", 0), 110.0, 24.0)], tn=8, last=[IDLE, IDLE])
+    st = env.traffic_state()
+    sigma, gain = draw_noise(np.random.default_rng(0), st.n_cav, st.n, st.f.shape[1])
+    ws = S.Workspace(12, 6)
+    proposed, last = np.array([FASTER, FASTER]), np.array([IDLE, IDLE])
+    S.run_kernel(st, proposed, last, 8, sigma, gain, ws)
+    fast = ws.out_i[[S.R_EXEC, S.R_CONFLICT], :2].copy()
+    order, rollouts = ws.out_i[S.R_ORDER, :2].tolist(), ws.out_i[S.R_ROLLOUTS, :2].copy()
+    assert ws.out_i[S.R_BOUND, :2].tolist() == [0, 0]
+    assert rollouts[order[0]] == 1 and rollouts[order[1]] == 0
+    S.run_kernel(st, proposed, last, 8, sigma, gain, ws, full=True)
+    np.testing.assert_array_equal(fast, ws.out_i[[S.R_EXEC, S.R_CONFLICT], :2])
+
+
+def test_equivalent_actions_share_predictions_on_seeded_states(states):
+    """Seeded Hard states with the IDLE proposals of CAVs at the top speed level turned into FASTER (the same
+    state): the shortcut fires, and the decisions and conflicts are the full prediction's."""
+    rng = np.random.default_rng(12)
+    ws = S.Workspace(12, 6)
+    fired = 0
+    for st, a, last in states("hard", 150, 8, seed=5):
+        nc = st.n_cav
+        a = np.where((st.k[dyn.SIDX, :nc] == len(SPEED_LEVELS) - 1) & (a == IDLE), FASTER, a)
+        sigma, gain = draw_noise(rng, nc, st.n, st.f.shape[1])
+        S.run_kernel(st, a, last, 8, sigma, gain, ws)
+        fast = ws.out_i[[S.R_EXEC, S.R_CONFLICT], :nc].copy()
+        fired += int(((a != last) & (ws.out_i[S.R_ROLLOUTS, :nc] == 0) & (ws.out_i[S.R_BOUND, :nc] == 0)).sum())
+        S.run_kernel(st, a, last, 8, sigma, gain, ws, full=True)
+        np.testing.assert_array_equal(fast, ws.out_i[[S.R_EXEC, S.R_CONFLICT], :nc])
+    assert fired > 0
