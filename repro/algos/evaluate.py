@@ -20,8 +20,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from repro import algorithms, runs
-from repro.algos.config import EVAL_CAV_OFFSET_BY_LANES, from_manifest
+from repro import algorithms
+from repro.algos import runs
+from repro.algos.config import EVAL_CAV_OFFSET_BY_LANES, env_config, from_manifest
 from repro.algos.stats import mean_ci
 from repro.scenario import N_ACTIONS, POLICY_STEPS, SCENE_FEATURES, obs_shape
 
@@ -36,6 +37,14 @@ def policy_generator(*entropy: int) -> torch.Generator:
     """A ``torch.Generator`` seeded from ``SeedSequence(entropy)`` (e.g. run seed, stream, episode)."""
     state = np.random.SeedSequence([int(e) for e in entropy]).generate_state(1, np.uint64)[0]
     return torch.Generator().manual_seed(int(state))
+
+
+def make_train_env(cfg):
+    """The run's environment (:func:`repro.algos.config.env_config`: lanes, reward, supervisor and its mode),
+    for training, its evaluations and the test alike."""
+    from repro.envs import make_env
+
+    return make_env(cfg.mode, backend=cfg.backend, **env_config(cfg))
 
 
 def eval_schedule(mode: str, episodes: int = 3, lanes: int = 1) -> list[tuple[int, int]]:
@@ -195,8 +204,6 @@ def test_rows(run_dir, seeds=None, progress: bool = False) -> list[dict]:
     ``seeds`` (a learned policy's episodes share one generator stream, so its ``seeds`` must be the first
     ones of :data:`TEST_SEEDS`; an algorithm with its own episode loop, the MPC's ``play``, reseeds every
     episode and takes any of them)."""
-    from repro.algos.ma2c import make_train_env
-
     run_dir = Path(run_dir)
     manifest = runs.read_manifest(run_dir)
     mod = algo_module(manifest["config"]["algo"])

@@ -1,6 +1,6 @@
 """MAA2C, the paper's first MARL benchmark (§V-D): MA2C's A2C on a plain MLP, without masking.
 
-CleanRL-style, top to bottom: config -> network -> acting -> loss -> training loop.  The recipe is
+CleanRL-style, top to bottom: config -> network -> acting -> loss -> learner.  The recipe is
 DECISIONS.md §5: the A2C of §3 (:mod:`repro.algos.ma2c`) with
 
 - network: one actor-critic shared by every CAV, plain trunk 25 -> 128 ReLU -> 128 ReLU -> actor logits
@@ -12,8 +12,8 @@ DECISIONS.md §5: the A2C of §3 (:mod:`repro.algos.ma2c`) with
   reward / 20, RMSprop (lr 5e-4, alpha 0.99, eps 1e-5), gradient-norm clip 5, one update per episode on
   all agents' transitions.
 
-The training loop, run directory, evaluation and determinism (no global RNG) are MA2C's
-(:func:`repro.algos.ma2c.train_run`).
+The training loop, run directory, evaluation and determinism (no global RNG) are
+:mod:`repro.algos.trainer`'s.
 """
 
 from __future__ import annotations
@@ -24,11 +24,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from repro.algos import ma2c
+from repro.algos import ma2c, trainer
 from repro.algos.config import MAA2CConfig as TrainConfig
-from repro.algos.ma2c import NumpyMLPPolicy, _linear
+from repro.algos.nets import NumpyMLPPolicy, linear
 
-__all__ = ["ActorCritic", "NumpyPolicy", "TrainConfig", "load_policy", "train"]
+__all__ = ["MAA2C", "ActorCritic", "NumpyPolicy", "TrainConfig", "load_policy", "train"]
 
 
 # --- 1. config: repro.algos.config.MAA2CConfig (torch-free) -------------------------------------------
@@ -41,10 +41,10 @@ class ActorCritic(nn.Module):
     def __init__(self, generator: torch.Generator | None = None):
         super().__init__()
         g = generator if generator is not None else torch.Generator().manual_seed(0)
-        self.fc1 = _linear(25, 128, g)
-        self.fc2 = _linear(128, 128, g)
-        self.actor = _linear(128, 5, g)
-        self.critic = _linear(128, 1, g)
+        self.fc1 = linear(25, 128, g)
+        self.fc2 = linear(128, 128, g)
+        self.actor = linear(128, 5, g)
+        self.critic = linear(128, 1, g)
 
     def forward(self, obs: torch.Tensor):
         """(logits (B, 5), V (B,)) over all 5 actions."""
@@ -80,7 +80,7 @@ def load_policy(model_path) -> NumpyPolicy:
 # --- 4. loss: MA2C's (repro.algos.ma2c.a2c_loss on ma2c.episode_batch), unmasked --------------------------
 
 
-# --- 5. training loop: MA2C's, with this network -----------------------------------------------------------
+# --- 5. learner: MA2C's, with this network -----------------------------------------------------------
 class MAA2C(ma2c.MA2C):
     """MA2C's learner on the plain network, unmasked."""
 
@@ -90,5 +90,5 @@ class MAA2C(ma2c.MA2C):
 
 
 def train(cfg: TrainConfig, run_dir, progress: bool = True, stop_after: int | None = None) -> Path:
-    """Train MAA2C ``cfg`` into ``run_dir`` (see :func:`repro.algos.ma2c.train_run`)."""
-    return ma2c.train_run(cfg, run_dir, MAA2C, progress, stop_after)
+    """Train MAA2C ``cfg`` into ``run_dir`` (see :func:`repro.algos.trainer.train`)."""
+    return trainer.train(cfg, run_dir, MAA2C, progress, stop_after)

@@ -1,6 +1,6 @@
 """MAACKTR, the paper's MARL benchmark, in two variants (``MAACKTRConfig.variant``; DECISIONS.md ยง5, revised).
 
-CleanRL-style, top to bottom: config -> network -> acting -> loss -> update -> training loop.
+CleanRL-style, top to bottom: config -> network -> acting -> loss -> updates (learners).
 
 Both variants: MAA2C's plain shared actor-critic (25 -> 128 ReLU -> 128 ReLU -> actor 5 / critic 1), shared by
 every CAV, softmax over all 5 actions (no masking), MA2C's A2C loss -mean(log pi(a|s) (G - V).detach())
@@ -16,7 +16,7 @@ run's own generator, stream 4); the global reward, no supervisor (DECISIONS.md ย
   before the variants existed: lr 5e-4 (500 times below the published step size: the policy never leaves
   uniform) and one K-FAC step per agent per episode, each on that agent's transitions.
 
-The training loop, run directory, evaluation and determinism are MA2C's (:func:`repro.algos.ma2c.train_run`).
+The training loop, run directory, evaluation and determinism are :mod:`repro.algos.trainer`'s.
 """
 
 from __future__ import annotations
@@ -27,13 +27,13 @@ import numpy as np
 import torch
 from torch import nn
 
-from repro.algos import ma2c
+from repro.algos import trainer
 from repro.algos.config import MAACKTRConfig as TrainConfig
 from repro.algos.evaluate import EpisodeBuffer, policy_generator
 from repro.algos.kfac import KFAC
-from repro.algos.ma2c import a2c_loss
+from repro.algos.ma2c import a2c_loss, episode_batch
 from repro.algos.maa2c import ActorCritic, NumpyPolicy, load_policy
-from repro.algos.mappo import agent_batches
+from repro.algos.returns import agent_batches
 
 __all__ = ["MAACKTR", "ActorCritic", "StandardMAACKTR", "TrainConfig", "fisher_loss", "load_policy", "train"]
 
@@ -54,14 +54,14 @@ def fisher_loss(logits: torch.Tensor, values: torch.Tensor, actions: torch.Tenso
     return logp.mean() - vf_fisher_coef * (values - sampled).pow(2).mean()
 
 
-# --- 5. update and training loop ----------------------------------------------------------------------------
+# --- 5. updates -------------------------------------------------------------------------------------------
 class MAACKTR:
-    """Coded: the learner for :func:`repro.algos.ma2c.train_run`: the network, K-FAC and the Fisher noise
+    """Coded: the learner for :func:`repro.algos.trainer.train`: the network, K-FAC and the Fisher noise
     stream; one K-FAC step per agent."""
 
     def __init__(self, cfg: TrainConfig):
         self.cfg = cfg
-        self.net = ma2c.init_network(cfg, ActorCritic)
+        self.net = trainer.init_network(cfg, ActorCritic)
         self.optimizer = KFAC([self.net.fc1, self.net.fc2, self.net.actor, self.net.critic], lr=cfg.lr,
                               momentum=cfg.momentum, stat_decay=cfg.stat_decay, kl_clip=cfg.kl_clip,
                               damping=cfg.damping, weight_decay=cfg.weight_decay, stats_every=cfg.stats_every,
@@ -111,7 +111,7 @@ class StandardMAACKTR(MAACKTR):
     """Standard: one K-FAC step per episode on all agents' transitions (MAA2C's batch, unmasked)."""
 
     def update(self, buf: EpisodeBuffer) -> tuple[float, float]:
-        obs, _, actions, returns = ma2c.episode_batch(buf, self.cfg)
+        obs, _, actions, returns = episode_batch(buf, self.cfg)
         out = self._kfac_step(obs, actions, returns)
         self.policy.sync(self.net)
         return out
@@ -121,5 +121,5 @@ LEARNERS = {"standard": StandardMAACKTR, "coded": MAACKTR}
 
 
 def train(cfg: TrainConfig, run_dir, progress: bool = True, stop_after: int | None = None) -> Path:
-    """Train MAACKTR ``cfg`` (its variant) into ``run_dir`` (see :func:`repro.algos.ma2c.train_run`)."""
-    return ma2c.train_run(cfg, run_dir, LEARNERS[cfg.variant], progress, stop_after)
+    """Train MAACKTR ``cfg`` (its variant) into ``run_dir`` (see :func:`repro.algos.trainer.train`)."""
+    return trainer.train(cfg, run_dir, LEARNERS[cfg.variant], progress, stop_after)

@@ -51,8 +51,14 @@ def measure_run(run_dir: Path | str, episodes: int = EPISODES) -> dict:
     import pandas as pd
 
     from repro.algos.config import from_manifest
-    from repro.algos.evaluate import STREAM_TEST, TEST_SEEDS, algo_module, policy_generator, run_episode
-    from repro.algos.ma2c import make_train_env
+    from repro.algos.evaluate import (
+        STREAM_TEST,
+        TEST_SEEDS,
+        algo_module,
+        make_train_env,
+        policy_generator,
+        run_episode,
+    )
 
     run_dir = Path(run_dir)
     if episodes < 2:

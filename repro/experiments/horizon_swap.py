@@ -23,10 +23,10 @@ def evaluate_with_horizon(run_dir: Path | str, tn: int | None, supervisor_mode: 
         TEST_SEEDS,
         algo_module,
         evaluate_policy,
+        make_train_env,
         policy_generator,
         summarize_test,
     )
-    from repro.algos.ma2c import make_train_env
 
     run_dir = Path(run_dir)
     if not runs.is_trained(run_dir):

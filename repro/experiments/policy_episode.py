@@ -24,7 +24,7 @@ def record_policy_episode(run_dir: Path | str, seed: int = 0, n_cav: int | None 
     manifest = runs.read_manifest(run_dir)
     cfg = from_manifest(TrainConfig, manifest["config"])
     policy = ma2c.load_policy(run_dir / runs.MODEL)
-    env = ma2c.make_train_env(cfg)
+    env = evaluate.make_train_env(cfg)
     generator = evaluate.policy_generator(cfg.seed, evaluate.STREAM_TEST)
     obs, info = env.reset(seed=seed, n_cav=n_cav)
     n = obs.shape[0]

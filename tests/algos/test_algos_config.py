@@ -1,9 +1,12 @@
-"""TrainConfig: defaults, coercion, and one-line ValueErrors for bad input."""
+"""The configs: MA2C's defaults and coercion, and one-line ValueErrors for bad input (every algorithm's config
+of the ALGORITHMS table; each algorithm's own fields are its test file's)."""
 
 import dataclasses
 
 import pytest
+from algo_test_helpers import CASE_IDS, CASES, case_config
 
+from repro.algorithms import ALGORITHMS, TRAINED
 from repro.algos.config import EVAL_CAV_OFFSET_BY_LANES, LANES, MAX_CAV_BY_LANES, MODES, TrainConfig
 from repro.config import field_docs
 
@@ -35,26 +38,30 @@ def test_every_evaluation_cav_count_exists_in_its_mode():
             assert EVAL_CAV_OFFSET_BY_LANES[lanes][mode] + 2 <= MAX_CAV_BY_LANES[lanes][mode]
 
 
-@pytest.mark.parametrize("kwargs, words", [
-    ({"algo": "dqn"}, "unknown algo"),
-    ({"mode": "extreme"}, "unknown mode"),
-    ({"reward": "team"}, "unknown reward"),
-    ({"backend": "sumo"}, "unknown backend"),
-    ({"tn": 0}, "tn"),
-    ({"tn": -3}, "tn"),
-    ({"seed": -1}, "seed"),
-    ({"episodes": 0}, "episodes"),
-    ({"eval_every": 0}, "eval_every"),
-    ({"eval_episodes": 4}, "eval_episodes"),
-    ({"lr": 0}, "lr"),
-    ({"gamma": 1.5}, "gamma"),
-    ({"w_c": "lots"}, "w_c"),
-    ({"seed": 1.5}, "seed"),
-    ({"init_from": ""}, "init_from"),
-])
-def test_bad_input_is_a_one_line_value_error(kwargs, words):
+# bad input every config refuses (where it has the fields), with the words of its one-line error
+BAD = [({"algo": "dqn"}, "unknown algo"), ({"mode": "extreme"}, "unknown mode"), ({"reward": "team"}, "unknown reward"),
+       ({"backend": "sumo"}, "unknown backend"), ({"seed": -1}, "seed"), ({"seed": 1.5}, "seed"),
+       ({"episodes": 0}, "episodes"), ({"eval_every": 0}, "eval_every"), ({"eval_episodes": 4}, "eval_episodes"),
+       ({"w_c": "lots"}, "w_c"), ({"init_from": ""}, "init_from"), ({"lr": 0}, "lr"), ({"gamma": 1.5}, "gamma"),
+       ({"reward_scale": 0}, "reward_scale"), ({"grad_clip": 0}, "grad_clip"), ({"entropy_coef": -1}, "entropy_coef"),
+       ({"value_coef": -1}, "value_coef"), ({"rms_alpha": 1.0}, "rms_alpha"), ({"rms_eps": 0}, "rms_eps")]
+BAD_TN = {True: [({"tn": 0}, "tn"), ({"tn": -3}, "tn")], False: [({"tn": 8}, "tn must be None")]}
+
+
+def _bad_inputs():
+    for case, case_id in zip(CASES, CASE_IDS, strict=True):
+        cls = ALGORITHMS[case[0]].config_class()
+        names = {f.name for f in dataclasses.fields(cls)}
+        other = ({"algo": next(a for a in TRAINED if a != case[0])}, "unknown algo")  # another algorithm's name
+        for kwargs, words in BAD + BAD_TN[cls.SUPERVISED] + [other]:
+            if set(kwargs) <= names:
+                yield pytest.param(case, kwargs, words, id=f"{case_id}-{'-'.join(map(str, kwargs.items()))}")
+
+
+@pytest.mark.parametrize(("case", "kwargs", "words"), _bad_inputs())
+def test_bad_input_is_a_one_line_value_error(case, kwargs, words):
     with pytest.raises(ValueError) as e:
-        TrainConfig(**kwargs)
+        case_config(case, **kwargs)
     assert words in str(e.value) and "\n" not in str(e.value)
 
 

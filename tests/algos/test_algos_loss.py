@@ -1,4 +1,4 @@
-"""Monte-Carlo returns and the A2C loss pieces on tiny hand-made batches (exact numbers)."""
+"""The A2C loss pieces on tiny hand-made batches (exact numbers)."""
 
 import math
 
@@ -8,15 +8,8 @@ import torch
 
 from repro.algos.config import TrainConfig
 from repro.algos.evaluate import EpisodeBuffer
-from repro.algos.ma2c import MASKED_LOGIT, a2c_loss, discounted_returns, episode_batch
-
-
-def test_discounted_returns_per_agent_bootstrap_zero():
-    r = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])  # (T=3, agents=2)
-    g = discounted_returns(r, 0.5)
-    assert np.array_equal(g, [[1 + 0 + 0.25, 0 + 0.5 + 0.25], [0 + 0.5, 1 + 0.5], [1, 1]])
-    g99 = discounted_returns(np.ones((100, 1)), 0.99)
-    assert g99[-1, 0] == 1.0 and math.isclose(g99[0, 0], (1 - 0.99**100) / 0.01, rel_tol=1e-12)
+from repro.algos.ma2c import a2c_loss, episode_batch
+from repro.algos.nets import MASKED_LOGIT
 
 
 def test_a2c_loss_pieces():

@@ -5,7 +5,8 @@ import pytest
 import torch
 
 from repro.algos.evaluate import policy_generator
-from repro.algos.ma2c import MASKED_LOGIT, ActorCritic, NumpyPolicy
+from repro.algos.ma2c import ActorCritic, NumpyPolicy
+from repro.algos.nets import MASKED_LOGIT
 
 
 @pytest.fixture(scope="module")
@@ -112,9 +113,10 @@ def test_sampler_follows_the_masked_softmax(net):
 def test_multi_lane_network_is_sized_from_the_observation(tmp_path):
     """N = 8 observed vehicles (two through lanes): presence 8 -> 32, positions 16 -> 64, speeds 16 -> 64."""
     from repro.algos.config import TrainConfig
-    from repro.algos.ma2c import init_network, load_policy
+    from repro.algos.ma2c import load_policy
+    from repro.algos.trainer import init_network
 
-    big = init_network(TrainConfig(lanes=2))
+    big = init_network(TrainConfig(lanes=2), ActorCritic)
     shapes = {k: tuple(v.shape) for k, v in big.state_dict().items()}
     assert (shapes["presence.weight"], shapes["positions.weight"], shapes["speeds.weight"]) == \
         ((32, 8), (64, 16), (64, 16))
@@ -126,7 +128,7 @@ def test_multi_lane_network_is_sized_from_the_observation(tmp_path):
     assert np.allclose(NumpyPolicy(big).logits(obs, mask), ref.detach().numpy(), atol=1e-5)
     torch.save(big.state_dict(), tmp_path / "model.pt")
     assert np.allclose(load_policy(tmp_path / "model.pt").logits(obs, mask), ref.detach().numpy(), atol=1e-5)
-    small = init_network(TrainConfig())  # one through lane: the same draws as before the field existed
+    small = init_network(TrainConfig(), ActorCritic)  # one through lane: the same draws as before the field existed
     assert all(torch.equal(a, b) for a, b in zip(small.state_dict().values(),
                                                   ActorCritic(policy_generator(0, 0)).state_dict().values(),
                                                   strict=True))

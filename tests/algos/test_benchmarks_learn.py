@@ -11,7 +11,7 @@ from algo_test_helpers import hand_buffer
 from repro import runs
 from repro.algos import evaluate, maacktr, mappo
 from repro.algos.config import MAACKTRConfig, MAPPOConfig
-from repro.algos.evaluate import STREAM_TEST, TEST_SEEDS, evaluate_policy, policy_generator
+from repro.algos.evaluate import STREAM_TEST, TEST_SEEDS, evaluate_policy, make_train_env, policy_generator
 
 FASTER = 3
 
@@ -63,8 +63,6 @@ def _test_return(env, policy, seed=0) -> tuple[float, float]:
 
 @pytest.mark.slow
 def test_standard_mappo_learns_on_easy(tmp_path):
-    from repro.algos.ma2c import make_train_env
-
     cfg = MAPPOConfig(mode="easy", episodes=1000, eval_every=500)
     env = make_train_env(cfg)
     start = _test_return(env, mappo.StandardMAPPO(cfg).policy)

@@ -8,11 +8,11 @@ import torch
 from torch import nn
 
 from repro.algos.kfac import KFAC
-from repro.algos.ma2c import _linear
+from repro.algos.nets import linear
 
 
 def layer_(n_in=3, n_out=2, seed=0):
-    return _linear(n_in, n_out, torch.Generator().manual_seed(seed))
+    return linear(n_in, n_out, torch.Generator().manual_seed(seed))
 
 
 def batch(seed=1, b=6, n_in=3):

@@ -1,5 +1,6 @@
 """MAACKTR, both variants: the shared network, the Fisher loss, one K-FAC step per agent (coded) or per episode
-(standard) with seeded Fisher noise, and short runs (determinism, resume with the K-FAC state, test)."""
+(standard) with seeded Fisher noise, the config.  Its runs (determinism, resume with the K-FAC state, test,
+curriculum, CLI) are tests/algos/test_trainer.py's."""
 
 import math
 
@@ -8,17 +9,14 @@ import torch
 from algo_test_helpers import hand_buffer as shared_hand_buffer
 from algo_test_helpers import same
 
-from repro import runs
-from repro.algos import evaluate, maa2c, maacktr
+from repro.algos import ma2c, maa2c, maacktr
 from repro.algos.config import MAACKTRConfig
 from repro.algos.evaluate import EpisodeBuffer
-
-EPISODES, EVAL_EVERY = 24, 8
 
 
 def cfg_(**kw):
     """A coded config (the tests of the authors' implementation), unless ``variant`` says otherwise."""
-    return MAACKTRConfig(**{"mode": "easy", "episodes": EPISODES, "eval_every": EVAL_EVERY, "variant": "coded", **kw})
+    return MAACKTRConfig(**{"mode": "easy", "variant": "coded", **kw})
 
 
 def hand_buffer(n_cav=2, steps=5, seed=0) -> EpisodeBuffer:
@@ -62,35 +60,6 @@ def test_update_returns_the_a2c_loss_and_moves_the_weights():
     assert not same(before, learner.net.state_dict())
 
 
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory):
-    return maacktr.train(cfg_(), tmp_path_factory.mktemp("ref") / runs.run_id(cfg_()), progress=False)
-
-
-def test_same_seed_same_run_without_the_global_rng(reference, tmp_path):
-    torch_state = torch.random.get_rng_state()
-    again = maacktr.train(cfg_(), tmp_path / "again", progress=False)
-    assert torch.equal(torch.random.get_rng_state(), torch_state)
-    for f in (runs.TRAIN_CSV, runs.EVALS_CSV, runs.MODEL):
-        assert (again / f).read_bytes() == (reference / f).read_bytes(), f
-
-
-def test_interrupted_and_resumed_run_is_bit_identical(reference, tmp_path):
-    d = tmp_path / reference.name
-    maacktr.train(cfg_(), d, progress=False, stop_after=12)  # K-FAC mid eigen cycle at the checkpoint
-    maacktr.train(cfg_(), d, progress=False)
-    ca, cb = (torch.load(x / runs.CHECKPOINT, weights_only=True) for x in (reference, d))
-    ca.pop("wall_time_s"), cb.pop("wall_time_s")
-    assert same(ca, cb) and ca["optimizer"]["steps"] > 10
-    for f in (runs.TRAIN_CSV, runs.EVALS_CSV, runs.MODEL):
-        assert (d / f).read_bytes() == (reference / f).read_bytes(), f
-
-
-def test_test_run(reference):
-    summary = evaluate.test_run(reference, progress=False)
-    assert summary["episodes"] == 30 and summary["run_id"].startswith("maacktr-easy-global-wc200-s0-")
-
-
 def test_config_defaults_and_errors():
     cfg = MAACKTRConfig(variant="coded")
     assert (cfg.reward, cfg.tn, cfg.lr, cfg.momentum, cfg.stat_decay, cfg.kl_clip, cfg.damping) == (
@@ -101,17 +70,15 @@ def test_config_defaults_and_errors():
         "standard", 0.25, 0.9, 0.001, 0.01, 0.99)
     assert (std.stats_every, std.eigen_every) == (1, 10)
     assert MAACKTRConfig(lr=0.1).lr == 0.1 and MAACKTRConfig(variant="coded", lr=0.1).lr == 0.1
-    for kwargs, words in [({"tn": 8}, "tn must be None"), ({"momentum": 1.0}, "momentum"),
-                          ({"eigen_every": 0}, "eigen_every"), ({"kl_clip": 0}, "kl_clip"),
-                          ({"reward": "x"}, "reward"), ({"variant": "x"}, "unknown variant"), ({"lr": 0}, "lr")]:
+    for kwargs, words in [({"momentum": 1.0}, "momentum"), ({"eigen_every": 0}, "eigen_every"),
+                          ({"kl_clip": 0}, "kl_clip"), ({"variant": "x"}, "unknown variant"),
+                          ({"stats_every": 1.5}, "stats_every must be an integer")]:
         with pytest.raises(ValueError, match=words):
             MAACKTRConfig(**kwargs)
 
 
 # --- standard: one K-FAC step per episode on all agents' transitions --------------------------------------
 def test_standard_takes_one_kfac_step_per_episode_on_the_whole_batch():
-    from repro.algos import ma2c
-
     learner = maacktr.StandardMAACKTR(cfg_(variant="standard"))
     assert type(learner.net) is maa2c.ActorCritic and learner.optimizer.lr == 0.25
     buf = hand_buffer(n_cav=3)
@@ -125,17 +92,3 @@ def test_standard_takes_one_kfac_step_per_episode_on_the_whole_batch():
     # the K-FAC statistics are those of the 15 transitions: A of the first layer = mean of x x'
     x = obs.reshape(15, 25)
     torch.testing.assert_close(learner.optimizer.m_aa[0], x.T @ x / 15)
-
-
-def test_standard_run_deterministic_resumes_and_tests(tmp_path):
-    cfg = cfg_(variant="standard")
-    a = maacktr.train(cfg, tmp_path / "a" / runs.run_id(cfg), progress=False)
-    assert a.name.startswith("maacktr-easy-global-wc200-standard-s0-")
-    b = tmp_path / "b" / a.name
-    maacktr.train(cfg, b, progress=False, stop_after=12)
-    maacktr.train(cfg, b, progress=False)
-    for f in (runs.TRAIN_CSV, runs.EVALS_CSV, runs.MODEL):
-        assert (a / f).read_bytes() == (b / f).read_bytes(), f
-    assert runs.read_manifest(a)["config"]["variant"] == "standard"
-    assert torch.load(a / runs.CHECKPOINT, weights_only=True)["optimizer"]["steps"] == EPISODES
-    assert evaluate.test_run(a, progress=False)["episodes"] == 30
