@@ -62,14 +62,18 @@ class RunConfig:
     eval_episodes: int = 3
     """Evaluation episodes per evaluation (seeds 0, 20, 40 with i+1/i+2/i+4 CAVs; at most 3)."""
 
+    def unused_fields(self) -> frozenset[str]:
+        """Fields that do not apply to this config (None, neither checked nor hashed): see VariantConfig."""
+        return frozenset()
+
     def __post_init__(self):
         _check_run_fields(self, (self.ALGO,), supervisor=self.SUPERVISED,
                           eval_only=self.ALGO in EVAL_ONLY)
 
 
 @dataclass
-class A2CConfig(RunConfig):
-    """RunConfig + the hyperparameters of the A2C update MA2C and MAA2C share."""
+class RMSpropConfig(RunConfig):
+    """RunConfig + the RMSprop optimiser (MA2C, MAA2C; coded MAPPO's actor and critic)."""
 
     lr: float = 5e-4
     """RMSprop learning rate."""
@@ -77,10 +81,23 @@ class A2CConfig(RunConfig):
     """RMSprop smoothing constant alpha."""
     rms_eps: float = 1e-5
     """RMSprop epsilon."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        _coerce_floats(self, "lr", "rms_alpha", "rms_eps")
+        _check_positive(self, "lr", "rms_eps")
+        _check_open_unit(self, "rms_alpha")
+
+
+@dataclass
+class A2CConfig(RunConfig):
+    """RunConfig + the A2C update every learning algorithm builds on: Monte-Carlo returns of the scaled
+    rewards, the entropy bonus and value-loss weights, the gradient-norm clip (MAPPO: its GAE returns)."""
+
     grad_clip: float = 5.0
     """Gradient-norm clip."""
     gamma: float = 0.99
-    """Discount factor of the Monte-Carlo returns."""
+    """Discount factor of the returns."""
     reward_scale: float = 20.0
     """Rewards are divided by this before computing returns."""
     entropy_coef: float = 0.01
@@ -90,18 +107,15 @@ class A2CConfig(RunConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        _coerce_floats(self, "lr", "rms_alpha", "rms_eps", "grad_clip", "gamma", "reward_scale", "entropy_coef",
-                       "value_coef")
-        _check_positive(self, "lr")
-        _check_open_unit(self, "rms_alpha")
-        _check_positive(self, "rms_eps", "grad_clip")
+        _coerce_floats(self, "grad_clip", "gamma", "reward_scale", "entropy_coef", "value_coef")
+        _check_positive(self, "grad_clip")
         _check_returns(self)
         _check_nonnegative(self, "entropy_coef", "value_coef")
 
 
 @dataclass
-class TrainConfig(A2CConfig):
-    """MA2C, the paper's baseline."""
+class TrainConfig(A2CConfig, RMSpropConfig):
+    """MA2C, the paper's baseline: the A2C update with RMSprop."""
 
     ALGO: ClassVar[str] = "ma2c"
 
@@ -134,12 +148,12 @@ class TrainConfig(A2CConfig):
 # --- the paper's MARL benchmarks (DECISIONS.md §5; reference-code.md §7.3-7.4): global reward by default,
 # no supervisor (tn must stay None), no masking ------------------------------------------------------------
 @dataclass
-class MAA2CConfig(A2CConfig):
-    ALGO: ClassVar[str] = "maa2c"
+class BenchmarkConfig(RunConfig):
+    """A MARL benchmark's run: the global reward by default, no safety supervisor.  A benchmark's config lists
+    it first among its bases, so these defaults override RunConfig's."""
+
     SUPERVISED: ClassVar[bool] = False
 
-    algo: str = "maa2c"
-    """Learning algorithm: maa2c (benchmark: MA2C's A2C on a plain 25-128-128 shared trunk, no masking)."""
     reward: str = "global"
     """Training reward: global (mean over CAVs, the paper's benchmark setting) or local (regional)."""
     tn: int | None = None
@@ -147,33 +161,49 @@ class MAA2CConfig(A2CConfig):
 
 
 @dataclass
-class VariantConfig(RunConfig):
+class MAA2CConfig(BenchmarkConfig, A2CConfig, RMSpropConfig):
+    """MAA2C: MA2C's A2C update with RMSprop on a plain network, unmasked."""
+
+    ALGO: ClassVar[str] = "maa2c"
+
+    algo: str = "maa2c"
+    """Learning algorithm: maa2c (benchmark: MA2C's A2C on a plain 25-128-128 shared trunk, no masking)."""
+
+
+@dataclass
+class VariantConfig(BenchmarkConfig):
     """A benchmark with two implementations (DECISIONS.md §5, revised): ``standard`` (the published algorithm,
     the default) and ``coded`` (the authors' public code, bit-identical to the runs cached before the variants
     existed).  A field whose default depends on the variant defaults to None, resolved from
-    :attr:`VARIANT_DEFAULTS`; a field only the other variant uses must stay None (it is not hashed)."""
+    :attr:`VARIANT_DEFAULTS` before the other fields are checked; a field only the other variant uses must stay
+    None (it is not hashed, nor checked: :meth:`unused_fields`)."""
 
     VARIANT_DEFAULTS: ClassVar[dict] = {"standard": {}, "coded": {}}
 
     variant: str = "standard"
     """Implementation: standard (the published algorithm, the default) or coded (the authors' public code)."""
 
+    def unused_fields(self) -> frozenset[str]:
+        own = self.VARIANT_DEFAULTS.get(self.variant, {})
+        return frozenset(set().union(*self.VARIANT_DEFAULTS.values()) - set(own))
+
     def __post_init__(self):
-        super().__post_init__()
         _check(self.variant in VARIANTS, f"unknown variant {self.variant!r}; choose 'standard' or 'coded'")
-        own = self.VARIANT_DEFAULTS[self.variant]
-        for name in sorted(set().union(*self.VARIANT_DEFAULTS.values()) - set(own)):
+        for name in sorted(self.unused_fields()):
             _check(getattr(self, name) is None,
                    f"{name} does not apply to the {self.variant} variant of {self.algo} (got {getattr(self, name)!r})")
-        for name, default in own.items():
+        for name, default in self.VARIANT_DEFAULTS[self.variant].items():
             if getattr(self, name) is None:
                 setattr(self, name, default)
+        super().__post_init__()
 
 
 @dataclass
-class MAPPOConfig(VariantConfig):
+class MAPPOConfig(VariantConfig, A2CConfig, RMSpropConfig):
+    """MAPPO: lr is the actor's learning rate (standard: Adam; coded: RMSprop); an episode is one update of the
+    coded variant (one step per agent), one of batch_episodes of the standard variant's updates."""
+
     ALGO: ClassVar[str] = "mappo"
-    SUPERVISED: ClassVar[bool] = False
     VARIANT_DEFAULTS: ClassVar[dict] = {
         "standard": {"grad_clip": 10.0, **MAPPO_STANDARD_ONLY},
         "coded": {"grad_clip": 5.0, "rms_alpha": 0.99, "rms_eps": 1e-8, "target_update_every": 3},
@@ -185,26 +215,18 @@ class MAPPOConfig(VariantConfig):
     variant: str = "standard"
     """Implementation: standard (Yu et al. 2022: V on an agent-specific global state, GAE, clipped value, entropy,
     Adam, several epochs per batch of episodes; the default) or coded (the authors' code, reference-code.md §7.3)."""
-    reward: str = "global"
-    """Training reward: global (mean over CAVs, the paper's benchmark setting) or local (regional)."""
-    tn: int | None = None
-    """Safety-supervisor horizon: must stay None (the benchmarks run without the supervisor)."""
-    episodes: int = 20000
-    """Number of training episodes (standard: one update per batch_episodes; coded: one per agent each)."""
-    lr: float = 5e-4
-    """Learning rate of the actor (standard: Adam; coded: RMSprop)."""
-    critic_lr: float = 5e-4
-    """Learning rate of the critic (standard: V, Adam; coded: Q(s,a), RMSprop)."""
     rms_alpha: float | None = None
     """Coded only: RMSprop smoothing constant alpha, actor and critic (None = 0.99)."""
     rms_eps: float | None = None
     """Coded only: RMSprop epsilon (None = 1e-8, torch's default: the authors' MAPPO does not pass the ini's 1e-5)."""
     grad_clip: float | None = None
     """Gradient-norm clip, actor and critic (None = the variant's: standard 10, coded 5)."""
-    gamma: float = 0.99
-    """Discount factor."""
-    reward_scale: float = 20.0
-    """Rewards are divided by this before computing returns."""
+    entropy_coef: float | None = None
+    """Standard only: entropy bonus coefficient (None = 0.01)."""
+    value_coef: float | None = None
+    """Standard only: value-loss coefficient (None = 1)."""
+    critic_lr: float = 5e-4
+    """Learning rate of the critic (standard: V, Adam; coded: Q(s,a), RMSprop)."""
     clip_eps: float = 0.2
     """PPO clip range epsilon: the ratio is clipped to [1 - eps, 1 + eps]."""
     target_update_every: int | None = None
@@ -217,10 +239,6 @@ class MAPPOConfig(VariantConfig):
     """Standard only: training episodes per on-policy batch, i.e. per update (None = 10)."""
     value_clip: float | None = None
     """Standard only: the new V is clipped to the old V +- this in the clipped value loss (None = 0.2)."""
-    entropy_coef: float | None = None
-    """Standard only: entropy bonus coefficient (None = 0.01)."""
-    value_coef: float | None = None
-    """Standard only: value-loss coefficient (None = 1)."""
     adam_eps: float | None = None
     """Standard only: Adam epsilon, actor and critic (None = 1e-5)."""
     huber_delta: float | None = None
@@ -228,31 +246,23 @@ class MAPPOConfig(VariantConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        _coerce_floats(self, "lr", "critic_lr", "grad_clip", "gamma", "reward_scale", "clip_eps")
-        _check_positive(self, "lr", "critic_lr", "grad_clip")
-        _check_returns(self)
+        _coerce_floats(self, "critic_lr", "clip_eps", "gae_lambda", "value_clip", "adam_eps", "huber_delta")
+        _check_positive(self, "critic_lr", "value_clip", "adam_eps", "huber_delta")
         _check_open_unit(self, "clip_eps")
-        if self.variant == "coded":
-            self.target_update_every = _as_int("target_update_every", self.target_update_every)
-            _coerce_floats(self, "rms_alpha", "rms_eps")
-            _check_open_unit(self, "rms_alpha")
-            _check_positive(self, "rms_eps")
-            _check(self.target_update_every >= 1, f"target_update_every must be >= 1, got {self.target_update_every}")
-        else:
-            for name in ("epochs", "batch_episodes"):
+        for name in ("target_update_every", "epochs", "batch_episodes"):
+            if name not in self.unused_fields():
                 setattr(self, name, _as_int(name, getattr(self, name)))
-            _coerce_floats(self, "gae_lambda", "value_clip", "entropy_coef", "value_coef", "adam_eps", "huber_delta")
+                _check(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.variant == "standard":
             _check(0 <= self.gae_lambda <= 1, f"gae_lambda must be in [0, 1], got {self.gae_lambda}")
-            _check(self.epochs >= 1, f"epochs must be >= 1, got {self.epochs}")
-            _check(self.batch_episodes >= 1, f"batch_episodes must be >= 1, got {self.batch_episodes}")
-            _check_positive(self, "value_clip", "adam_eps", "huber_delta")
-            _check_nonnegative(self, "entropy_coef", "value_coef")
 
 
 @dataclass
-class MAACKTRConfig(VariantConfig):
+class MAACKTRConfig(VariantConfig, A2CConfig):
+    """MAACKTR: the A2C update with K-FAC (value_coef 1 as the authors' code, whose vf_coef 0.5 is unused); an
+    episode is one K-FAC step of the standard variant, one per agent of the coded variant."""
+
     ALGO: ClassVar[str] = "maacktr"
-    SUPERVISED: ClassVar[bool] = False
     VARIANT_DEFAULTS: ClassVar[dict] = {"standard": {"lr": 0.25}, "coded": {"lr": 5e-4}}
 
     algo: str = "maacktr"
@@ -260,12 +270,6 @@ class MAACKTRConfig(VariantConfig):
     variant: str = "standard"
     """Implementation: standard (K-FAC at its published step size lr 0.25, one step per episode on all agents'
     transitions; the default) or coded (the authors' code: lr 5e-4, one step per agent, reference-code.md §7.4)."""
-    reward: str = "global"
-    """Training reward: global (mean over CAVs, the paper's benchmark setting) or local (regional)."""
-    tn: int | None = None
-    """Safety-supervisor horizon: must stay None (the benchmarks run without the supervisor)."""
-    episodes: int = 20000
-    """Number of training episodes (standard: one K-FAC step each; coded: one per agent each)."""
     lr: float | None = None
     """K-FAC learning rate (the inner SGD steps with lr * (1 - momentum); None = the variant's: standard 0.25,
     coded 5e-4)."""
@@ -283,35 +287,21 @@ class MAACKTRConfig(VariantConfig):
     """K-FAC statistics (and the Fisher pass) every this many K-FAC steps (T_s)."""
     eigen_every: int = 10
     """Eigendecomposition of the Kronecker factors every this many K-FAC steps (T_f)."""
-    grad_clip: float = 5.0
-    """Gradient-norm clip before the K-FAC step."""
-    gamma: float = 0.99
-    """Discount factor of the Monte-Carlo returns."""
-    reward_scale: float = 20.0
-    """Rewards are divided by this before computing returns."""
-    entropy_coef: float = 0.01
-    """Entropy bonus coefficient."""
-    value_coef: float = 1.0
-    """Value-loss coefficient (the authors' code uses 1: its vf_coef 0.5 is unused)."""
     vf_fisher_coef: float = 1.0
     """Weight of the value term in the Fisher pass (sampled-value loss with N(0,1) noise)."""
 
     def __post_init__(self):
-        super().__post_init__()  # resolves lr
+        super().__post_init__()
         for name in ("stats_every", "eigen_every"):
             setattr(self, name, _as_int(name, getattr(self, name)))
-        _coerce_floats(self, "lr", "momentum", "stat_decay", "kl_clip", "damping", "weight_decay", "grad_clip",
-                       "gamma", "reward_scale", "entropy_coef", "value_coef", "vf_fisher_coef")
+        _coerce_floats(self, "lr", "momentum", "stat_decay", "kl_clip", "damping", "weight_decay", "vf_fisher_coef")
         _check_positive(self, "lr")
         _check(0 <= self.momentum < 1, f"momentum must be in [0, 1), got {self.momentum}")
         _check_open_unit(self, "stat_decay")
         _check_positive(self, "kl_clip", "damping")
-        _check_nonnegative(self, "weight_decay")
+        _check_nonnegative(self, "weight_decay", "vf_fisher_coef")
         _check(self.stats_every >= 1, f"stats_every must be >= 1, got {self.stats_every}")
         _check(self.eigen_every >= 1, f"eigen_every must be >= 1, got {self.eigen_every}")
-        _check_positive(self, "grad_clip")
-        _check_returns(self)
-        _check_nonnegative(self, "entropy_coef", "value_coef", "vf_fisher_coef")
 
 
 # --- the MPC benchmark (DECISIONS.md §5): evaluation only, see repro.algos.mpc and docs/mpc.md -----------
@@ -477,23 +467,29 @@ def run_lanes(cfg) -> int:
     return cfg.lanes
 
 
+def _used(cfg, names) -> list[str]:
+    """The ``names`` that apply to ``cfg`` (a variant's unused fields are None: nothing to check)."""
+    unused = cfg.unused_fields()
+    return [name for name in names if name not in unused]
+
+
 def _coerce_floats(cfg, *names: str) -> None:
-    for name in names:
+    for name in _used(cfg, names):
         setattr(cfg, name, _as_float(name, getattr(cfg, name)))
 
 
 def _check_positive(cfg, *names: str) -> None:
-    for name in names:
+    for name in _used(cfg, names):
         _check(getattr(cfg, name) > 0, f"{name} must be > 0, got {getattr(cfg, name)}")
 
 
 def _check_nonnegative(cfg, *names: str) -> None:
-    for name in names:
+    for name in _used(cfg, names):
         _check(getattr(cfg, name) >= 0, f"{name} must be >= 0, got {getattr(cfg, name)}")
 
 
 def _check_open_unit(cfg, *names: str) -> None:
-    for name in names:
+    for name in _used(cfg, names):
         _check(0 < getattr(cfg, name) < 1, f"{name} must be in (0, 1), got {getattr(cfg, name)}")
 
 

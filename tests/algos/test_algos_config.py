@@ -27,6 +27,14 @@ def test_every_field_has_a_one_line_docstring():
         assert "\n" not in docs[f.name]
 
 
+def test_every_learning_config_extends_the_a2c_config():
+    from repro.algos.config import CONFIGS, A2CConfig, BenchmarkConfig
+
+    for name in TRAINED:
+        assert issubclass(CONFIGS[name], A2CConfig) and issubclass(CONFIGS[name], BenchmarkConfig) == (name != "ma2c")
+        assert CONFIGS[name]().reward == ("local" if name == "ma2c" else "global")  # the benchmarks' default
+
+
 def test_numbers_are_coerced_so_the_hash_is_stable():
     cfg = TrainConfig(w_c=200, seed="3", tn=8.0, episodes=10.0)
     assert isinstance(cfg.w_c, float) and cfg.seed == 3 and cfg.tn == 8 and cfg.episodes == 10
