@@ -40,8 +40,7 @@ from repro.algos.maa2c import NumpyPolicy
 from repro.algos.mappo_coded import MAPPO, OBS_DIM, Actor, ppo_clip_loss
 from repro.algos.nets import clipped_step, entropy, linear, log_prob
 from repro.algos.returns import ValueNorm, gae
-from repro.scenario import POLICY_STEPS, SCENE_FEATURES
-from repro.sim.scene import MAX_VEHICLES
+from repro.scenario import MAX_VEHICLES_BY_LANES, POLICY_STEPS, SCENE_FEATURES
 
 __all__ = ["LEARNERS", "StandardMAPPO", "StandardMAPPONet", "TrainConfig", "VCritic", "load_policy", "train"]
 
@@ -86,7 +85,7 @@ def load_policy(model_path) -> NumpyPolicy:
     return NumpyPolicy(actor)
 
 
-# --- 4. losses ----------------------------------------------------------------------------------------------
+# --- 4. loss: the clipped value loss (the actor's: mappo_coded.ppo_clip_loss) and the critic's input -----
 def clipped_value_loss(values: torch.Tensor, old_values: torch.Tensor, targets: torch.Tensor, clip: float,
                        huber_delta: float) -> torch.Tensor:
     """mean(max(huber(V - R), huber(V_clipped - R))) with V_clipped = V_old + clip(V - V_old, -clip, clip)."""
@@ -117,7 +116,8 @@ class StandardMAPPO:
 
     def __init__(self, cfg: TrainConfig):
         self.cfg = cfg
-        self.scene_rows = MAX_VEHICLES[cfg.mode]  # the trainer records env.scene_state() for it
+        # the trainer records env.scene_state() for it (padded to the density's vehicle count; one through lane)
+        self.scene_rows = MAX_VEHICLES_BY_LANES[1][cfg.mode]
         self.net = trainer.init_network(cfg, functools.partial(StandardMAPPONet, scene_rows=self.scene_rows))
         self.actor_optimizer = torch.optim.Adam(self.net.policy.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
         self.critic_optimizer = torch.optim.Adam(self.net.v.parameters(), lr=cfg.critic_lr, eps=cfg.adam_eps)
