@@ -116,9 +116,10 @@ def test_same_seed_same_run_and_no_global_rng(case, reference, tmp_path):
 
 
 def test_different_seed_differs(case, reference, tmp_path):
-    other = train(cfg_(case, seed=1), tmp_path / "other")
+    other = train(cfg_(case, seed=1, episodes=EVAL_EVERY), tmp_path / "other")  # up to the first evaluation
     a, b = pd.read_csv(reference / runs.EVALS_CSV), pd.read_csv(other / runs.EVALS_CSV)
-    assert not a[["return", "avg_speed", "steps"]].equals(b[["return", "avg_speed", "steps"]])
+    columns = ["return", "avg_speed", "steps"]
+    assert not a[a["train_episode"] == EVAL_EVERY][columns].reset_index(drop=True).equals(b[columns])
 
 
 def test_interrupted_and_resumed_run_is_bit_identical(case, reference, tmp_path):
