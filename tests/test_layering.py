@@ -31,12 +31,8 @@ LAYERS = {
     "repro.figures": 6,
     "repro.cli": 7, "repro.config": 7,
 }
-# Known cycles inside the algos layer, left to the change that moves the training loop out of ma2c.py
-# (algos/trainer.py) and to the owner of the algorithm table: the lead removes these entries after merging
-# it; an entry that is no longer a cycle fails the test so that it is not forgotten.
-KNOWN_CYCLES = [
-    {"repro.algos.evaluate", "repro.algos.ma2c"},  # evaluate.load_run_policy -> ma2c.make_train_env
-]
+# Known import cycles (none left); an entry that is no longer a cycle fails the test so that it is not forgotten.
+KNOWN_CYCLES: list[set[str]] = []
 
 
 def modules() -> dict[str, tuple[Path, bool]]:

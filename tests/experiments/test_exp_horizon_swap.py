@@ -46,16 +46,16 @@ def test_untrained_directory_is_refused(tmp_path):
 
 def test_the_supervisor_mode_is_swapped_with_the_horizon(monkeypatch):
     """--supervisor-mode legacy tests the policy under the authors' supervisor (default: the run's own mode)."""
-    import repro.algos.ma2c as ma2c
+    from repro.algos import evaluate
 
     seen = []
-    real = ma2c.make_train_env
+    real = evaluate.make_train_env
 
     def spy(cfg):
         seen.append((cfg.tn, cfg.supervisor_mode))
         return real(cfg)
 
-    monkeypatch.setattr(ma2c, "make_train_env", spy)
+    monkeypatch.setattr(evaluate, "make_train_env", spy)
     run = _cached("ma2c-easy-local-wc200-tn3-s0")
     out = evaluate_with_horizon(run, tn=8, supervisor_mode="legacy")
     assert seen[-1] == (8, "legacy") and out["tested_supervisor_mode"] == "legacy"
