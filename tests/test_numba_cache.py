@@ -14,7 +14,7 @@ def _names(paths, root):
 def test_the_kernels_and_what_they_import_are_keyed():
     keyed = _names(repro.numba_sources(ROOT), ROOT)
     assert {"sim/rules.py", "sim/dynamics.py", "sim/road.py", "sim/fast.py", "safety/supervisor.py",
-            "safety/legacy.py", "scenario.py", "algos/ma2c.py"} <= keyed
+            "safety/legacy.py", "scenario.py", "algos/nets.py"} <= keyed
     for path in ROOT.rglob("*.py"):
         if any(line.startswith(("from numba", "import numba")) for line in path.read_text().splitlines()):
             assert path.relative_to(ROOT).as_posix() in keyed
