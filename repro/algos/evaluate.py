@@ -20,8 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from repro import algorithms
-from repro.algos import runs
+from repro import algorithms, runs
 from repro.algos.config import EVAL_CAV_OFFSET_BY_LANES, env_config, from_manifest
 from repro.algos.stats import mean_ci
 from repro.scenario import N_ACTIONS, POLICY_STEPS, SCENE_FEATURES, obs_shape

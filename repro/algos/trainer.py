@@ -25,9 +25,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from repro import algorithms
-from repro.algos import runs
-from repro.algos.config import LATER_FIELDS, run_lanes
+from repro import algorithms, runs
+from repro.algos.config import run_lanes
 from repro.algos.evaluate import (
     STREAM_EVAL,
     STREAM_INIT,
@@ -76,7 +75,7 @@ def check_parent(cfg) -> Path:
     if algo != cfg.algo:
         weights = "MA2C" if cfg.algo == "ma2c" else cfg.algo
         raise ValueError(f"init_from {cfg.init_from}: parent algo {algo!r} has no {weights} weights")
-    variant = parent_cfg.get("variant", LATER_FIELDS["variant"])  # a run made before the variants: coded
+    variant = parent_cfg.get("variant", runs.LATER_FIELDS["variant"])  # a run made before the variants: coded
     if variant != getattr(cfg, "variant", variant):
         raise ValueError(f"init_from {cfg.init_from}: a {variant} {algorithms.get(algo).label} run, this run is "
                          f"{cfg.variant}")
@@ -155,7 +154,7 @@ def _train(cfg, run_dir, manifest, learner_cls, progress, stop_after, fresh=True
         manifest.update(episodes_done=done, wall_time_s=round(wall, 3),
                         steps_per_s=round(steps_done / wall, 1) if wall > 0 else None)
         if final:
-            manifest.update(status="complete", finished=runs.utc_now())
+            manifest.update(status=runs.RunStatus.COMPLETE, finished=runs.utc_now())
         runs.atomic_write_json(run_dir / runs.MANIFEST, manifest)
 
     last_eval = float(np.mean(eval_rows["return"][-cfg.eval_episodes:])) if eval_rows["return"] else None

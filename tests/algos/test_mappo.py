@@ -9,7 +9,8 @@ import pytest
 import torch
 from algo_test_helpers import hand_buffer, same
 
-from repro.algos import mappo, runs
+from repro import runs
+from repro.algos import mappo
 from repro.algos.config import MAPPOConfig
 from repro.algos.evaluate import policy_generator
 from repro.algos.maa2c import NumpyPolicy

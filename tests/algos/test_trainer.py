@@ -14,8 +14,9 @@ import pytest
 import torch
 from algo_test_helpers import CASE_IDS, CASES, case_config, same
 
+from repro import runs
 from repro.algorithms import ALGORITHMS
-from repro.algos import evaluate, runs
+from repro.algos import evaluate
 from repro.algos.config import CONFIGS, VARIANTS
 from repro.cli import main
 
