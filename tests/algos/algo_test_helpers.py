@@ -7,7 +7,7 @@ import numpy as np
 import torch
 
 from repro.algorithms import ALGORITHMS, TRAINED
-from repro.algos.config import VARIANTS
+from repro.algos.config import CONFIGS, VARIANTS
 from repro.algos.evaluate import EpisodeBuffer
 
 
@@ -46,4 +46,4 @@ def case_config(case, **kw):
     """The config of ``case`` = (algo, variant) on Easy, with ``kw``."""
     name, variant = case
     variant_kw = {} if variant is None else {"variant": variant}
-    return ALGORITHMS[name].config_class()(**{"mode": "easy", **BATCHED.get(case, {}), **variant_kw, **kw})
+    return CONFIGS[name](**{"mode": "easy", **BATCHED.get(case, {}), **variant_kw, **kw})

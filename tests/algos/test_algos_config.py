@@ -6,8 +6,8 @@ import dataclasses
 import pytest
 from algo_test_helpers import CASE_IDS, CASES, case_config
 
-from repro.algorithms import ALGORITHMS, TRAINED
-from repro.algos.config import EVAL_CAV_OFFSET_BY_LANES, LANES, MAX_CAV_BY_LANES, MODES, TrainConfig
+from repro.algorithms import TRAINED
+from repro.algos.config import CONFIGS, EVAL_CAV_OFFSET_BY_LANES, LANES, MAX_CAV_BY_LANES, MODES, TrainConfig
 from repro.config import field_docs
 
 
@@ -28,7 +28,7 @@ def test_every_field_has_a_one_line_docstring():
 
 
 def test_every_learning_config_extends_the_a2c_config():
-    from repro.algos.config import CONFIGS, A2CConfig, BenchmarkConfig
+    from repro.algos.config import A2CConfig, BenchmarkConfig
 
     for name in TRAINED:
         assert issubclass(CONFIGS[name], A2CConfig) and issubclass(CONFIGS[name], BenchmarkConfig) == (name != "ma2c")
@@ -58,7 +58,7 @@ BAD_TN = {True: [({"tn": 0}, "tn"), ({"tn": -3}, "tn")], False: [({"tn": 8}, "tn
 
 def _bad_inputs():
     for case, case_id in zip(CASES, CASE_IDS, strict=True):
-        cls = ALGORITHMS[case[0]].config_class()
+        cls = CONFIGS[case[0]]
         names = {f.name for f in dataclasses.fields(cls)}
         other = ({"algo": next(a for a in TRAINED if a != case[0])}, "unknown algo")  # another algorithm's name
         for kwargs, words in BAD + BAD_TN[cls.SUPERVISED] + [other]:
