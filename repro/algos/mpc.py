@@ -143,10 +143,10 @@ class MPCEpisodeEnv:
     ``reset(seed)`` also reseeds the controller's prediction noise from SeedSequence([run seed, seed])."""
 
     def __init__(self, cfg: TrainConfig):
-        from repro.sim import make_env
+        from repro.algos.evaluate import make_train_env
 
         self.cfg = cfg
-        self.env = make_env(cfg.mode, backend="fast", reward=cfg.reward, w_c=cfg.w_c)
+        self.env = make_train_env(cfg)  # the one config-to-env mapping (the config checks backend "fast", no tn)
         self.controller = MPCController(cfg)
         self.controller.warm_up(self.env.traffic_state().f.shape[1])
         self._ramp = np.zeros(0, bool)
