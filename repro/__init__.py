@@ -4,9 +4,6 @@ On-Ramp Merging in Mixed Traffic" (IEEE T-ITS 2023)."""
 __version__ = "0.1.0"
 
 
-_IMPORT = None  # compiled on first use: the package's module-level imports (column 0, as numba code sees them)
-
-
 def numba_sources(root) -> list:
     """The package files compiled code can depend on: every module importing numba at module level, and the
     package modules those import at module level, transitively (a jitted function sees only module globals;
@@ -14,10 +11,9 @@ def numba_sources(root) -> list:
     import re
     from pathlib import Path
 
-    global _IMPORT
-    if _IMPORT is None:
-        _IMPORT = re.compile(r"^(?:from (repro(?:\.\w+)*) import (?:\(([^)]*)\)|([^\n]*))|import (repro(?:\.\w+)*))",
-                             re.M)
+    # the package's module-level imports (column 0, as numba code sees them)
+    module_import = re.compile(r"^(?:from (repro(?:\.\w+)*) import (?:\(([^)]*)\)|([^\n]*))|import (repro(?:\.\w+)*))",
+                               re.M)
     root = Path(root)
 
     def module_file(dotted: str):
@@ -31,7 +27,7 @@ def numba_sources(root) -> list:
     todo = [p for p, t in texts.items() if re.search(r"^(?:from numba|import numba)\b", t, re.M)]
     seen = set(todo)
     while todo:
-        for m in _IMPORT.finditer(texts[todo.pop()]):
+        for m in module_import.finditer(texts[todo.pop()]):
             module = m.group(1) or m.group(4)
             names = [n.split("#")[0].split(" as ")[0].strip()
                      for n in (m.group(2) or m.group(3) or "").replace("\n", ",").split(",")]

@@ -164,7 +164,7 @@ def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."
     runs.check_model(run)
     if supervisor_mode is not None and tn is None:
         raise InputError("--supervisor-mode needs --tn (the horizon to test under)")
-    from repro.algos.config import SUPERVISOR_MODES
+    from repro.scenario import SUPERVISOR_MODES
 
     if supervisor_mode is not None and supervisor_mode not in SUPERVISOR_MODES:
         raise InputError(f"--supervisor-mode takes {' or '.join(SUPERVISOR_MODES)}, got {supervisor_mode!r}")

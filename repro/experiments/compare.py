@@ -122,7 +122,7 @@ def scorecard(data_dir: Path, budget: str = "full") -> str:
             lines.append(f"| {mode} | {METRIC[metric]} | {method} | {paper:g}{f' ({note})' if note else ''} "
                          f"| {ours} | {diff} | {verdict} |")
         lines.append("")
-    legacy = {"within": 0, "outside": 0, "not run yet": 0, "machine-dependent": 0}
+    legacy = dict.fromkeys(counts, 0)
     lines += ["## Table II as coded (tableS2): the authors' supervisor", "",
               "The same cells with the supervisor as the authors coded it (`--supervisor-mode legacy`,",
               "docs/supervisor.md) beside ours with Algorithm 1; the verdict is the legacy cell's.", "",

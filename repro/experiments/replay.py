@@ -160,7 +160,7 @@ def replay_test_episode(run: CachedRun, index: int, on_step) -> dict:
     test = pd.read_csv(run.path / runs.TEST_CSV)
     log = action_log_path(run.path, index)
     if log.is_file():
-        if not 0 <= index < len(test):
+        if not 0 <= index < len(test):  # test_episode's check, for the path that does not call it
             raise ValueError(f"{run.path.name}: no test episode {index} (test.csv has {len(test)})")
         seed, act = int(test["seed"].iloc[index]), LoggedActor(read_action_log(log))
     else:
