@@ -92,16 +92,17 @@ def write_fake_run(run_dir: Path, spec, parent_dir: Path | None = None, episodes
                 rows.append({"train_episode": te, "eval_index": k, "seed": s, "n_cav": i + 1,
                              "return": 70 * q * p + rng.normal(0, 3), "avg_speed": 18 + 6 * q * p,
                              "crashed": False, "steps": 100, "merged": True, "interventions": 0})
-    pd.DataFrame(rows, columns=list(runs.EVAL_COLUMNS)).to_csv(run_dir / runs.EVALS_CSV, index=False)
+    evals = pd.DataFrame(rows, columns=list(runs.EVAL_COLUMNS))
+    runs.atomic_write_text(run_dir / runs.EVALS_CSV, evals.to_csv(index=False))
     trained = n_ep >= cfg.episodes
     if trained:
-        (run_dir / runs.MODEL).write_bytes(b"")  # a placeholder: the readers only need it to exist
+        runs.atomic_write_bytes(run_dir / runs.MODEL, b"")  # a placeholder: the readers only need it to exist
     manifest = {"run_id": run_dir.name, "name": spec.name, "config_hash": _digest(spec), "seed": cfg.seed,
                 # every field, as a real manifest has
                 "config": dataclasses.asdict(spec.train_config(run_dir.parent.parent)),
                 "status": RunStatus.COMPLETE if trained else RunStatus.RUNNING, "episodes_done": n_ep,
                 "wall_time_s": 1.0, "steps_per_s": 1000.0}
-    (run_dir / runs.MANIFEST).write_text(json.dumps(manifest, indent=1))
+    runs.atomic_write_text(run_dir / runs.MANIFEST, json.dumps(manifest, indent=1))
     if trained and test:
         write_fake_test(run_dir, spec)
     return run_dir
@@ -119,10 +120,10 @@ def write_fake_test(run_dir: Path, spec) -> None:
                        "return": 60 * q + rng.normal(0, 5, n), "avg_speed": 19 + 6 * q + rng.normal(0, 1, n),
                        "crashed": crashed, "steps": np.where(crashed, 50, 100), "merged": ~crashed,
                        "interventions": 0})
-    df.to_csv(Path(run_dir) / runs.TEST_CSV, index=False)
+    runs.atomic_write_text(Path(run_dir) / runs.TEST_CSV, df.to_csv(index=False))
     if spec.config.tn:  # what the decision-time pass records (repro.experiments.decision_time)
         ms = 0.01 * spec.config.tn + 0.01 * rng.random()
-        (Path(run_dir) / runs.TIMING).write_text(json.dumps(
+        runs.atomic_write_text(Path(run_dir) / runs.TIMING, json.dumps(
             {"decision_time": {"supervisor_ms_median": ms, "sim_step_ms_median": 0.1, "ratio": ms / 0.1}}))
 
     def ci(x):
@@ -130,7 +131,7 @@ def write_fake_test(run_dir: Path, spec) -> None:
 
     summary = {"episodes": n, "collision_rate": ci(df.crashed.astype(float)), "avg_speed": ci(df.avg_speed),
                "return": ci(df["return"]), "merge_rate": float(df.merged.mean())}
-    (Path(run_dir) / runs.TEST_JSON).write_text(json.dumps(summary, indent=1))
+    runs.atomic_write_text(Path(run_dir) / runs.TEST_JSON, json.dumps(summary, indent=1))
 
 
 def write_fake_policy_episode(run_dir: Path) -> None:
