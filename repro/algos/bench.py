@@ -48,7 +48,8 @@ def bench_train(modes, tns, episodes: int = 500, seed: int = 0, backend: str = "
                 cpu = time.process_time() - cpu0
                 m = runs.read_manifest(run_dir)
                 timing = runs.read_timing(run_dir)
-                eval_steps = _eval_steps(run_dir)
+                evals = runs.RunRecord.read(run_dir).evals()
+                eval_steps = int(evals["steps"].sum()) if len(evals) else 0
             wall = m["wall_time_s"]
             steps = m["steps_per_s"] * wall
             supervisor_s = _supervisor_seconds(timing, steps, eval_steps)
@@ -63,16 +64,6 @@ def bench_train(modes, tns, episodes: int = 500, seed: int = 0, backend: str = "
                 "supervisor_time_s": None if tn is None else round(supervisor_s, 3),
             })
     return add_ratios(out)
-
-
-def _eval_steps(run_dir) -> int:
-    """Policy steps of the run's in-training evaluation episodes (evals.csv)."""
-    import csv
-
-    from repro import runs
-
-    with open(Path(run_dir) / runs.EVALS_CSV, newline="") as fh:
-        return sum(int(r["steps"]) for r in csv.DictReader(fh))
 
 
 def _supervisor_seconds(timing: dict, train_steps: float, eval_steps: int) -> float:

@@ -28,4 +28,4 @@ def test_bench_train_ratios_and_the_free_supervisor_floor():
     assert 0 < sup["supervisor_time_s"] < sup["wall_time_s"]
     expected = ((sup["wall_time_s"] - sup["supervisor_time_s"]) / 6) / (base["wall_time_s"] / 6)
     assert sup["ratio_without_supervisor"] == round(expected, 3)
-    assert sup["ratio_without_supervisor"] < round(base["episodes_per_s"] / sup["episodes_per_s"], 3) + 1e-3
+    assert sup["ratio_without_supervisor"] < sup["ratio_vs_unsupervised"] + 1e-3  # (both rounded to 3 places)
