@@ -24,6 +24,13 @@ from repro import runs
 # Columns of test.csv that measure wall-clock time (machine- and load-dependent): never compared.
 TIMING_COLUMNS = ("supervisor_ms",)
 TESTED_FILES = (runs.TEST_CSV, runs.TEST_JSON)
+# Columns of train.csv.gz that are the learner's own float32 statistics of an update (a mean over the batch):
+# torch's CPU kernels sum a reduction in an order set by the machine's vector width (AVX2 or AVX-512, MKL's
+# code path), so on another CPU these move in the 7th-8th significant digit while every action, reward and
+# episode stays the same.  Compared within LEARNER_ATOL + LEARNER_RTOL * |cached| (the loss sums terms of both
+# signs, so a small loss needs the absolute floor: K-FAC's moves 6e-7 at 0.02) instead of as written.
+LEARNER_COLUMNS = ("loss", "entropy")
+LEARNER_RTOL, LEARNER_ATOL = 1e-5, 1e-6
 
 
 @dataclass
@@ -62,6 +69,29 @@ def differences(cached_csv: str, fresh_csv: str, timing=TIMING_COLUMNS, limit: i
     for c in cols:
         for i in (cached[c] != fresh[c]).to_numpy().nonzero()[0]:
             out.append(f"seed {fresh['seed'][i]} {c}: {fresh[c][i]} != cached {cached[c][i]}")
+    return out[:limit] + ([f"(+{len(out) - limit} more)"] if len(out) > limit else [])
+
+
+def training_log_differences(cached_csv: str, fresh_csv: str, limit: int = 3) -> list[str]:
+    """How a re-derived training log (train.csv.gz's text, its first rows) differs from the cached one's rows of
+    the same episodes: every column exactly as written, but :data:`TIMING_COLUMNS` (not compared) and
+    :data:`LEARNER_COLUMNS` (within ``LEARNER_ATOL + LEARNER_RTOL * |cached|``); [] when equal."""
+    cached, fresh = _read(cached_csv), _read(fresh_csv)
+    if list(fresh.columns) != list(cached.columns):
+        return [f"columns {list(fresh.columns)} != cached {list(cached.columns)}"]
+    if len(fresh) > len(cached):
+        return [f"{len(fresh)} episodes re-derived, {len(cached)} cached"]
+    cached = cached.iloc[:len(fresh)].reset_index(drop=True)
+    out = []
+    for c in fresh.columns:
+        if c in TIMING_COLUMNS:
+            continue
+        if c in LEARNER_COLUMNS:
+            a, b = fresh[c].astype(float).to_numpy(), cached[c].astype(float).to_numpy()
+            bad = (abs(a - b) > LEARNER_ATOL + LEARNER_RTOL * abs(b)).nonzero()[0]
+        else:
+            bad = (cached[c] != fresh[c]).to_numpy().nonzero()[0]
+        out += [f"episode {fresh['episode'][i]} {c}: {fresh[c][i]} != cached {cached[c][i]}" for i in bad]
     return out[:limit] + ([f"(+{len(out) - limit} more)"] if len(out) > limit else [])
 
 

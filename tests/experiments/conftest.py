@@ -40,3 +40,33 @@ def committed_config():
         return dataclasses.replace(cfg, **changes)
 
     return get
+
+
+NUMERICS_EPISODES = 10
+
+
+@pytest.fixture
+def other_numerics(committed_config, tmp_path):
+    """``other_numerics(run)``: None when this machine computes as the one that trained the run (its first 10
+    episodes re-train to the log as written, learner statistics included), else why not: their learner
+    statistics agree within float32 noise only (retest.training_log_differences), another CPU's kernels.  On
+    another CPU a few hundred updates can flip a sampled action and part the trajectories, so a long
+    re-derivation that differs is then not a defect of the code.  Anything beyond float32 noise fails here."""
+    import gzip
+
+    from repro.algos import evaluate
+    from repro.experiments import retest
+
+    def check(run: Path) -> str | None:
+        cfg = committed_config(run, episodes=NUMERICS_EPISODES)
+        out = evaluate.algo_module(cfg.algo).train(cfg, tmp_path / f"numerics-{run.name}", progress=False)
+        fresh = gzip.decompress((out / "train.csv.gz").read_bytes()).decode()
+        cached = gzip.decompress((run / "train.csv.gz").read_bytes()).decode()
+        if cached.startswith(fresh):
+            return None
+        diffs = retest.training_log_differences(cached, fresh)
+        assert diffs == [], f"{run.name}: {diffs}"
+        return (f"{run.name} was trained on a CPU whose float32 kernels round differently from this one's (its "
+                "first episodes agree within retest.LEARNER_RTOL only), and the trajectories parted")
+
+    return check

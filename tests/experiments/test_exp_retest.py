@@ -44,24 +44,37 @@ def test_cached_model_retests_equal(key, committed_run):
     assert result.equal, str(result)
 
 
-def train_log(text_or_path) -> pd.DataFrame:
-    data = text_or_path.read_bytes() if isinstance(text_or_path, Path) else text_or_path
-    return pd.read_csv(io.BytesIO(gzip.decompress(data)), dtype=str, keep_default_na=False)
+def _text(path: Path) -> str:
+    return gzip.decompress(path.read_bytes()).decode()
 
 
 @pytest.mark.parametrize("key", [k for k in STRATIFIED if k != "mpc"])
 def test_cached_training_prefix_rederives(key, tmp_path, committed_run, committed_config):
     """The first training episodes of a cached run, re-trained from its manifest, give the same log rows as
-    written (8 significant digits: return, speed, loss, entropy, ...), timings aside."""
+    written (8 significant digits: return, speed, steps, crashes, interventions), timings aside and the
+    learner's float32 statistics (loss, entropy) within 1e-6 + 1e-5 relative (retest.LEARNER_COLUMNS: their
+    last digits follow the CPU's vector width)."""
     run = committed_run(STRATIFIED[key])
     cfg = committed_config(run, episodes=PREFIX_EPISODES)
     out = evaluate.algo_module(cfg.algo).train(cfg, tmp_path / run.name, progress=False)
-    ours = train_log(out / "train.csv.gz")
-    theirs = train_log(run / "train.csv.gz").iloc[:PREFIX_EPISODES]
-    assert list(ours.columns) == list(theirs.columns) and len(ours) == PREFIX_EPISODES
-    for c in ours.columns:
-        if c not in retest.TIMING_COLUMNS:
-            assert ours[c].tolist() == theirs[c].tolist(), f"{run.name}: column {c} differs"
+    fresh = _text(out / "train.csv.gz")
+    assert len(pd.read_csv(io.StringIO(fresh))) == PREFIX_EPISODES
+    assert retest.training_log_differences(_text(run / "train.csv.gz"), fresh) == [], run.name
+
+
+def test_training_log_differences_tolerate_only_the_learner_statistics():
+    cached = "episode,return,loss,entropy,supervisor_ms\n0,1.5,18.981419,1.6054822,0.1\n1,2.5,0.96675205,1.6,0.2\n"
+    last_bits = "episode,return,loss,entropy,supervisor_ms\n0,1.5,18.981421,1.6054821,9.9\n"
+    assert retest.training_log_differences(cached, last_bits) == []  # a prefix; loss off by 1e-7 relative
+    assert retest.training_log_differences(cached, cached.replace("18.981419", "18.99")) == \
+        ["episode 0 loss: 18.99 != cached 18.981419"]
+    small = "episode,return,loss,entropy\n5,1.5,0.021654367,1.6\n"  # K-FAC's small loss: the absolute floor
+    assert retest.training_log_differences(small, small.replace("0.021654367", "0.021654928")) == []
+    assert retest.training_log_differences(small, small.replace("0.021654367", "0.021657")) != []
+    assert retest.training_log_differences(cached, cached.replace("1.5,", "1.5000001,")) == \
+        ["episode 0 return: 1.5000001 != cached 1.5"]  # the episode itself: exactly as written
+    assert retest.training_log_differences(cached, cached + "2,1,1,1,1\n")[0].startswith("3 episodes")
+    assert retest.training_log_differences(cached, "episode,return\n0,1.5\n")[0].startswith("columns")
 
 
 def test_differences_name_the_cell_and_ignore_timings():
