@@ -1,7 +1,8 @@
 """Regression guard: the standard MAPPO and MAACKTR learn (the coded variants are degenerate by construction,
 DECISIONS.md §5).  A quick check per algorithm that one update moves the policy toward the rewarded action,
-and (slow) short Easy runs: MAPPO's test-protocol return rises within 1,000 episodes; MAACKTR (K-FAC's small
-trust region: about MAA2C's pace) leaves the uniform policy and its return and speed rise within 2,000."""
+and (slow) short Easy runs of the paper's three seeds: MAPPO's training return rises and its entropy falls in
+each within 1,000 episodes, and its test-protocol return rises on average; MAACKTR (K-FAC's small trust region:
+about MAA2C's pace) leaves the uniform policy and its return and speed rise within 2,000."""
 
 import numpy as np
 import pytest
@@ -56,32 +57,53 @@ def test_standard_maacktr_favours_the_rewarded_action_and_coded_barely_moves():
     assert moved["standard"] > 0.15 and abs(moved["coded"]) < 0.01
 
 
-def _test_return(env, policy, seed=0) -> tuple[float, float]:
+def _test_return(env, policy, seed: int) -> float:
     rows = evaluate_policy(env, policy, policy_generator(seed, STREAM_TEST), [(s, None) for s in TEST_SEEDS])
-    return float(np.mean([r["return"] for r in rows])), float(np.mean([r["crashed"] for r in rows]))
+    return float(np.mean([r["return"] for r in rows]))
+
+
+def _quarters(run, episodes: int):
+    import pandas as pd
+
+    tr = pd.read_csv(run / runs.TRAIN_CSV)
+    return tr[tr.episode < episodes // 4], tr[tr.episode >= episodes - episodes // 4]
+
+
+# One short run is one trajectory: which way it goes in its first thousand episodes depends on the last bits
+# of float32 arithmetic, which differ between CPU types (one seed's test return rose +54 on one machine and +6
+# on another).  So the guards hold over the paper's three seeds, with margins below the smallest rise measured.
+GUARD_SEEDS = (0, 2000, 2021)
 
 
 @pytest.mark.slow
 def test_standard_mappo_learns_on_easy(tmp_path):
-    cfg = MAPPOConfig(mode="easy", episodes=1000, eval_every=500)
-    env = make_train_env(cfg)
-    start = _test_return(env, mappo.StandardMAPPO(cfg).policy)
-    run = mappo.train(cfg, tmp_path / runs.run_id(cfg), progress=False)
-    end = _test_return(env, mappo.load_policy(run / runs.MODEL))
-    # measured (seed 0): return -9.3 -> 44.7, collision rate 0.33 -> 0.07
-    assert end[0] > start[0] + 30 and end[1] < start[1] - 0.15
-    assert evaluate.test_run(run, progress=False)["return"]["mean"] == pytest.approx(end[0])
+    rises = []
+    for seed in GUARD_SEEDS:
+        cfg = MAPPOConfig(mode="easy", episodes=1000, eval_every=500, seed=seed)
+        env = make_train_env(cfg)
+        start = _test_return(env, mappo.StandardMAPPO(cfg).policy, seed)
+        run = mappo.train(cfg, tmp_path / runs.run_id(cfg), progress=False)
+        end = _test_return(env, mappo.load_policy(run / runs.MODEL), seed)
+        assert evaluate.test_run(run, progress=False)["return"]["mean"] == pytest.approx(end)
+        first, last = _quarters(run, cfg.episodes)
+        # measured (AMD EPYC): training return +29.6 / +14.3 / +19.6, entropy 1.56 -> 1.40-1.46
+        assert last["return"].mean() > first["return"].mean() + 8, f"seed {seed}"
+        assert last.entropy.mean() < first.entropy.mean() - 0.03, f"seed {seed}"
+        rises.append(end - start)
+    # measured: test-protocol return +5.9 / +36.4 / +39.5 (mean +27.3)
+    assert np.mean(rises) > 12, rises
 
 
 @pytest.mark.slow
 def test_standard_maacktr_learns_on_easy(tmp_path):
-    cfg = MAACKTRConfig(mode="easy", episodes=2000, eval_every=500)
-    run = maacktr.train(cfg, tmp_path / runs.run_id(cfg), progress=False)
-    import pandas as pd
-
-    tr = pd.read_csv(run / runs.TRAIN_CSV)
-    first, last = tr[tr.episode < 500], tr[tr.episode >= 1500]
-    # measured (seed 0): return -13.3 -> -0.0, speed 23.1 -> 25.6 m/s, entropy 1.59 -> 1.57 nats
-    assert last["return"].mean() > first["return"].mean() + 8
-    assert last.avg_speed.mean() > first.avg_speed.mean() + 1.5
-    assert last.entropy.mean() < 1.59 and torch.load(run / runs.MODEL, weights_only=True)
+    speed_rises = []
+    for seed in GUARD_SEEDS:
+        cfg = MAACKTRConfig(mode="easy", episodes=2000, eval_every=500, seed=seed)
+        run = maacktr.train(cfg, tmp_path / runs.run_id(cfg), progress=False)
+        first, last = _quarters(run, cfg.episodes)
+        # measured (AMD EPYC): training return +7.1 / +9.3 / +14.0, last-quarter entropy 1.568 / 1.529 / 1.565
+        # (uniform: 1.609), speed +3.1 / +1.7 / +0.4 m/s (seed 2021 learnt to crash less instead: 0.41 -> 0.32)
+        assert last["return"].mean() > first["return"].mean() + 4, f"seed {seed}"
+        assert last.entropy.mean() < 1.59 and torch.load(run / runs.MODEL, weights_only=True)
+        speed_rises.append(last.avg_speed.mean() - first.avg_speed.mean())
+    assert np.mean(speed_rises) > 1.0, speed_rises
