@@ -90,7 +90,7 @@ def test_standard_mappo_learns_on_easy(tmp_path):
         assert last["return"].mean() > first["return"].mean() + 8, f"seed {seed}"
         assert last.entropy.mean() < first.entropy.mean() - 0.03, f"seed {seed}"
         rises.append(end - start)
-    # measured: test-protocol return +5.9 / +36.4 / +39.5 (mean +27.3)
+    # measured: test-protocol return +5.9 / +20.9 / +51.1 (mean +26.0)
     assert np.mean(rises) > 12, rises
 
 
