@@ -228,6 +228,12 @@ def atomic_write_csv(path, columns: dict, order, float_format: str | None = None
     return atomic_write_bytes(path, data)
 
 
+def read_csv_text(path) -> str:
+    """A run's CSV file as text, as :func:`atomic_write_csv` wrote it (gunzipped when ``path`` ends in .gz)."""
+    raw = Path(path).read_bytes()
+    return (gzip.decompress(raw) if str(path).endswith(".gz") else raw).decode()
+
+
 def atomic_torch_save(path, obj) -> Path:
     import torch
 

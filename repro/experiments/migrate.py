@@ -54,8 +54,7 @@ def move_wall_clock_columns(run_dir: Path | str) -> bool:
         path = run_dir / fname
         if not path.is_file():
             continue
-        raw = path.read_bytes()
-        text = (gzip.decompress(raw) if fname.endswith(".gz") else raw).decode()
+        text = runs.read_csv_text(path)
         new, values = _cut_columns(text, names)
         if not values:
             continue

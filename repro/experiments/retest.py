@@ -69,7 +69,12 @@ def differences(cached_csv: str, fresh_csv: str, timing=TIMING_COLUMNS, limit: i
     for c in cols:
         for i in (cached[c] != fresh[c]).to_numpy().nonzero()[0]:
             out.append(f"seed {fresh['seed'][i]} {c}: {fresh[c][i]} != cached {cached[c][i]}")
-    return out[:limit] + ([f"(+{len(out) - limit} more)"] if len(out) > limit else [])
+    return _capped(out, limit)
+
+
+def _capped(lines: list[str], limit: int) -> list[str]:
+    """The first ``limit`` difference lines, and how many more there were."""
+    return lines[:limit] + ([f"(+{len(lines) - limit} more)"] if len(lines) > limit else [])
 
 
 def training_log_differences(cached_csv: str, fresh_csv: str, limit: int = 3) -> list[str]:
@@ -92,7 +97,7 @@ def training_log_differences(cached_csv: str, fresh_csv: str, limit: int = 3) ->
         else:
             bad = (cached[c] != fresh[c]).to_numpy().nonzero()[0]
         out += [f"episode {fresh['episode'][i]} {c}: {fresh[c][i]} != cached {cached[c][i]}" for i in bad]
-    return out[:limit] + ([f"(+{len(out) - limit} more)"] if len(out) > limit else [])
+    return _capped(out, limit)
 
 
 def fresh_rows(run_dir: Path, seeds=None) -> list[dict]:

@@ -52,16 +52,14 @@ def other_numerics(committed_config, tmp_path):
     statistics agree within float32 noise only (retest.training_log_differences), another CPU's kernels.  On
     another CPU a few hundred updates can flip a sampled action and part the trajectories, so a long
     re-derivation that differs is then not a defect of the code.  Anything beyond float32 noise fails here."""
-    import gzip
-
+    from repro import runs
     from repro.algos import evaluate
     from repro.experiments import retest
 
     def check(run: Path) -> str | None:
         cfg = committed_config(run, episodes=NUMERICS_EPISODES)
         out = evaluate.algo_module(cfg.algo).train(cfg, tmp_path / f"numerics-{run.name}", progress=False)
-        fresh = gzip.decompress((out / "train.csv.gz").read_bytes()).decode()
-        cached = gzip.decompress((run / "train.csv.gz").read_bytes()).decode()
+        fresh, cached = runs.read_csv_text(out / runs.TRAIN_CSV), runs.read_csv_text(run / runs.TRAIN_CSV)
         if cached.startswith(fresh):
             return None
         diffs = retest.training_log_differences(cached, fresh)

@@ -8,14 +8,13 @@ The runs are fixed by id: a committed run that goes missing is a failure, not a 
 
 from __future__ import annotations
 
-import gzip
 import io
 import json
-from pathlib import Path
 
 import pandas as pd
 import pytest
 
+from repro import runs
 from repro.algos import evaluate
 from repro.experiments import retest
 
@@ -44,10 +43,6 @@ def test_cached_model_retests_equal(key, committed_run):
     assert result.equal, str(result)
 
 
-def _text(path: Path) -> str:
-    return gzip.decompress(path.read_bytes()).decode()
-
-
 @pytest.mark.parametrize("key", [k for k in STRATIFIED if k != "mpc"])
 def test_cached_training_prefix_rederives(key, tmp_path, committed_run, committed_config):
     """The first training episodes of a cached run, re-trained from its manifest, give the same log rows as
@@ -57,9 +52,9 @@ def test_cached_training_prefix_rederives(key, tmp_path, committed_run, committe
     run = committed_run(STRATIFIED[key])
     cfg = committed_config(run, episodes=PREFIX_EPISODES)
     out = evaluate.algo_module(cfg.algo).train(cfg, tmp_path / run.name, progress=False)
-    fresh = _text(out / "train.csv.gz")
+    fresh = runs.read_csv_text(out / runs.TRAIN_CSV)
     assert len(pd.read_csv(io.StringIO(fresh))) == PREFIX_EPISODES
-    assert retest.training_log_differences(_text(run / "train.csv.gz"), fresh) == [], run.name
+    assert retest.training_log_differences(runs.read_csv_text(run / runs.TRAIN_CSV), fresh) == [], run.name
 
 
 def test_training_log_differences_tolerate_only_the_learner_statistics():
