@@ -17,8 +17,9 @@ from repro.runs import RunRecord, RunStatus
 
 INDEX = "INDEX.csv"
 INDEX_COLUMNS = ("run_id", "name", "algo", "mode", "reward", "w_c", "tn", "seed", "episodes", "init_from",
-                 "stored_action", "supervisor_mode", "variant", "status", "wall_time_s", "collision_rate",
-                 "avg_speed")
+                 "stored_action", "supervisor_mode", "variant", "status", "collision_rate", "avg_speed")
+# No wall-clock column: INDEX.csv is a function of the runs' results (timings stay in each run's manifest and
+# timing.json), so the same runs give the same INDEX.csv on any machine.
 
 
 class Cache:
@@ -56,7 +57,7 @@ def index_rows(data_dir: Path | str) -> list[dict]:
             "seed": cfg.get("seed", r.manifest.get("seed")), "episodes": cfg.get("episodes"),
             "init_from": r.parent_id, "stored_action": _stored_action(cfg),
             "supervisor_mode": _supervisor_mode(cfg), "variant": _variant(cfg),
-            "status": r.status, "wall_time_s": r.manifest.get("wall_time_s"),
+            "status": r.status,
             "collision_rate": (t.get("collision_rate") or {}).get("mean"),
             "avg_speed": (t.get("avg_speed") or {}).get("mean"),
         })

@@ -27,6 +27,22 @@ def index(data_dir):
         return list(csv.DictReader(f))
 
 
+def test_index_is_a_function_of_the_results_not_of_wall_clock(tmp_path):
+    """The same runs give the same INDEX.csv bytes however long they took (timings stay in the manifests)."""
+    from repro.experiments.cache import write_index
+
+    data = tmp_path / "data"
+    sweep(["fig9"], budget="smoke", data_dir=data, trainer=FakeTrainer(), progress=False)
+    before = (data / "INDEX.csv").read_bytes()
+    for m in (data / "runs").glob("*/manifest.json"):
+        man = json.loads(m.read_text())
+        man.update(wall_time_s=man["wall_time_s"] + 123.4, steps_per_s=1.0, finished="2099-01-01T00:00:00+00:00")
+        m.write_text(json.dumps(man))
+    write_index(data)
+    assert (data / "INDEX.csv").read_bytes() == before
+    assert not any("time" in c for c in INDEX_COLUMNS)
+
+
 def test_dry_run_lists_the_plan_and_writes_nothing(tmp_path):
     res = sweep(["fig9"], budget="smoke", data_dir=tmp_path, trainer=FakeTrainer(), dry_run=True, progress=False)
     assert len(res.plan) == 9  # 3 Hard from scratch, 3 Medium parents, 3 Hard with curriculum
