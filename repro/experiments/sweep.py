@@ -388,8 +388,12 @@ def _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s)
                 if exc is None:
                     result.done.append(rid)
                     write_index(data_dir)
-                    console.print(f"done {len(result.done)}/{len(todo)} {rid} "
-                                  f"(sweep time {_fmt(time.monotonic() - started)})", soft_wrap=True)
+                    elapsed = time.monotonic() - started
+                    # the bar's ETA, also in the log of a sweep run without a terminal (nohup)
+                    frac = sum(left[t] for t in left if by_spec[t].run_id in result.done) / sum(left.values())
+                    eta = f", ETA {_fmt(elapsed * (1 - frac) / frac)}" if 0 < frac < 1 else ""
+                    console.print(f"done {len(result.done)}/{len(todo)} {rid} (sweep time {_fmt(elapsed)}{eta})",
+                                  soft_wrap=True)
                 else:
                     failed.add(spec)
                     result.failed[rid] = f"{type(exc).__name__}: {exc}".splitlines()[0]

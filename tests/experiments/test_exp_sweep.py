@@ -177,3 +177,11 @@ def test_only_some_algorithms(tmp_path):
     assert len(planned) == 9  # the curriculum parents come along (same algorithm)
     with pytest.raises(ValueError, match="unknown algo"):
         plan(["table3"], "smoke", tmp_path, FakeTrainer(), algos=["dqn"])
+
+
+def test_each_finished_run_is_logged_with_the_sweep_eta(tmp_path, capsys):
+    """A sweep without a terminal (nohup > log) still says what finished and how long the rest will take."""
+    sweep(["fig9"], budget="smoke", data_dir=tmp_path, trainer=FakeTrainer(), progress=True)
+    done = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("done ")]
+    assert len(done) == 9 and done[0].startswith("done 1/9 ")
+    assert all(", ETA " in ln for ln in done[:-1]) and ", ETA" not in done[-1]
