@@ -145,12 +145,17 @@ class KFAC:
 def _eigh(m: torch.Tensor):
     """Eigenvalues (those <= EIGEN_FLOOR set to 0) and eigenvectors of a symmetric factor.
 
-    LAPACK's single-precision solver can return NaN on a finite, rank-deficient factor (many dead ReLU
-    inputs: zero rows and columns); it did after 12,600 Hard episodes of MAACKTR seed 0 and the NaN then
-    reached the weights.  Only then the factor is decomposed again in double precision: every
-    decomposition that was finite stays exactly what it was."""
-    d, q = torch.linalg.eigh(m)
-    if not (torch.isfinite(d).all() and torch.isfinite(q).all()):
+    LAPACK's single-precision solver can fail on a finite, rank-deficient factor (many dead ReLU inputs: zero
+    rows and columns): it returned NaN after 12,600 Hard episodes of coded MAACKTR seed 0 (the NaN then
+    reached the weights), and raised "failed to converge" after 11,200 Easy episodes of standard MAACKTR
+    seed 3.  Only then the factor is decomposed again in double precision: every decomposition that
+    succeeded in single precision stays exactly what it was."""
+    try:
+        d, q = torch.linalg.eigh(m)
+        ok = bool(torch.isfinite(d).all() and torch.isfinite(q).all())
+    except torch.linalg.LinAlgError:
+        ok = False
+    if not ok:
         d64, q64 = torch.linalg.eigh(m.double())
         d, q = d64.to(m.dtype), q64.to(m.dtype)
     return d * (d > EIGEN_FLOOR).to(d.dtype), q

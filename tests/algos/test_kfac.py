@@ -2,6 +2,7 @@
 to the gradient), the trust-region scaling, the eigen refresh schedule, weight decay and the checkpoint."""
 
 import math
+from pathlib import Path
 
 import pytest
 import torch
@@ -163,22 +164,38 @@ def test_only_linear_layers_with_bias():
         opt.step()
 
 
-def test_a_non_finite_single_precision_decomposition_is_redone_in_double(monkeypatch):
-    # LAPACK's float32 eigh returned NaN on a finite rank-deficient factor in a Hard MAACKTR run; the
-    # fallback must give the double-precision decomposition, and leave finite float32 results untouched.
+@pytest.mark.parametrize("failure", ["nan", "raises"])
+def test_a_failed_single_precision_decomposition_is_redone_in_double(monkeypatch, failure):
+    # LAPACK's float32 eigh returned NaN on a finite rank-deficient factor in a Hard MAACKTR run, and raised
+    # "failed to converge" in an Easy one; the fallback must give the double-precision decomposition, and
+    # leave successful float32 results untouched.
     from repro.algos import kfac
 
     m = torch.diag(torch.tensor([2.0, 0.0, 1.0]))
     finite = kfac._eigh(m)
     real_eigh = torch.linalg.eigh
 
-    def nan_in_single(t):
+    def fails_in_single(t):
+        if t.dtype == torch.float32 and failure == "raises":
+            raise torch.linalg.LinAlgError("linalg.eigh: The algorithm failed to converge")
         d, q = real_eigh(t)
         return (torch.full_like(d, math.nan), q) if t.dtype == torch.float32 else (d, q)
 
-    monkeypatch.setattr(torch.linalg, "eigh", nan_in_single)
+    monkeypatch.setattr(torch.linalg, "eigh", fails_in_single)
     d, q = kfac._eigh(m)
     assert d.dtype == q.dtype == torch.float32
     d64, q64 = real_eigh(m.double())
     assert torch.equal(d, (d64 * (d64 > kfac.EIGEN_FLOOR)).float()) and torch.equal(q, q64.float())
     assert torch.equal(d, finite[0]) and torch.equal(q, finite[1])  # (this factor: the same either way)
+
+
+def test_the_factor_that_stopped_a_standard_maacktr_run_decomposes():
+    # The 128 x 128 input factor A of standard MAACKTR Easy seed 3 after 11,200 episodes (one dead input: a
+    # zero row and column), on which float32 eigh raised on the AMD EPYC machine that trained it.
+    from repro.algos import kfac
+
+    m = torch.load(Path(__file__).parent / "data" / "kfac_factor_eigh_fails_float32.pt")
+    d, q = kfac._eigh(m)
+    assert d.dtype == q.dtype == torch.float32 and torch.isfinite(d).all() and torch.isfinite(q).all()
+    assert (d >= 0).all() and (d == 0).sum() >= 1  # PSD, the dead input's direction floored to 0
+    assert torch.allclose(q @ torch.diag(d) @ q.T, m, atol=1e-5)
