@@ -67,8 +67,11 @@ def _paths(budget, out, data_dir, need_data: bool = True):
 
 
 def figure(n, budget: str = "full", out: Path | None = None, allow_partial: bool = False,
-           data_dir: Path | None = None) -> Built:
-    """Draw figure ``n`` (int or "fig8") into ``out``; returns [png, pdf, csv]."""
+           data_dir: Path | None = None, running: bool | None = None) -> Built:
+    """Draw figure ``n`` (int or "fig8") into ``out``; returns [png, pdf, csv].
+
+    ``running``: training curves also draw runs still training (default: with ``allow_partial``, to watch a
+    sweep); False draws finished runs only, as the committed outputs are."""
     from repro.experiments.results import curve_frame, find_runs
     from repro.figures import draw, scenes
     from repro.figures.style import paper_style, save
@@ -98,7 +101,7 @@ def figure(n, budget: str = "full", out: Path | None = None, allow_partial: bool
         def render(d, plt):
             return aggregate.draw(art, d, plt)
     else:
-        found = find_runs(art, budget, data_dir, allow_partial, need=RunStatus.TRAINED)
+        found = find_runs(art, budget, data_dir, allow_partial, need=RunStatus.TRAINED, running=running)
         missing = found.missing
         df = curve_frame(art, found)
 

@@ -37,7 +37,8 @@ def test_committed_output_matches_the_cache(path, tmp_path):
     assert status in ("complete", "analytic") or status.startswith("partial"), \
         f"committed {path.name}: its runs in data/ are {status}"
     figures.build(aid, data_dir=DATA, out=tmp_path, allow_partial=status.startswith("partial"),
-                  **({"show": False} if aid.startswith("table") else {}))
+                  # committed curves are of finished runs: a sweep training in this checkout does not count
+                  **({"show": False} if aid.startswith("table") else {"running": False}))
     ours, theirs = pd.read_csv(tmp_path / path.name), pd.read_csv(path)
     assert list(ours.columns) == list(theirs.columns)
     assert len(ours) == len(theirs)
