@@ -367,7 +367,8 @@ def _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s)
     cols = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
             TimeRemainingColumn())
     with Progress(*cols, console=console, disable=not progress, refresh_per_second=1) as bar:
-        overall = bar.add_task(f"runs 0/{len(todo)}", total=sum(left.values()))
+        total_eps, done_eps = sum(left.values()), 0  # episodes of the whole sweep / of its finished runs
+        overall = bar.add_task(f"runs 0/{len(todo)}", total=total_eps)
         started = time.monotonic()
         while pending or running:
             for s in sorted((s for s in pending if ready(s)), key=lambda s: (-n_desc[s], order[s])):
@@ -387,10 +388,11 @@ def _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s)
                 bar.remove_task(running.pop(spec))
                 if exc is None:
                     result.done.append(rid)
+                    done_eps += left[spec]
                     write_index(data_dir)
                     elapsed = time.monotonic() - started
                     # the bar's ETA, also in the log of a sweep run without a terminal (nohup)
-                    frac = sum(left[t] for t in left if by_spec[t].run_id in result.done) / sum(left.values())
+                    frac = done_eps / total_eps
                     eta = f", ETA {_fmt(elapsed * (1 - frac) / frac)}" if 0 < frac < 1 else ""
                     console.print(f"done {len(result.done)}/{len(todo)} {rid} (sweep time {_fmt(elapsed)}{eta})",
                                   soft_wrap=True)
@@ -398,7 +400,6 @@ def _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s)
                     failed.add(spec)
                     result.failed[rid] = f"{type(exc).__name__}: {exc}".splitlines()[0]
                     console.print(f"[red]failed[/] {spec.name} ({rid}): {result.failed[rid]}", soft_wrap=True)
-            done_eps = sum(left[s] for s in left if by_spec[s].run_id in result.done)
             live = 0
             for s, task in running.items():
                 e = _episodes_done(data_dir, by_spec[s].run_id)
