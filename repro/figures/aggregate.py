@@ -169,7 +169,7 @@ def draw(art, df, plt):
                    for metric in METRICS for m in others]
         _intervals(ax, entries)
         ax.axvline(0.5, color="0.4", ls=":", lw=1)
-        ax.set_xlim(0, 1)
+        ax.set_xlim(-0.03, 1.03)
         if r == 0:
             ax.set_title(f"P({art.reference} better)", fontsize=14)
         axes[r][0].set_ylabel(_title(mode), fontsize=14)
@@ -188,9 +188,15 @@ def _intervals(ax, entries) -> None:
     for i, (_, row, c) in enumerate(entries):
         y = n - 1 - i
         if row is None or math.isnan(row.estimate):
+            # Say so: an empty row would read as a zero-width interval.
+            ax.text(0.01, y, "not run yet", transform=ax.get_yaxis_transform(), va="center", fontsize=9,
+                    color="0.45", style="italic")
             continue
         ax.barh(y, row.ci_high - row.ci_low, left=row.ci_low, height=0.6, color=c, alpha=0.75)
         ax.vlines(row.estimate, y - 0.3, y + 0.3, color="k", lw=1.5)
+        # The dot keeps a zero-width interval (e.g. IQM collision rate 0 [0, 0]) visible.
+        ax.plot(row.estimate, y, "o", color=c, mec="k", mew=0.8, ms=5, zorder=3)
+    ax.margins(x=0.04)
     ax.set_yticks(range(n))
     ax.set_yticklabels([e[0] for e in reversed(entries)], fontsize=10)
     ax.tick_params(axis="x", labelsize=11)
