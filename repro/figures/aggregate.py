@@ -184,6 +184,8 @@ def _pick(frame, method, metric):
 
 def _intervals(ax, entries) -> None:
     """Horizontal CI bars with a tick at the estimate, top to bottom in ``entries`` order."""
+    from matplotlib.ticker import MaxNLocator
+
     n = len(entries)
     for i, (_, row, c) in enumerate(entries):
         y = n - 1 - i
@@ -196,7 +198,9 @@ def _intervals(ax, entries) -> None:
         ax.vlines(row.estimate, y - 0.3, y + 0.3, color="k", lw=1.5)
         # The dot keeps a zero-width interval (e.g. IQM collision rate 0 [0, 0]) visible.
         ax.plot(row.estimate, y, "o", color=c, mec="k", mew=0.8, ms=5, zorder=3)
+    ax.use_sticky_edges = False  # bars pin the axis to 0, which would cut the dot of an estimate at 0 in half
     ax.margins(x=0.04)
+    ax.xaxis.set_major_locator(MaxNLocator(nbins=6))
     ax.set_yticks(range(n))
     ax.set_yticklabels([e[0] for e in reversed(entries)], fontsize=10)
     ax.tick_params(axis="x", labelsize=11)
