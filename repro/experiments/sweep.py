@@ -370,6 +370,10 @@ def _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s)
         total_eps, done_eps = sum(left.values()), 0  # episodes of the whole sweep / of its finished runs
         overall = bar.add_task(f"runs 0/{len(todo)}", total=total_eps)
         started = time.monotonic()
+
+        def live_eps() -> int:  # episodes trained so far in this sweep by the runs still training
+            return sum(max(_episodes_done(data_dir, by_spec[s].run_id) - base_eps[s], 0) for s in running)
+
         while pending or running:
             for s in sorted((s for s in pending if ready(s)), key=lambda s: (-n_desc[s], order[s])):
                 if s.parent in failed:
@@ -391,22 +395,26 @@ def _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s)
                     done_eps += left[spec]
                     write_index(data_dir)
                     elapsed = time.monotonic() - started
-                    # the bar's ETA, also in the log of a sweep run without a terminal (nohup)
-                    frac = done_eps / total_eps
-                    eta = f", ETA {_fmt(elapsed * (1 - frac) / frac)}" if 0 < frac < 1 else ""
+                    # the ETA also in the log of a sweep run without a terminal (nohup); the runs still training
+                    # count with their episodes so far, else the first lines predict many times the real time
+                    left_s = _eta_s(elapsed, done_eps + live_eps(), total_eps)
+                    eta = f", ETA {_fmt(left_s)}" if left_s is not None else ""
                     console.print(f"done {len(result.done)}/{len(todo)} {rid} (sweep time {_fmt(elapsed)}{eta})",
                                   soft_wrap=True)
                 else:
                     failed.add(spec)
                     result.failed[rid] = f"{type(exc).__name__}: {exc}".splitlines()[0]
                     console.print(f"[red]failed[/] {spec.name} ({rid}): {result.failed[rid]}", soft_wrap=True)
-            live = 0
             for s, task in running.items():
-                e = _episodes_done(data_dir, by_spec[s].run_id)
-                bar.update(task, completed=e)
-                live += max(e - base_eps[s], 0)
-            bar.update(overall, completed=done_eps + live,
+                bar.update(task, completed=_episodes_done(data_dir, by_spec[s].run_id))
+            bar.update(overall, completed=done_eps + live_eps(),
                        description=f"runs {len(result.done)}/{len(todo)}")
+
+
+def _eta_s(elapsed_s: float, done_eps: int, total_eps: int) -> float | None:
+    """Seconds left at the rate so far, or None before any progress and once everything is done."""
+    frac = done_eps / total_eps if total_eps else 1.0
+    return elapsed_s * (1 - frac) / frac if 0 < frac < 1 else None
 
 
 def _episodes_done(data_dir: Path, run_id: str) -> int:

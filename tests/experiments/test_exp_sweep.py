@@ -13,7 +13,7 @@ from repro.experiments.cache import INDEX_COLUMNS
 from repro.experiments.errors import NotBuildableError
 from repro.experiments.fake_trainer import FakeTrainer, fake_cache, write_fake_run
 from repro.experiments.specs import Budget
-from repro.experiments.sweep import limit_threads, plan, run_one, sweep
+from repro.experiments.sweep import _eta_s, limit_threads, plan, run_one, sweep
 
 TINY = Budget("tiny", episodes=10, eval_every=5)
 
@@ -185,3 +185,8 @@ def test_each_finished_run_is_logged_with_the_sweep_eta(tmp_path, capsys):
     done = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("done ")]
     assert len(done) == 9 and done[0].startswith("done 1/9 ")
     assert all(", ETA " in ln for ln in done[:-1]) and ", ETA" not in done[-1]
+
+
+def test_eta_is_the_rate_so_far_over_what_is_left():
+    assert _eta_s(600.0, 1, 4) == 1800.0  # a quarter in 10 min: 30 min to go
+    assert _eta_s(600.0, 0, 4) is None and _eta_s(600.0, 4, 4) is None and _eta_s(1.0, 0, 0) is None
