@@ -66,6 +66,9 @@ def test_the_discussion_has_its_three_tables():
 def test_table3_cells_are_table3_csv():
     rows = {(r["mode"], r["method"], r["metric"]): r for r in _csv("table3.csv")}
     header, *body = TABLES["method"]
+    ran = {(mode, method) for mode, method, _ in rows if rows[(mode, method, "collision_rate")]["mean"]}
+    quoted = {(c.split()[0].lower(), _method(cells[0])) for cells in body for c in header[1:]}
+    assert ran <= quoted, f"table3.csv has results the discussion does not show: {sorted(ran - quoted)}"
     checked = 0
     for cells in body:
         method = _method(cells[0])
@@ -92,6 +95,10 @@ def test_table3_cells_are_table3_csv():
 def test_improvement_cells_are_tables4_csv():
     rows = {(r["mode"], r["method"], r["metric"], r["statistic"]): r for r in _csv("tableS4.csv")}
     header, *body = TABLES["density"]
+    compared = {(mode, method) for mode, method, _, stat in rows if stat == "p_improvement"
+                and rows[(mode, method, "return", "p_improvement")]["estimate"]}
+    quoted = {(cells[0].lower(), _method(cells[1])) for cells in body}
+    assert compared <= quoted, f"tableS4.csv has comparisons the discussion does not show: {sorted(compared - quoted)}"
     metrics = {"P, collision rate": "collision_rate", "P, avg. speed": "avg_speed", "P, test return": "return"}
     assert set(metrics) <= set(header), header
     for cells in body:
@@ -117,6 +124,8 @@ def test_end_of_training_cells_are_the_figure_csv(artifact):
         if key not in last or int(r["epoch"]) > int(last[key]["epoch"]):
             last[key] = r
     header, *body = TABLES["end of training"]
+    quoted = {(cells[0].split()[0].lower(), _method(c)) for cells in body for c in header[1:]}
+    assert set(last) <= quoted, f"{artifact}.csv has curves the discussion does not show: {sorted(set(last) - quoted)}"
     for cells in body:
         mode = cells[0].split()[0].lower()
         for column, cell in zip(header[1:], cells[1:], strict=True):
