@@ -177,6 +177,30 @@ def test_aggregate_numbers(cache, tmp_path):
     pd.testing.assert_frame_equal(pd.read_csv(built[-1]), df)
 
 
+def test_aggregate_plot_says_which_methods_have_not_run(cache, tmp_path):
+    """figS4 without a method's runs labels its rows 'not run yet' (an empty row reads as a 0-width interval)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from repro.figures import aggregate as aggregate_fig
+
+    figures.table("tableS4", budget="smoke", data_dir=cache, out=tmp_path, show=False)
+    df = pd.read_csv(tmp_path / "tableS4.csv")
+
+    def labelled(frame):
+        fig = aggregate_fig.draw(registry.get("tableS4"), frame, plt)
+        texts = [t.get_text() for ax in fig.axes for t in ax.texts]
+        plt.close(fig)
+        return texts.count("not run yet")
+
+    assert labelled(df) == 0
+    n_modes = df["mode"].nunique()
+    # MAPPO gone: its IQM row in 3 metric panels and its 3 P rows, per density
+    assert labelled(df[df.method != "MAPPO"]) == 6 * n_modes
+
+
 def test_table2_decision_time_only_with_supervisor(cache, tmp_path):
     figures.table(2, budget="smoke", data_dir=cache, out=tmp_path, show=False)
     df = pd.read_csv(tmp_path / "table2.csv")
