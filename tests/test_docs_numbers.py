@@ -88,7 +88,7 @@ def test_table3_cells_are_table3_csv():
             if method != "MPC":  # "(10 seeds)" in the header, or "k/10 seeds" in a cell of a density still running
                 seeds = re.search(r", (\d+)/\d+ seeds", cell) or re.search(r"\((\d+) seeds", column)
                 assert seeds, f"{mode} {method}: neither {column!r} nor {cell!r} says how many seeds"
-                assert coll["n_seeds"] == seeds[1], f"{mode} {method}: {coll['n_seeds']} seeds, the discussion {seeds[1]}"
+                assert coll["n_seeds"] == seeds[1], f"{mode} {method}: {coll['n_seeds']} seeds, discussion {seeds[1]}"
             checked += 1
     assert checked >= len(body)
 
