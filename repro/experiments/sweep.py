@@ -371,8 +371,11 @@ def _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s)
         overall = bar.add_task(f"runs 0/{len(todo)}", total=total_eps)
         started = time.monotonic()
 
-        def live_eps() -> int:  # episodes trained so far in this sweep by the runs still training
-            return sum(max(_episodes_done(data_dir, by_spec[s].run_id) - base_eps[s], 0) for s in running)
+        def episodes_now() -> dict[RunSpec, int]:  # one manifest read per running run
+            return {s: _episodes_done(data_dir, by_spec[s].run_id) for s in running}
+
+        def live_eps(now: dict[RunSpec, int]) -> int:  # episodes this sweep trained in the runs still training
+            return sum(max(e - base_eps[s], 0) for s, e in now.items())
 
         while pending or running:
             for s in sorted((s for s in pending if ready(s)), key=lambda s: (-n_desc[s], order[s])):
@@ -397,7 +400,7 @@ def _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s)
                     elapsed = time.monotonic() - started
                     # the ETA also in the log of a sweep run without a terminal (nohup); the runs still training
                     # count with their episodes so far, else the first lines predict many times the real time
-                    left_s = _eta_s(elapsed, done_eps + live_eps(), total_eps)
+                    left_s = _eta_s(elapsed, done_eps + live_eps(episodes_now()), total_eps)
                     eta = f", ETA {_fmt(left_s)}" if left_s is not None else ""
                     console.print(f"done {len(result.done)}/{len(todo)} {rid} (sweep time {_fmt(elapsed)}{eta})",
                                   soft_wrap=True)
@@ -405,9 +408,10 @@ def _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s)
                     failed.add(spec)
                     result.failed[rid] = f"{type(exc).__name__}: {exc}".splitlines()[0]
                     console.print(f"[red]failed[/] {spec.name} ({rid}): {result.failed[rid]}", soft_wrap=True)
+            now = episodes_now()
             for s, task in running.items():
-                bar.update(task, completed=_episodes_done(data_dir, by_spec[s].run_id))
-            bar.update(overall, completed=done_eps + live_eps(),
+                bar.update(task, completed=now[s])
+            bar.update(overall, completed=done_eps + live_eps(now),
                        description=f"runs {len(result.done)}/{len(todo)}")
 
 

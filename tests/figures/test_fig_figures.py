@@ -179,20 +179,17 @@ def test_aggregate_numbers(cache, tmp_path):
 
 def test_aggregate_plot_says_which_methods_have_not_run(cache, tmp_path):
     """figS4 without a method's runs labels its rows 'not run yet' (an empty row reads as a 0-width interval)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from repro.figures import aggregate as aggregate_fig
+    from repro.figures.style import paper_style
 
     figures.table("tableS4", budget="smoke", data_dir=cache, out=tmp_path, show=False)
     df = pd.read_csv(tmp_path / "tableS4.csv")
 
     def labelled(frame):
-        fig = aggregate_fig.draw(registry.get("tableS4"), frame, plt)
-        texts = [t.get_text() for ax in fig.axes for t in ax.texts]
-        plt.close(fig)
+        with paper_style() as plt:
+            fig = aggregate_fig.draw(registry.get("tableS4"), frame, plt)
+            texts = [t.get_text() for ax in fig.axes for t in ax.texts]
+            plt.close(fig)
         return texts.count("not run yet")
 
     assert labelled(df) == 0
