@@ -41,20 +41,23 @@ def table_results(data_dir: Path, budget: str = "full") -> dict:
 
 
 def curve_finals(data_dir: Path, budget: str = "full") -> dict:
-    """(artifact, mode, series) -> (final smoothed mean, seeds) for the curve figures the claims use."""
+    """(artifact, mode, series) -> (final smoothed mean, seeds, seeds declared) for the curve figures the
+    claims use."""
     return curve_finals_for({c.artifact for c in CLAIMS}, data_dir, budget)
 
 
 def curve_finals_for(artifact_ids, data_dir: Path, budget: str = "full") -> dict:
-    from repro.experiments.results import curve_frame, find_runs
+    from repro.experiments.results import curve_frame, declared_seeds, find_runs
 
     out = {}
     for aid in sorted(artifact_ids):
         art = registry.get(aid)
+        declared = declared_seeds(art)
         df = curve_frame(art, find_runs(art, budget, data_dir, allow_partial=True, need=RunStatus.TRAINED,
                                         running=False))
         for (mode, series), g in df.groupby(["panel", "series"], sort=False):
-            out[(aid, mode, series)] = (float(g["mean"].iloc[-1]), int(g["n_seeds"].iloc[-1]))
+            out[(aid, mode, series)] = (float(g["mean"].iloc[-1]), int(g["n_seeds"].iloc[-1]),
+                                        declared[(mode, series)])
     return out
 
 
@@ -85,8 +88,9 @@ def claim_verdict(claim: Claim, finals: dict) -> tuple[str, str]:
     b = finals.get((claim.artifact, claim.mode, claim.other)) if claim.other else None
     if a is None or (claim.kind == "greater" and b is None):
         return "–", "not run yet"
-    seeds = min(a[1], b[1]) if b else a[1]
-    note = "" if seeds == len(SEEDS) else f" ({seeds}/{len(SEEDS)} seeds)"
+    # a curve short of the seeds its artifact declares says so (Fig. 13 declares 10, Fig. 11 three)
+    short = [f for f in (a, b) if f is not None and f[1] < f[2]]
+    note = f" ({short[0][1]}/{short[0][2]} seeds)" if short else ""
     if claim.kind == "approx":
         ok = abs(a[0] - claim.value) <= claim.tol
         return f"{_f(a[0])}{note}", ("holds" if ok else f"**fails** (off by {a[0] - claim.value:+.2f})")

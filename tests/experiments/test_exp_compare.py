@@ -170,3 +170,12 @@ max = 2.0
     assert p.read_text().startswith("# leading comment\n")
     assert bounds[0].artifact == "fig9" and bounds[1:] == new == tolerances.suggest("table1", cache, "smoke")
     assert tolerances.rewrite("table1", cache, path=p, budget="smoke") == new and tolerances.load(p) == bounds
+
+
+def test_claim_seed_note_counts_the_seeds_its_figure_declares():
+    # Fig. 13 declares 10 seeds per curve: complete curves carry no note, a short one says k/10 (said 10/3)
+    claim = next(c for c in CLAIMS if c.artifact == "fig13" and c.kind == "greater")
+    a, b = (claim.artifact, claim.mode, claim.series), (claim.artifact, claim.mode, claim.other)
+    assert compare.claim_verdict(claim, {a: (60.0, 10, 10), b: (40.0, 10, 10)}) == ("60.00 vs 40.00", "holds")
+    assert compare.claim_verdict(claim, {a: (60.0, 10, 10), b: (70.0, 3, 10)}) == \
+        ("60.00 vs 70.00 (3/10 seeds)", "**fails**")
