@@ -151,12 +151,18 @@ def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."
           supervisor_mode: str = typer.Option(None, "--supervisor-mode",
                                               help="With --tn: the supervisor tested, paper (Algorithm 1) or "
                                                    "legacy (the authors' code, docs/supervisor.md); default the "
-                                                   "run's own, paper for a run trained without one.")):
+                                                   "run's own, paper for a run trained without one."),
+          test_set: str = typer.Option("paper", "--test-set",
+                                       help="paper (the paper's 30 episodes: test.csv, test.json) or power (the "
+                                            "high-power set of DECISIONS.md §2: 500 more episodes, seeds 10^6 + "
+                                            "20 k, 200 for the MPC; test_power.csv, resumes where it stopped).")):
     """Final test of a trained run: 30 episodes (seeds 0..580 step 20); writes test.csv and test.json.  A run
     tested already returns its cached test.json (says so; --force re-tests)."""
     from repro import runs
     from repro.algos import evaluate
 
+    if test_set not in ("paper", "power"):
+        raise InputError(f"--test-set takes paper or power, got {test_set!r}")
     manifest = _run_manifest(run)
     if not runs.is_trained(run):
         raise InputError(f"{run}: training unfinished (manifest status {manifest.get('status')!r}, episode "
@@ -168,6 +174,17 @@ def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."
 
     if supervisor_mode is not None and supervisor_mode not in SUPERVISOR_MODES:
         raise InputError(f"--supervisor-mode takes {' or '.join(SUPERVISOR_MODES)}, got {supervisor_mode!r}")
+    if test_set == "power":
+        if tn is not None:
+            raise InputError("--test-set power plays the run's own supervisor setting: drop --tn")
+        cached = (run / runs.POWER_CSV).exists() and not force
+        with _on_interrupt(lambda: f"{run / runs.POWER_PARTIAL_CSV} keeps the finished chunks; the same command "
+                                   "resumes from there"):
+            summary = evaluate.power_test_run(run, progress=progress, force=force)
+        if cached:
+            _out(f"cached result: {run / runs.POWER_CSV} (--force re-tests)", err)
+        _print_json(summary)
+        return
     if tn is not None:
         from repro.experiments.horizon_swap import evaluate_with_horizon
 

@@ -20,6 +20,9 @@ names are fixed (committed runs use them):
   ``"eval_only": true``);
 - ``checkpoint.pt``  model, optimiser, generator state, episodes done and the rows so far (for resuming);
 - ``test.csv`` / ``test.json``  the final test (:data:`TEST_COLUMNS`; written by ``repro.algos.evaluate``);
+- ``test_power.csv``  the high-power test set (DECISIONS.md §2: 500 more episodes with seeds disjoint from the
+  paper's 30; :data:`TEST_COLUMNS`), for the runs a claim or table uses; ``test_power.partial.csv`` holds its
+  finished chunks while it runs;
 - ``policy_episode.csv``  one recorded test episode (only the runs a policy figure draws, Fig. 15);
 - ``timing.json``    wall-clock measurements only (:data:`WALL_CLOCK_METRICS` of the training, evaluation and
   test episodes, the decision-time pass of ``repro.experiments.decision_time``). Every other file is a
@@ -69,6 +72,8 @@ MODEL = "model.pt"
 CHECKPOINT = "checkpoint.pt"
 TEST_CSV = "test.csv"
 TEST_JSON = "test.json"
+POWER_CSV = "test_power.csv"  # the high-power test set (DECISIONS.md §2), written when complete
+POWER_PARTIAL_CSV = "test_power.partial.csv"  # its finished chunks while it runs (resumable)
 LOCK = ".lock"
 POLICY_EPISODE = "policy_episode.csv"
 TIMING = "timing.json"
@@ -443,6 +448,13 @@ def check_model(run_dir) -> None:
             raise DamagedFileError(Path(run_dir) / MODEL, "not a state_dict", "restore it or train the run again")
 
 
+def read_power_rows(run_dir) -> list[dict]:
+    """The complete power-set rows of ``run_dir`` (test_power.csv), floats exactly as written."""
+    import pandas as pd
+
+    return pd.read_csv(Path(run_dir) / POWER_CSV, float_precision="round_trip").to_dict("records")
+
+
 def read_test_summary(run_dir) -> dict:
     """test.json of a tested run (``DamagedFileError`` when unreadable)."""
     p = Path(run_dir) / TEST_JSON
@@ -538,6 +550,13 @@ class RunRecord:
         import pandas as pd
 
         return pd.read_csv(self.path / TEST_CSV)
+
+    def power_episodes(self):
+        """The high-power test set's episodes (test_power.csv), or None when the run has none yet."""
+        import pandas as pd
+
+        f = self.path / POWER_CSV
+        return pd.read_csv(f, float_precision="round_trip") if f.exists() else None
 
     def evals(self):
         import pandas as pd

@@ -28,8 +28,14 @@ from repro.scenario import N_ACTIONS, POLICY_STEPS, SCENE_FEATURES, obs_shape
 OBS_SHAPE = obs_shape(1)
 EVAL_SEEDS = (0, 20, 40)
 TEST_SEEDS = tuple(range(0, 600, 20))  # 0, 20, ..., 580
-# Streams of the policy's torch generators, derived from the run seed (see policy_generator).
+# The high-power test set (DECISIONS.md §2): 500 episodes with seeds disjoint from the paper's 30; an
+# evaluation-only method (the MPC, about 9 s per Hard episode) plays its first 200.
+POWER_SEEDS = tuple(1_000_000 + 20 * k for k in range(500))
+POWER_EPISODES_EVAL_ONLY = 200
+# Streams of the policy's torch generators, derived from the run seed (see policy_generator); 4 is MAACKTR's
+# Fisher noise and the rollout's (repro.algos.maacktr, repro.experiments.replay).
 STREAM_INIT, STREAM_TRAIN, STREAM_EVAL, STREAM_TEST = 0, 1, 2, 3
+STREAM_POWER = 5
 
 
 def policy_generator(*entropy: int) -> torch.Generator:
@@ -222,6 +228,76 @@ def test_rows(run_dir, seeds=None, progress: bool = False) -> list[dict]:
         rows = evaluate_policy(env, policy, generator, episodes, on_episode=lambda row: advance())
     env.close()
     return rows
+
+
+def power_seeds(algo: str) -> tuple[int, ...]:
+    """The power-set episodes an algorithm plays: all 500, the first 200 for an evaluation-only one."""
+    return POWER_SEEDS[:POWER_EPISODES_EVAL_ONLY] if algorithms.get(algo).eval_only else POWER_SEEDS
+
+
+def power_rows(run_dir, seeds, progress: bool = False) -> list[dict]:
+    """The power-set episode rows of a trained run for ``seeds`` (any of :data:`POWER_SEEDS`), written nowhere.
+
+    Unlike the paper's test, every power episode draws its actions from its own generator
+    (``policy_generator(run seed, STREAM_POWER, episode seed)``), so an episode is the same whichever
+    episodes are played before it: the set resumes in chunks and a row re-derives alone."""
+    run_dir = Path(run_dir)
+    manifest = runs.read_manifest(run_dir)
+    mod = algo_module(manifest["config"]["algo"])
+    cfg = from_manifest(mod.TrainConfig, manifest["config"])
+    episodes = [(int(s), None) for s in seeds]
+    if hasattr(mod, "play"):  # its own episode loop, reseeded every episode (the MPC)
+        return mod.play(cfg, episodes, progress, f"power {run_dir.name}")
+    runs.check_model(run_dir)
+    policy = mod.load_policy(run_dir / runs.MODEL)
+    env = make_train_env(cfg)
+    rows = []
+    with _progress(progress, f"power {run_dir.name}", len(episodes)) as advance:
+        for seed, n_cav in episodes:
+            generator = policy_generator(cfg.seed, STREAM_POWER, seed)
+            rows.append({"seed": seed, **run_episode(env, policy, generator, seed, n_cav)})
+            advance()
+    env.close()
+    return rows
+
+
+def power_test_run(run_dir, progress: bool = True, force: bool = False, chunk: int = 50) -> dict:
+    """The high-power test of a trained run (DECISIONS.md §2): :func:`power_seeds` episodes with the run's own
+    supervisor setting, written to ``test_power.csv`` (the paper's test.csv untouched).
+
+    Resumable: finished chunks of ``chunk`` episodes are kept in ``test_power.partial.csv`` (atomically
+    rewritten) and the set continues from there; ``test_power.csv`` appears, atomically, only when complete.
+    Returns the set's summary (:func:`summarize_test`); a complete set is read back unless ``force``."""
+    import pandas as pd
+
+    run_dir = Path(run_dir)
+    if not runs.is_trained(run_dir):
+        raise ValueError(f"{run_dir}: not a trained run (needs a finished manifest.json and model.pt)")
+    final, partial = run_dir / runs.POWER_CSV, run_dir / runs.POWER_PARTIAL_CSV
+    manifest = runs.read_manifest(run_dir)
+    seeds = power_seeds(manifest["config"]["algo"])
+    if final.exists() and not force:
+        return summarize_test(runs.read_power_rows(run_dir))
+    rows = pd.read_csv(partial, float_precision="round_trip").to_dict("records") \
+        if partial.exists() and not force else []
+    if [int(r["seed"]) for r in rows] != list(seeds[: len(rows)]):
+        rows = []  # not a prefix of this set (another version's file): start over
+    wall: list[dict] = []
+    with _progress(progress, f"power {run_dir.name}", len(seeds)) as advance:
+        for _ in rows:
+            advance()
+        for start in range(len(rows), len(seeds), chunk):
+            new = power_rows(run_dir, seeds[start:start + chunk])
+            wall += new
+            rows += [{k: r[k] for k in runs.TEST_COLUMNS} for r in new]
+            runs.atomic_write_csv(partial, {k: [r[k] for r in rows] for k in runs.TEST_COLUMNS}, runs.TEST_COLUMNS)
+            for _ in new:
+                advance()
+    runs.atomic_write_csv(final, {k: [r[k] for r in rows] for k in runs.TEST_COLUMNS}, runs.TEST_COLUMNS)
+    if wall:
+        runs.update_timing(run_dir, test_power=runs.wall_clock_means(wall))
+    partial.unlink(missing_ok=True)
+    return summarize_test(rows)
 
 
 def write_test(run_dir: Path, manifest: dict, rows: list[dict]) -> dict:

@@ -36,7 +36,7 @@ class FakeTrainer(Trainer):
     def __eq__(self, other):
         return isinstance(other, FakeTrainer) and (self.fail, self.calls) == (other.fail, other.calls)
 
-    def run(self, spec, data_dir, record_episode: bool = False) -> str:
+    def run(self, spec, data_dir, record_episode: bool = False, power: bool = False) -> str:
         data_dir = Path(data_dir)
         for s in spec.lineage():
             d = self.run_dir(s, data_dir)
@@ -51,6 +51,8 @@ class FakeTrainer(Trainer):
             elif st is RunStatus.TRAINED:
                 write_fake_test(d, s)
         d = self.run_dir(spec, data_dir)
+        if power:
+            write_fake_power(d, spec)
         if record_episode:
             write_fake_policy_episode(d)
         return d.name
@@ -108,18 +110,34 @@ def write_fake_run(run_dir: Path, spec, parent_dir: Path | None = None, episodes
     return run_dir
 
 
-def write_fake_test(run_dir: Path, spec) -> None:
+def _fake_episodes(spec, seeds, offset: int):
+    """(episode frame, the generator after it) of made-up test episodes"""
     import numpy as np
     import pandas as pd
 
-    rng = np.random.default_rng(int(_digest(spec), 16) % 2**32 + 1)
+    rng = np.random.default_rng(int(_digest(spec), 16) % 2**32 + offset)
     q = _quality(spec)
-    n = TEST_EPISODES
+    n = len(seeds)
     crashed = rng.random(n) < 0.2 * (1 - q)
-    df = pd.DataFrame({"seed": np.arange(n) * 20, "n_cav": rng.integers(1, 4, n),
-                       "return": 60 * q + rng.normal(0, 5, n), "avg_speed": 19 + 6 * q + rng.normal(0, 1, n),
-                       "crashed": crashed, "steps": np.where(crashed, 50, 100), "merged": ~crashed,
-                       "interventions": 0})
+    return pd.DataFrame({"seed": np.asarray(seeds), "n_cav": rng.integers(1, 4, n),
+                         "return": 60 * q + rng.normal(0, 5, n), "avg_speed": 19 + 6 * q + rng.normal(0, 1, n),
+                         "crashed": crashed, "steps": np.where(crashed, 50, 100), "merged": ~crashed,
+                         "interventions": 0}), rng
+
+
+def write_fake_power(run_dir: Path, spec) -> None:
+    """A made-up high-power test set (test_power.csv) with the real set's seeds."""
+    from repro.algos.evaluate import power_seeds
+
+    df, _ = _fake_episodes(spec, power_seeds(spec.config.algo), 2)
+    runs.atomic_write_text(Path(run_dir) / runs.POWER_CSV, df.to_csv(index=False))
+
+
+def write_fake_test(run_dir: Path, spec) -> None:
+    import numpy as np
+
+    df, rng = _fake_episodes(spec, [20 * k for k in range(TEST_EPISODES)], 1)
+    n = len(df)
     runs.atomic_write_text(Path(run_dir) / runs.TEST_CSV, df.to_csv(index=False))
     if spec.config.tn:  # what the decision-time pass records (repro.experiments.decision_time)
         ms = 0.01 * spec.config.tn + 0.01 * rng.random()
@@ -167,4 +185,6 @@ def fake_cache(data_dir: Path, artifact_ids, budget="smoke", missing=(), partial
             write_fake_run(d, s, parent)
             if registry.needs_policy_episode(s):
                 write_fake_policy_episode(d)
+            if registry.needs_power_test(s):
+                write_fake_power(d, s)
     return t

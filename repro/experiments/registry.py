@@ -58,6 +58,7 @@ class Artifact:
     reason: str = ""  # why it is not buildable
     ylim: dict = field(default_factory=dict)  # mode -> (lo, hi) floor of the y range
     reference: str = ""  # metric "aggregate": the label whose probability of improvement over the others is given
+    power: bool = False  # its runs also play the high-power test set (DECISIONS.md §2): claims are decided on it
 
     def specs(self) -> tuple[RunSpec, ...]:
         return tuple(s for g in self.groups for s in g.specs)
@@ -155,6 +156,14 @@ def _benchmark_groups(algos):
         yield Group(m, "bs + T_n=8", seeds(bs, HEADLINE_SEEDS, mode=m, tn=8, curriculum=True), color=PALETTE["ours"])
 
 
+def _supervisor_effect_groups():
+    # Supplementary: the paper's central comparison, the baseline with and without the supervisor, over the 10
+    # seeds Table III's methods have (DECISIONS.md §2: decided on the high-power test set); Hard from Medium
+    for m in MODES:
+        yield Group(m, "bs", seeds(bs, HEADLINE_SEEDS, mode=m, curriculum=True), color=7, dashed=True)
+        yield Group(m, "bs + T_n=8", seeds(bs, HEADLINE_SEEDS, mode=m, tn=8, curriculum=True), color=PALETTE["ours"])
+
+
 def _variant_groups():
     # Supplementary: MAPPO and MAACKTR as the authors code them beside the standard algorithms (3 seeds)
     for m in MODES:
@@ -186,23 +195,23 @@ def _declare() -> dict[str, Artifact]:
                  metric="eval_return", groups=fig8),
         Artifact("table1", "table", "Effect of w_c (Medium)", "Table I, §V-A", "runs", metric="test",
                  groups=tuple(Group("medium", f"w_c={w:g}", seeds(bs, mode="medium", w_c=w)) for w in W_C),
-                 panels=("medium",)),
+                 panels=("medium",), power=True),
         Artifact("fig9", "figure", "Evaluation reward with and without curriculum (Hard)", "Fig. 9, §V-B",
                  "runs", metric="eval_return", groups=cur, panels=("hard",)),
         Artifact("fig10", "figure", "Average training speed with and without curriculum (Hard)",
                  "Fig. 10, §V-B", "runs", metric="train_speed", groups=cur, panels=("hard",)),
         Artifact("fig11", "figure", "Evaluation reward with the n-step safety supervisor", "Fig. 11, §V-C",
-                 "runs", metric="eval_return", groups=sup),
+                 "runs", metric="eval_return", groups=sup, power=True),
         Artifact("fig12", "figure", "Average training speed with the n-step safety supervisor",
-                 "Fig. 12, §V-C", "runs", metric="train_speed", groups=sup),
+                 "Fig. 12, §V-C", "runs", metric="train_speed", groups=sup, power=True),
         Artifact("table2", "table", "n-step safety supervisor on the baseline", "Table II, §V-C", "runs",
-                 metric="test", groups=sup),
+                 metric="test", groups=sup, power=True),
         Artifact("fig13", "figure", "Evaluation reward: bs + T_n=8 vs MARL benchmarks", "Fig. 13, §V-D",
-                 "runs", metric="eval_return", groups=bench, ylim=dict(PAPER_YLIM)),
+                 "runs", metric="eval_return", groups=bench, ylim=dict(PAPER_YLIM), power=True),
         Artifact("fig14", "figure", "Average training speed: bs + T_n=8 vs MARL benchmarks", "Fig. 14, §V-D",
-                 "runs", metric="train_speed", groups=bench),
+                 "runs", metric="train_speed", groups=bench, power=True),
         Artifact("table3", "table", "bs + T_n=8 vs benchmarks", "Table III, §V-D", "runs", metric="test",
-                 groups=tuple(_benchmark_groups(("mpc",) + BENCHMARKS))),
+                 groups=tuple(_benchmark_groups(("mpc",) + BENCHMARKS)), power=True),
         Artifact("fig15", "figure", "Learned policy: snapshots at steps 25, 37, 50 and CAV speeds (Hard)",
                  "Fig. 15, §V-E", "runs", metric="policy", panels=("hard",),
                  groups=(Group("hard", "bs + T_n=8", (bs("hard", SEEDS[0], tn=8, curriculum=True),)),)),
@@ -214,15 +223,18 @@ def _declare() -> dict[str, Artifact]:
                  "supplementary (Table II, the authors' supervisor)", "runs", metric="test",
                  groups=tuple(_legacy_groups())),
         Artifact("fig16", "figure", "Evaluation reward with the n-step safety supervisor, multiple through lanes",
-                 "Fig. 16, §V-G", "runs", metric="eval_return", groups=tuple(_multilane_groups())),
+                 "Fig. 16, §V-G", "runs", metric="eval_return", groups=tuple(_multilane_groups()), power=True),
         Artifact("tableS3", "table", "MAPPO and MAACKTR: the authors' code vs the standard algorithms",
                  "supplementary (§V-D benchmark variants)", "runs", metric="test", groups=tuple(_variant_groups())),
         Artifact("tableS4", "table", "bs + T_n=8 vs benchmarks over 10 seeds: IQM and probability of improvement",
                  "supplementary (§V-D aggregate statistics)", "runs", metric="aggregate", groups=bench,
-                 reference="bs + T_n=8"),
+                 reference="bs + T_n=8", power=True),
         Artifact("figS4", "figure", "bs + T_n=8 vs benchmarks over 10 seeds: IQM and probability of improvement",
                  "supplementary (§V-D aggregate statistics)", "runs", metric="aggregate", groups=bench,
-                 reference="bs + T_n=8"),
+                 reference="bs + T_n=8", power=True),
+        Artifact("tableS6", "table", "The supervisor's effect over 10 seeds: bs vs bs + T_n=8 (high-power test set)",
+                 "supplementary (§V-C central claim, DECISIONS.md §2)", "runs", metric="test",
+                 groups=tuple(_supervisor_effect_groups()), power=True),
     ]
     return {a.id: a for a in arts}
 
@@ -282,8 +294,25 @@ def artifact_specs(artifact: Artifact, budget: str | Budget = "full") -> list[Ru
     return topological(s.with_budget(budget) for s in artifact.specs())
 
 
+def _spec_budget(spec: RunSpec) -> Budget:
+    return Budget("spec", spec.config.episodes, spec.config.eval_every, spec.config.eval_episodes)
+
+
+@cache
+def _runs_of(kind: str, algo: str, budget: Budget) -> frozenset[RunSpec]:
+    """The ``algo`` runs (at ``budget``: an MPC spec's fits no other algorithm) of the artifacts with ``power``
+    or of the policy figures."""
+    uses = {"power": lambda a: a.power, "policy": lambda a: a.metric == "policy"}[kind]
+    return frozenset(s.with_budget(budget) for a in ARTIFACTS.values() if uses(a) for s in a.specs()
+                     if s.config.algo == algo)
+
+
+def needs_power_test(spec: RunSpec) -> bool:
+    """Whether an artifact with ``power`` (a table or claim decided on the high-power test set) uses this run, at
+    whatever budget it was scaled to."""
+    return spec in _runs_of("power", spec.config.algo, _spec_budget(spec))
+
+
 def needs_policy_episode(spec: RunSpec) -> bool:
     """Whether a policy figure (Fig. 15) draws this run, at whatever budget it was scaled to."""
-    b = Budget("spec", spec.config.episodes, spec.config.eval_every, spec.config.eval_episodes)
-    return any(s.config.algo == spec.config.algo and s.with_budget(b) == spec  # (an MPC spec's budget fits no other)
-               for a in ARTIFACTS.values() if a.metric == "policy" for s in a.specs())
+    return spec in _runs_of("policy", spec.config.algo, _spec_budget(spec))

@@ -31,8 +31,9 @@ from repro.experiments.specs import RunSpec, default_data_dir, get_budget
 from repro.runs import RunStatus
 
 # A planned run's status besides the RunStatus values: complete, but a policy figure (Fig. 15) also needs
-# its recorded episode (runs.POLICY_EPISODE)
+# its recorded episode (runs.POLICY_EPISODE), or a table or claim its high-power test set (runs.POWER_CSV)
 TESTED = "tested"
+POWER_DUE = "power test due"
 _THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
@@ -77,9 +78,10 @@ class Trainer:
     def status(self, run_dir: Path) -> RunStatus:
         return runs.run_status(run_dir)
 
-    def run(self, spec: RunSpec, data_dir: Path, record_episode: bool = False) -> str:
+    def run(self, spec: RunSpec, data_dir: Path, record_episode: bool = False, power: bool = False) -> str:
         """Idempotent: train if not trained (resuming), test if not tested; returns the run id.
-        ``record_episode``: also write policy_episode.csv (one test episode, for Fig. 15)."""
+        ``record_episode``: also write policy_episode.csv (one test episode, for Fig. 15); ``power``: also play
+        the high-power test set (test_power.csv, resuming a partial one)."""
         from repro.algos import evaluate
 
         data_dir = Path(data_dir)
@@ -91,6 +93,8 @@ class Trainer:
             if not runs.is_complete(d):
                 evaluate.test_run(d, progress=False)  # dispatches to the algorithm's own test if it has one
         d = self.run_dir(spec, data_dir)
+        if power and not (d / runs.POWER_CSV).exists():
+            evaluate.power_test_run(d, progress=False)
         if record_episode and not (d / runs.POLICY_EPISODE).exists():
             from repro.experiments.policy_episode import record_policy_episode
 
@@ -99,18 +103,21 @@ class Trainer:
 
 
 def run_one(spec: RunSpec, data_dir: Path | str = Path("data"), trainer: Trainer | None = None,
-            record_episode: bool | None = None) -> str:
+            record_episode: bool | None = None, power: bool | None = None) -> str:
     """Make one run complete in ``<data_dir>/runs/<run_id>/`` (and its curriculum parents); idempotent.
-    ``record_episode`` (default: whether a policy figure uses the run) also records policy_episode.csv."""
+    ``record_episode`` (default: whether a policy figure uses the run) also records policy_episode.csv,
+    ``power`` (default: whether a table or claim decided on the high-power test set uses it) plays that set."""
     limit_threads()
     if record_episode is None:
         record_episode = registry.needs_policy_episode(spec)
-    return (trainer or Trainer()).run(spec, Path(data_dir), record_episode)
+    if power is None:
+        power = registry.needs_power_test(spec)
+    return (trainer or Trainer()).run(spec, Path(data_dir), record_episode, power)
 
 
 def _worker(trainer: Trainer, spec: RunSpec, data_dir: Path) -> str:
     limit_threads()
-    return trainer.run(spec, data_dir, registry.needs_policy_episode(spec))
+    return trainer.run(spec, data_dir, registry.needs_policy_episode(spec), registry.needs_power_test(spec))
 
 
 # --- launchers ----------------------------------------------------------------------------------
@@ -126,7 +133,8 @@ class InlineLauncher:
         try:
             # no limit_threads here: it would change the caller's process for good (train() pins torch
             # to one thread while it runs anyway)
-            rid = self.trainer.run(spec, self.data_dir, registry.needs_policy_episode(spec))
+            rid = self.trainer.run(spec, self.data_dir, registry.needs_policy_episode(spec),
+                                   registry.needs_power_test(spec))
             self._done.append((spec, rid, None))
         except Exception as e:  # noqa: BLE001 - reported, the sweep goes on
             self._done.append((spec, None, e))
@@ -286,7 +294,9 @@ def plan(artifact_ids="all", budget="full", data_dir: Path | str | None = None,
     for s in specs:
         d = trainer.run_dir(s, data_dir)
         status = trainer.status(d)
-        if status is RunStatus.COMPLETE and registry.needs_policy_episode(s) and \
+        if status is RunStatus.COMPLETE and registry.needs_power_test(s) and not (d / runs.POWER_CSV).exists():
+            status = POWER_DUE
+        elif status is RunStatus.COMPLETE and registry.needs_policy_episode(s) and \
                 not (d / runs.POLICY_EPISODE).exists():
             status = TESTED
         out.append(PlannedRun(s, d.name, status))

@@ -18,10 +18,26 @@ def runs_of(*artifact_ids):
 def test_every_paper_artifact_is_declared():
     assert set(registry.ARTIFACTS) == {"fig1", "fig3", "fig5", "fig7", "fig8", "table1", "fig9", "fig10", "fig11",
                                        "fig12", "table2", "fig13", "fig14", "table3", "fig15", "fig16", "figS1",
-                                       "tableS1", "tableS2", "tableS3", "tableS4", "figS4"}
+                                       "tableS1", "tableS2", "tableS3", "tableS4", "figS4", "tableS6"}
     assert registry.get("fig3").source == "analytic"
     assert registry.get("tables1") is registry.get("tableS1")  # ids are case-insensitive
     assert registry.get("fig16").source == "runs"
+
+
+def test_the_supervisor_effect_study_adds_the_baseline_at_ten_seeds():
+    new = runs_of("tableS6") - runs_of("table2", "table3")
+    # 7 more seeds of bs per density (DECISIONS.md §2), Hard from the same seed's Medium baseline
+    assert len(new) == 21 and all(s.config.tn is None and s.config.reward == "local" for s in new)
+    assert {s.config.seed for s in new} == {1, 2, 3, 4, 5, 6, 7}
+    assert all(s.parent in new for s in new if s.config.mode == "hard")
+
+
+def test_power_tests_cover_the_tables_and_claims_runs_only():
+    used = runs_of("table1", "table2", "table3", "fig11", "fig12", "fig13", "fig14", "fig16", "tableS6")
+    assert all(registry.needs_power_test(s) for s in used)
+    assert not any(registry.needs_power_test(s) for s in runs_of("tableS1", "tableS2", "tableS3") - used)
+    smoke = next(iter(runs_of("tableS6"))).with_budget("smoke")
+    assert registry.needs_power_test(smoke)  # at any budget the run was scaled to
 
 
 def test_stored_action_supplement_shares_the_proposed_runs_with_table2():
@@ -51,8 +67,8 @@ def test_run_counts_and_sharing():
     mpc = {s for s in runs_of("table3") if s.config.algo == "mpc"}
     assert runs_of("tableS4") == runs_of("figS4") == runs_of("table3") - mpc
     assert len(runs_of("tableS3") - runs_of("table3")) == 18  # the coded runs; the standard ones are Table III's
-    # + stored-action supplement, fig16, coded benchmarks
-    assert len(runs_of(*registry.ARTIFACTS)) == 18 + 12 + 3 + 72 + 114 + 9 + 18 + 18 + 72  # + Table II as coded
+    # + stored-action supplement, fig16, coded benchmarks, Table II as coded, the baseline at 10 seeds (tableS6)
+    assert len(runs_of(*registry.ARTIFACTS)) == 18 + 12 + 3 + 72 + 114 + 9 + 18 + 18 + 72 + 21
 
 
 def test_table2_as_coded_is_the_legacy_supervisor_at_every_horizon():
