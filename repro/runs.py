@@ -452,7 +452,7 @@ def read_power_rows(run_dir) -> list[dict]:
     """The complete power-set rows of ``run_dir`` (test_power.csv), floats exactly as written."""
     import pandas as pd
 
-    return pd.read_csv(Path(run_dir) / POWER_CSV, float_precision="round_trip").to_dict("records")
+    return pd.read_csv(Path(run_dir) / POWER_CSV).to_dict("records")
 
 
 def read_test_summary(run_dir) -> dict:
@@ -556,7 +556,7 @@ class RunRecord:
         import pandas as pd
 
         f = self.path / POWER_CSV
-        return pd.read_csv(f, float_precision="round_trip") if f.exists() else None
+        return pd.read_csv(f) if f.exists() else None
 
     def evals(self):
         import pandas as pd

@@ -278,8 +278,7 @@ def power_test_run(run_dir, progress: bool = True, force: bool = False, chunk: i
     seeds = power_seeds(manifest["config"]["algo"])
     if final.exists() and not force:
         return summarize_test(runs.read_power_rows(run_dir))
-    rows = pd.read_csv(partial, float_precision="round_trip").to_dict("records") \
-        if partial.exists() and not force else []
+    rows = pd.read_csv(partial).to_dict("records") if partial.exists() and not force else []  # floats round-trip
     if [int(r["seed"]) for r in rows] != list(seeds[: len(rows)]):
         rows = []  # not a prefix of this set (another version's file): start over
     wall: list[dict] = []

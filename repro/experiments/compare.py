@@ -1,10 +1,14 @@
-"""The scorecard: every number the paper reports beside ours, flagged where it is outside the paper's noise.
+"""The scorecard: every number the paper reports beside ours, and every claim of the paper scored, by the verdict
+rules of DECISIONS.md §7 (fixed before the numbers were seen).
 
-Ours = mean over seeds x test episodes with a 95 % hierarchical bootstrap CI (tables; the cell format of
-``repro.experiments.results.cell_text``), or the final point of the smoothed training curve (claims). A
-difference is flagged when it exceeds the paper's own noise (collision rate 0.05, speed 1.5 m/s); decision
-times are machine-dependent and never flagged. Cells whose runs are not cached say "not run yet"; cells with
-only some seeds say how many, and cells whose seeds played identical test episodes say how many are distinct.
+Table cells: ours = mean over seeds x the paper's 30 test episodes with a 95 % hierarchical bootstrap CI (the cell
+format of ``repro.experiments.results.cell_text``); ``consistent`` when the paper's value lies inside our CI
+widened by sqrt(2) about our mean (the paper prints no intervals: its sampling noise taken equal to ours) plus half
+the paper's last printed digit, else ``outside`` with the signed difference. A cell without collisions has the
+interval [0, sqrt(2) u], u its exact one-sided upper bound. Decision times are reported in ms and as a ratio to
+one simulator step, never judged against the paper's milliseconds (another machine). Claims: the ledger of
+``repro.experiments.claims`` (paper_figures/claims.csv), decided on the high-power test set where they are about
+test metrics.
 
 The file may end in a hand-written discussion: everything from :data:`DISCUSSION_MARKER` on is kept when
 the scorecard above it is regenerated.
@@ -16,13 +20,16 @@ import math
 from pathlib import Path
 
 from repro.experiments import registry
-from repro.experiments.paper_numbers import CLAIMS, NOTES, TABLE_CELLS, TOLERANCE, Claim
+from repro.experiments.paper_numbers import NOTES, PRINTED_DECIMALS, TABLE_CELLS
 from repro.experiments.specs import SEEDS, default_data_dir
 from repro.runs import RunStatus
 
 DISCUSSION_MARKER = "<!-- Discussion: written by hand; `repro compare` regenerates only what is above. -->"
 METRIC = {"collision_rate": "collision rate", "avg_speed": "avg. speed (m/s)",
           "decision_time_ms": "decision time (ms)"}
+CONSISTENT, OUTSIDE, NOT_JUDGED, NOT_RUN = "consistent", "outside", "not judged (machine)", "not run yet"
+CELL_VERDICTS = (CONSISTENT, OUTSIDE, NOT_JUDGED, NOT_RUN)
+WIDEN = math.sqrt(2.0)
 
 
 def table_results(data_dir: Path, budget: str = "full") -> dict:
@@ -38,12 +45,6 @@ def table_results(data_dir: Path, budget: str = "full") -> dict:
         for row in df.itertuples(index=False):
             out[(tid, row.mode, row.method, row.metric)] = (row, declared[(row.mode, row.method)])
     return out
-
-
-def curve_finals(data_dir: Path, budget: str = "full") -> dict:
-    """(artifact, mode, series) -> (final smoothed mean, seeds, seeds declared) for the curve figures the
-    claims use."""
-    return curve_finals_for({c.artifact for c in CLAIMS}, data_dir, budget)
 
 
 def curve_finals_for(artifact_ids, data_dir: Path, budget: str = "full") -> dict:
@@ -65,100 +66,148 @@ def _f(x, digits=2) -> str:
     return "–" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
 
 
-def cell_verdict(metric: str, paper: float, row, declared: int = len(SEEDS)) -> tuple[str, str, str]:
-    """(ours, difference, verdict) strings for one table cell."""
+def consistency_interval(row, rounding: float) -> tuple[float, float]:
+    """Our 95 % CI widened by sqrt(2) about our mean, plus ``rounding`` (DECISIONS.md §7); a cell without
+    collisions: [0, sqrt(2) u] with u its exact upper bound."""
+    upper = getattr(row, "upper_bound_0_events", math.nan)
+    if not math.isnan(upper):
+        return 0.0 - rounding, WIDEN * upper + rounding
+    return (row.mean - WIDEN * (row.mean - row.ci_low) - rounding,
+            row.mean + WIDEN * (row.ci_high - row.mean) + rounding)
+
+
+def rounding_of(key) -> float:
+    """Half the paper's last printed digit of a cell (a printed 0 has the table's two decimals)."""
+    return 0.5 * 10.0 ** -PRINTED_DECIMALS.get(key, 2)
+
+
+def cell_verdict(metric: str, paper: float, row, declared: int = len(SEEDS), rounding: float = 0.005,
+                 ratio=None) -> tuple[str, str, str, str]:
+    """(ours, widened interval, ours - paper, verdict) strings for one table cell; ``ratio``: a decision-time
+    cell's row of the ratio to one simulator step."""
     from repro.experiments.results import cell_text
 
     if row is None or row.n_seeds == 0 or math.isnan(row.mean):
-        return "–", "", "not run yet"
-    ours = cell_text(row, declared)
-    diff = row.mean - paper
-    tol = TOLERANCE[metric]
-    if tol is None:
-        verdict = "machine-dependent"
-    elif abs(diff) > tol + 1e-12:
-        verdict = f"**outside ±{tol:g}**"
-    else:
-        verdict = f"within ±{tol:g}"
-    return ours, f"{diff:+.2f}", verdict
+        return "–", "", "", NOT_RUN
+    if metric == "decision_time_ms":
+        times = f"{row.mean:.3f} ms" + (f" ({ratio.mean:.2f} x one simulator step)"
+                                        if ratio is not None and not math.isnan(ratio.mean) else "")
+        return times, "", "", NOT_JUDGED
+    lo, hi = consistency_interval(row, rounding)
+    verdict = CONSISTENT if lo <= paper <= hi else f"**{OUTSIDE}**"
+    return cell_text(row, declared), f"[{lo:.3f}, {hi:.3f}]", f"{row.mean - paper:+.2f}", verdict
 
 
-def claim_verdict(claim: Claim, finals: dict) -> tuple[str, str]:
-    a = finals.get((claim.artifact, claim.mode, claim.series))
-    b = finals.get((claim.artifact, claim.mode, claim.other)) if claim.other else None
-    if a is None or (claim.kind == "greater" and b is None):
-        return "–", "not run yet"
-    # a curve short of the seeds its artifact declares says so (Fig. 13 declares 10, Fig. 11 three)
-    short = [f for f in (a, b) if f is not None and f[1] < f[2]]
-    note = f" ({short[0][1]}/{short[0][2]} seeds)" if short else ""
-    if claim.kind == "approx":
-        ok = abs(a[0] - claim.value) <= claim.tol
-        return f"{_f(a[0])}{note}", ("holds" if ok else f"**fails** (off by {a[0] - claim.value:+.2f})")
-    if claim.kind == "below":
-        return f"{_f(a[0])}{note}", ("holds" if a[0] < claim.value else "**fails**")
-    ok = a[0] > b[0]
-    return f"{_f(a[0])} vs {_f(b[0])}{note}", ("holds" if ok else "**fails**")
+def _cell(results: dict, key):
+    """(row, declared, rounding, ratio row) of a table cell for :func:`cell_verdict`."""
+    t, mode, method, metric = key
+    row, declared = results.get(key, (None, len(SEEDS)))
+    ratio = results.get((t, mode, method, "decision_time_per_sim_step"), (None,))[0]
+    return row, declared, rounding_of(key), ratio
 
 
-def scorecard(data_dir: Path, budget: str = "full") -> str:
+def _count(counts: dict, verdict: str) -> None:
+    counts[next(k for k in CELL_VERDICTS if k in verdict)] += 1
+
+
+def scorecard(data_dir: Path, budget: str = "full", ledger=None) -> str:
+    """The scorecard's markdown; ``ledger`` (the claims frame) is computed from the cache unless given."""
+    from repro.experiments import claims
     from repro.experiments.results import LEGEND
 
     results = table_results(data_dir, budget)
-    finals = curve_finals(data_dir, budget)
+    ledger = claims.ledger_frame(data_dir, budget) if ledger is None else ledger
     lines = ["# Reproduction scorecard", "",
              "Generated by `repro compare` from the run cache; do not edit by hand (except the discussion at the",
              "end).", "",
              "Ours: " + LEGEND, "",
-             "Flagged (**outside**) where |ours - paper| exceeds the paper's own noise: collision rate ±0.05,",
-             "speed ±1.5 m/s. Decision times depend on the machine and are not flagged.", ""]
-    counts = {"within": 0, "outside": 0, "not run yet": 0, "machine-dependent": 0}
+             "Verdicts (DECISIONS.md §7, fixed before the numbers were seen): a cell is **consistent** when the "
+             "paper's value lies inside our 95 % CI widened by sqrt(2) about our mean (the paper prints no "
+             "intervals; its sampling noise is taken equal to ours) plus half the paper's last printed digit; a "
+             "cell without collisions has the interval [0, sqrt(2) u]. Otherwise **outside**, with the signed "
+             "difference. Decision times are reported, not judged (another machine).", ""]
+    counts = dict.fromkeys(CELL_VERDICTS, 0)
     for tid in ("table1", "table2", "table3"):
         art = registry.get(tid)
         lines += [f"## {art.paper.split(',')[0]}: {art.title}", "",
-                  "| Mode | Metric | Method | Paper | Ours [95 % CI] | Ours - paper | Verdict |",
-                  "|---|---|---|---|---|---|---|"]
-        for (t, mode, method, metric), paper in TABLE_CELLS.items():
+                  "| Mode | Metric | Method | Paper | Ours [95 % CI] | Widened interval | Ours - paper | Verdict |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for key, paper in TABLE_CELLS.items():
+            t, mode, method, metric = key
             if t != tid:
                 continue
-            ours, diff, verdict = cell_verdict(metric, paper, *results.get((t, mode, method, metric), (None,)))
-            counts[next(k for k in counts if k in verdict)] += 1
-            note = NOTES.get((t, mode, method, metric))
+            ours, interval, diff, verdict = cell_verdict(metric, paper, *_cell(results, key))
+            _count(counts, verdict)
+            note = NOTES.get(key)
             lines.append(f"| {mode} | {METRIC[metric]} | {method} | {paper:g}{f' ({note})' if note else ''} "
-                         f"| {ours} | {diff} | {verdict} |")
+                         f"| {ours} | {interval} | {diff} | {verdict} |")
         lines.append("")
-    legacy = dict.fromkeys(counts, 0)
+    legacy = dict.fromkeys(CELL_VERDICTS, 0)
     lines += ["## Table II as coded (tableS2): the authors' supervisor", "",
               "The same cells with the supervisor as the authors coded it (`--supervisor-mode legacy`,",
               "docs/supervisor.md) beside ours with Algorithm 1; the verdict is the legacy cell's.", "",
-              "| Mode | Metric | Method | Paper | Ours, Algorithm 1 | Ours, legacy [95 % CI] | Legacy - paper "
-              "| Verdict |", "|---|---|---|---|---|---|---|---|"]
-    for (t, mode, method, metric), paper in TABLE_CELLS.items():
+              "| Mode | Metric | Method | Paper | Ours, Algorithm 1 | Ours, legacy [95 % CI] | Widened interval "
+              "| Legacy - paper | Verdict |", "|---|---|---|---|---|---|---|---|---|"]
+    for key, paper in TABLE_CELLS.items():
+        t, mode, method, metric = key
         if t != "table2" or method == "bs":
             continue
-        ours = cell_verdict(metric, paper, *results.get((t, mode, method, metric), (None,)))[0]
-        coded, diff, verdict = cell_verdict(metric, paper, *results.get(("tableS2", mode, method, metric), (None,)))
-        legacy[next(k for k in legacy if k in verdict)] += 1
-        lines.append(f"| {mode} | {METRIC[metric]} | {method} | {paper:g} | {ours} | {coded} | {diff} | {verdict} |")
+        ours = cell_verdict(metric, paper, *_cell(results, key))[0]
+        coded, interval, diff, verdict = cell_verdict(metric, paper, *_cell(results, ("tableS2",) + key[1:]))
+        _count(legacy, verdict)
+        lines.append(f"| {mode} | {METRIC[metric]} | {method} | {paper:g} | {ours} | {coded} | {interval} | {diff} "
+                     f"| {verdict} |")
     lines.append("")
-    lines += ["## Claims about the training curves", "",
-              "Final point of the smoothed curve (trailing mean of the last 10 evaluation epochs, mean over",
-              "seeds).",
-              "", "| Figure | Claim | Ours | Verdict |", "|---|---|---|---|"]
-    claim_counts = {"holds": 0, "fails": 0, "not run yet": 0}
-    for c in CLAIMS:
-        ours, verdict = claim_verdict(c, finals)
-        claim_counts[next(k for k in claim_counts if k in verdict)] += 1
-        lines.append(f"| {c.artifact} | {c.text} | {ours} | {verdict} |")
-    lines += ["", "## Summary", "",
-              f"- table cells: {counts['within']} within the paper's noise, {counts['outside']} outside, "
-              f"{counts['machine-dependent']} machine-dependent, {counts['not run yet']} not run yet",
-              f"- Table II as coded (legacy supervisor): {legacy['within']} within, {legacy['outside']} outside, "
-              f"{legacy['machine-dependent']} machine-dependent, {legacy['not run yet']} not run yet",
-              f"- claims: {claim_counts['holds']} hold, {claim_counts['fails']} fail, "
-              f"{claim_counts['not run yet']} not run yet",
+    lines += claims_section(ledger)
+    lines += ["## Summary", "",
+              f"- table cells: {counts[CONSISTENT]} consistent, {counts[OUTSIDE]} outside, "
+              f"{counts[NOT_JUDGED]} not judged (decision times), {counts[NOT_RUN]} not run yet",
+              f"- Table II as coded (legacy supervisor): {legacy[CONSISTENT]} consistent, {legacy[OUTSIDE]} outside, "
+              f"{legacy[NOT_JUDGED]} not judged, {legacy[NOT_RUN]} not run yet",
+              f"- {claims.summary_line(ledger)}",
               "- not compared: Fig. 15 (qualitative policy snapshots), "
               "Fig. 16 (multi-lane: the paper gives no numbers)", ""]
     return "\n".join(lines)
+
+
+def _num(x: float) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "–"
+    return f"{x:.4f}" if abs(x) < 0.1 else f"{x:.2f}"
+
+
+def claims_section(ledger) -> list[str]:
+    """The claims ledger as markdown: one line per claim, its parts in a table below."""
+    from repro.experiments import claims
+
+    verdicts = claims.claim_verdicts(ledger)
+    lines = ["## Claims of §V and the conclusion (paper_figures/claims.csv)", "",
+             "Every claim that compares methods or names a value, scored by DECISIONS.md §7: test metrics on the "
+             "high-power test set (500 episodes per run with seeds disjoint from the paper's 30; the MPC 200) with "
+             "the 95 % hierarchical bootstrap CI of the difference; curve claims on the figure's per-seed statistic "
+             "(final smoothed point; mean over training for convergence speed and training speed) with Welch's 95 % "
+             "t-interval; 'no collisions' with exact Clopper-Pearson bounds against 0.005. A claim over several cases "
+             "holds when every case holds and fails when any fails.", "",
+             "| Claim | § | The paper says | Test | Decided on | Cases | Verdict |", "|---|---|---|---|---|---|---|"]
+    notes = {c.id: c.reason for c in claims.CLAIMS}
+    for cid, g in ledger.groupby("claim", sort=False):
+        first = g.iloc[0]
+        test = first["test"].replace("_", " ") + (f" ({first['statistic']})" if first["statistic"] else "")
+        if notes.get(cid) and first["test"] != "not_testable":
+            test += f"; {notes[cid]}"
+        verdict = verdicts[cid]
+        whole = g[g["part"] == "whole"]
+        cases = whole["reason"].iloc[0] if len(g) > 1 else "1" if first["test"] != "not_testable" else first["reason"]
+        lines.append(f"| {cid} | {first['section']} | {first['quote']} | {test} | {first['test_set'] or '–'} "
+                     f"| {cases} | {f'**{verdict}**' if verdict == claims.FAILS else verdict} |")
+    lines += ["", "### The claims' parts", "",
+              "| Claim | Case | Ours | 95 % interval | Claimed | Seeds | Episodes | Verdict |",
+              "|---|---|---|---|---|---|---|---|"]
+    for r in ledger[(ledger["part"] != "whole") & (ledger["test"] != "not_testable")].itertuples(index=False):
+        lines.append(f"| {r.claim}.{r.part} | {r.case} | {_num(r.ours)} | [{_num(r.ci_low)}, {_num(r.ci_high)}] "
+                     f"| {r.target} | {r.n_seeds} | {r.n_episodes} | {r.verdict} |")
+    lines.append("")
+    return lines
 
 
 def compare(data_dir: Path | str | None = None, out: Path | str | None = None, budget: str = "full") -> Path:

@@ -1,17 +1,12 @@
 """Every number the paper reports in §V (reference-code.md §11), as data.
 
-Table cells are keyed like the rows of the generated tables: (table, mode, method, metric). Claims are
-statements about the training curves, checked on the same smoothed curves the figures draw.
+Table cells are keyed like the rows of the generated tables: (table, mode, method, metric); the paper's claims
+are the ledger of ``repro.experiments.claims``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from repro.experiments.registry import T_N, W_C
-
-# The paper's own noise level: differences within it are not flagged.
-TOLERANCE = {"collision_rate": 0.05, "avg_speed": 1.5, "decision_time_ms": None}  # ms: machine-dependent
 
 _T1_COLLISION = (0.1, 0.0, 0.0, 0.0, 0.0)
 _T1_SPEED = (24.77, 24.09, 24.08, 23.69, 23.62)
@@ -55,6 +50,10 @@ def _cells() -> dict[tuple[str, str, str, str], float]:
 
 TABLE_CELLS = _cells()
 
+# The decimals the paper prints where they differ from its tables' two (a printed 0 counts as 0.00): half the last
+# printed digit is the rounding allowance of a cell's verdict (DECISIONS.md §7)
+PRINTED_DECIMALS = {("table1", "medium", "w_c=10", "collision_rate"): 1}
+
 # Paper-internal inconsistencies worth showing next to the numbers (reference-code.md §10, 28-30).
 NOTES = {
     ("table3", "easy", "bs + T_n=8", "avg_speed"): "Table II gives 27.72 for the same cell",
@@ -63,44 +62,3 @@ NOTES = {
     ("table2", "medium", "bs + T_n=3", "decision_time_ms"): "identical to Hard T_n=3 (likely copied)",
     ("table2", "hard", "bs + T_n=3", "decision_time_ms"): "identical to Medium T_n=3 (likely copied)",
 }
-
-
-@dataclass(frozen=True)
-class Claim:
-    """A statement of the paper about training curves.
-
-    kind "approx": the final smoothed value of ``series`` is about ``value`` (within ``tol``);
-    "below": the final value is below ``value``; "greater": final(series) > final(other).
-    """
-
-    artifact: str
-    text: str
-    kind: str
-    mode: str
-    series: str
-    value: float | None = None
-    tol: float | None = None
-    other: str | None = None
-
-
-CLAIMS = (
-    *(Claim("fig8", f"{m.capitalize()}: local reward beats global (final evaluation reward)", "greater", m,
-            "bs (local reward)", other="bs (global reward)") for m in ("easy", "medium", "hard")),
-    Claim("fig8", "Hard: the global reward fails (evaluation reward < 0)", "below", "hard",
-          "bs (global reward)", value=0.0),
-    Claim("fig9", "Hard: curriculum ends higher than training from scratch", "greater", "hard",
-          "bs + curriculum", other="bs"),
-    Claim("fig10", "Hard: training speed about 22 m/s with curriculum", "approx", "hard", "bs + curriculum",
-          value=22.0, tol=1.5),
-    Claim("fig10", "Hard: training speed about 18 m/s without curriculum", "approx", "hard", "bs",
-          value=18.0, tol=1.5),
-    *(Claim("fig11", f"{m.capitalize()}: bs + T_n=8 ends higher than bs", "greater", m, "bs + T_n=8",
-            other="bs") for m in ("easy", "medium", "hard")),
-    *(Claim("fig12", f"{m.capitalize()}: training speed with the supervisor (T_n=8) about {v:g} m/s",
-            "approx", m, "bs + T_n=8", value=v, tol=1.5)
-      for m, v in (("easy", 26.0), ("medium", 24.0), ("hard", 22.0))),
-    *(Claim("fig12", f"{m.capitalize()}: training speed higher with the supervisor (T_n=8) than without",
-            "greater", m, "bs + T_n=8", other="bs") for m in ("easy", "medium", "hard")),
-    *(Claim("fig13", f"{m.capitalize()}: bs + T_n=8 ends higher than {b}", "greater", m, "bs + T_n=8",
-            other=b) for m in ("easy", "medium", "hard") for b in ("MAA2C", "MAACKTR", "MAPPO")),
-)

@@ -32,6 +32,8 @@ BENCHMARK_LABELS = {name: a.label for name, a in algorithms.ALGORITHMS.items()}
 PALETTE = {name: a.colour for name, a in algorithms.ALGORITHMS.items() if a.colour is not None} | \
     {"ours": algorithms.ALGORITHMS["ma2c"].colour}
 # y limits of the authors' benchmark plot (evaluation reward); used as a floor, widened to fit our data
+# the artifacts whose runs the claims ledger reads (repro.experiments.claims; a test keeps the two in step)
+CLAIM_ARTIFACTS = ("fig8", "table1", "fig9", "fig11", "table2", "fig13", "table3", "tableS6")
 PAPER_YLIM = {"easy": (10.0, 80.0), "medium": (-50.0, 75.0), "hard": (-50.0, 65.0)}
 
 
@@ -59,6 +61,7 @@ class Artifact:
     ylim: dict = field(default_factory=dict)  # mode -> (lo, hi) floor of the y range
     reference: str = ""  # metric "aggregate": the label whose probability of improvement over the others is given
     power: bool = False  # its runs also play the high-power test set (DECISIONS.md §2): claims are decided on it
+    test_set: str = "paper"  # a table's cells: the paper's 30 test episodes, or "power" (the high-power set)
 
     def specs(self) -> tuple[RunSpec, ...]:
         return tuple(s for g in self.groups for s in g.specs)
@@ -234,9 +237,14 @@ def _declare() -> dict[str, Artifact]:
                  reference="bs + T_n=8", power=True),
         Artifact("tableS6", "table", "The supervisor's effect over 10 seeds: bs vs bs + T_n=8 (high-power test set)",
                  "supplementary (§V-C central claim, DECISIONS.md §2)", "runs", metric="test",
-                 groups=tuple(_supervisor_effect_groups()), power=True),
+                 groups=tuple(_supervisor_effect_groups()), power=True, test_set="power"),
     ]
-    return {a.id: a for a in arts}
+    by_id = {a.id: a for a in arts}
+    # the claims ledger (repro.experiments.claims): every run a claim reads, its groups under their artifact's id
+    by_id["claims"] = Artifact("claims", "table", "The paper's claims scored (DECISIONS.md §7)", "§V and §VI", "runs",
+                               metric="claims", groups=tuple(Group(g.mode, f"{aid}: {g.label}", g.specs)
+                                                             for aid in CLAIM_ARTIFACTS for g in by_id[aid].groups))
+    return by_id
 
 
 ARTIFACTS: dict[str, Artifact] = _declare()

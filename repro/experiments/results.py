@@ -172,7 +172,9 @@ def table_frame(art: registry.Artifact, found: Found, n_boot: int = 10_000):
     rows = []
     for g in art.groups:
         recs = found.records.get((g.mode, g.label), [])
-        tests = [r.test_episodes() for r in recs]
+        if art.test_set == "power":  # a run whose power test is not cached yet is not in the cell
+            recs = [r for r in recs if r.power_episodes() is not None]
+        tests = [r.power_episodes() if art.test_set == "power" else r.test_episodes() for r in recs]
         distinct = distinct_seed_tests(tests)
         for metric in table_metrics(art):
             row = {"mode": g.mode, "method": g.label, "metric": metric, "mean": np.nan, "ci_low": np.nan,
@@ -215,6 +217,12 @@ LEGEND = ("Mean over seeds x 30 test episodes, [95 % hierarchical bootstrap CI] 
           "one-sided 95 % upper bound. Seeds that played identical test episodes count once ('k of n seeds "
           "distinct'). Decision time: median of the runs' medians per supervisor call in a dedicated timing "
           "pass, and its ratio to one simulator step timed in the same pass.")
+
+
+def legend(art) -> str:
+    """The legend of a table's cells: the paper's 30 test episodes, or the high-power set's."""
+    return LEGEND if art.test_set == "paper" else LEGEND.replace(
+        "30 test episodes", "the high-power test set's 500 episodes (DECISIONS.md §2; seeds disjoint from the paper's)")
 
 
 def _fmt(x: float) -> str:

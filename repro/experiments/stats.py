@@ -78,10 +78,53 @@ def hierarchical_bootstrap_ci(groups, n_boot: int = 10_000, seed: int = 0, alpha
     interval holds both the seed-to-seed spread and the episode noise (one seed: the within-seed bootstrap).
     ``groups`` = one array of per-episode values per seed; a fixed ``numpy`` generator makes it repeatable.
     """
-    groups = [np.asarray(g, dtype=float).reshape(-1) for g in groups if len(g)]
+    groups = _seed_groups(groups)
     if not groups:
         return float("nan"), float("nan"), float("nan")
+    boot = _hierarchical_means(groups, np.random.default_rng(seed), n_boot)
+    lo, hi = np.quantile(boot, [alpha / 2, 1 - alpha / 2])
+    return float(np.concatenate(groups).mean()), float(lo), float(hi)
+
+
+def hierarchical_bootstrap_means(groups, n_boot: int = 10_000, seed: int = 0) -> np.ndarray:
+    """``n_boot`` pooled means of two-level resamples (DECISIONS.md §2: the seeds with replacement, then within
+    every drawn seed as many of its episodes as it has, with replacement), one method's bootstrap distribution.
+
+    Drawn per seed rather than per resample, so large sets (10 seeds x 500 episodes) stay fast: a 0/1 seed (a
+    collision column) draws the sum of its resampled episodes from the binomial it exactly follows."""
+    groups = _seed_groups(groups)
+    if not groups:
+        return np.full(n_boot, np.nan)
     rng = np.random.default_rng(seed)
+    k = len(groups)
+    sizes = np.array([g.size for g in groups])
+    drawn = rng.integers(0, k, size=(n_boot, k))  # level 1: seeds
+    sums = np.zeros((n_boot, k))
+    for j, g in enumerate(groups):
+        at = drawn == j
+        c = int(at.sum())
+        if not c:
+            continue
+        if np.isin(g, (0.0, 1.0)).all():
+            sums[at] = rng.binomial(g.size, g.mean(), size=c)
+        else:  # level 2 in blocks of about 2^22 draws
+            block = max(1, (1 << 22) // g.size)
+            sums[at] = np.concatenate([g[rng.integers(0, g.size, size=(min(block, c - i), g.size))].sum(axis=1)
+                                       for i in range(0, c, block)])
+    return sums.sum(axis=1) / sizes[drawn].sum(axis=1)
+
+
+def percentile_interval(boot, alpha: float = 0.05) -> tuple[float, float]:
+    lo, hi = np.quantile(np.asarray(boot, dtype=float), [alpha / 2, 1 - alpha / 2])
+    return float(lo), float(hi)
+
+
+def _seed_groups(groups) -> list[np.ndarray]:
+    return [np.asarray(g, dtype=float).reshape(-1) for g in groups if len(g)]
+
+
+def _hierarchical_means(groups: list[np.ndarray], rng: np.random.Generator, n_boot: int) -> np.ndarray:
+    """``n_boot`` pooled means of two-level resamples (seeds, then episodes within each drawn seed)."""
     k = len(groups)
     sizes = np.array([g.size for g in groups])
     width = int(sizes.max())
@@ -94,10 +137,41 @@ def hierarchical_bootstrap_ci(groups, n_boot: int = 10_000, seed: int = 0, alpha
     idx = np.floor(rng.random((n_boot, k, width)) * n[..., None]).astype(np.int64)
     picked = values[drawn[..., None], idx]
     picked[np.arange(width)[None, None, :] >= n[..., None]] = 0.0
-    boot = picked.sum(axis=(1, 2)) / n.sum(axis=1)
-    mean = float(np.concatenate(groups).mean())
-    lo, hi = np.quantile(boot, [alpha / 2, 1 - alpha / 2])
-    return mean, float(lo), float(hi)
+    return picked.sum(axis=(1, 2)) / n.sum(axis=1)
+
+
+def welch_contrast_ci(samples, weights, alpha: float = 0.05) -> tuple[float, float, float]:
+    """(estimate, lo, hi) of sum_i w_i mean(samples_i) with Welch's t-interval (Welch-Satterthwaite degrees of
+    freedom): per-seed values of independent groups.  ``[a, b], [1, -1]`` is Welch's difference of two means,
+    ``[a], [1]`` the one-sample t-interval.  A group of one value gives NaN bounds (no spread to estimate);
+    groups without spread give the point."""
+    from scipy import stats as st
+
+    xs = [np.asarray(x, dtype=float).reshape(-1) for x in samples]
+    w = np.asarray(weights, dtype=float)
+    if len(xs) != w.size or any(x.size == 0 for x in xs):
+        raise ValueError("one non-empty sample per weight")
+    est = float(sum(wi * x.mean() for wi, x in zip(w, xs, strict=True)))
+    if any(x.size < 2 for x in xs):
+        return est, float("nan"), float("nan")
+    terms = np.array([wi ** 2 * x.var(ddof=1) / x.size for wi, x in zip(w, xs, strict=True)])
+    var = float(terms.sum())
+    if var == 0.0:
+        return est, est, est
+    df = var ** 2 / float(sum(t ** 2 / (x.size - 1) for t, x in zip(terms, xs, strict=True)))
+    half = float(st.t.ppf(1 - alpha / 2, df)) * var ** 0.5
+    return est, est - half, est + half
+
+
+def clopper_pearson(events: int, n: int, alpha: float = 0.05) -> tuple[float, float]:
+    """Exact (Clopper-Pearson) two-sided 1 - alpha interval of a rate with ``events`` in ``n`` trials."""
+    from scipy import stats as st
+
+    if n < 1 or not 0 <= events <= n:
+        raise ValueError(f"need 0 <= events <= n and n >= 1, got {events} of {n}")
+    lo = 0.0 if events == 0 else float(st.beta.ppf(alpha / 2, events, n - events + 1))
+    hi = 1.0 if events == n else float(st.beta.ppf(1 - alpha / 2, events + 1, n - events))
+    return lo, hi
 
 
 def zero_event_upper_bound(n: int, alpha: float = 0.05) -> float:

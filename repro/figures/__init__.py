@@ -141,6 +141,16 @@ def table(n, budget: str = "full", out: Path | None = None, allow_partial: bool 
     if art.kind != "table":
         raise UnknownArtifactError(f"{art.id} is a figure; use figure()")
     out, data_dir = _paths(budget, out, data_dir)
+    if art.metric == "claims":  # the claims ledger: every part scored, parts not cached yet say so
+        from repro.experiments import claims
+
+        df = claims.ledger_frame(data_dir, budget)
+        paths = claims.write(df, out)
+        if show:
+            from rich.console import Console
+
+            Console().print(claims.summary_line(df))
+        return Built(paths)
     found = find_runs(art, budget, data_dir, allow_partial, need=RunStatus.COMPLETE)
     if art.metric == "aggregate":  # IQM and probability of improvement over runs (rliable)
         from repro.figures import aggregate as writer

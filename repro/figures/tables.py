@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from repro.experiments.results import LEGEND, _fmt, cell_text, declared_seeds, table_metrics  # noqa: F401
+from repro.experiments.results import LEGEND, _fmt, cell_text, declared_seeds, legend, table_metrics  # noqa: F401
 
 METRIC_NAMES = {"collision_rate": "collision rate", "avg_speed": "avg. speed (m/s)",
                 "decision_time_ms": "decision time (ms)", "decision_time_per_sim_step": "decision / sim step"}
@@ -31,7 +31,7 @@ def layout(art, df):
 def markdown(art, df, missing=()) -> str:
     methods, rows = layout(art, df)
     n = declared_seeds(art)
-    lines = [f"# {art.paper.split(',')[0]}: {art.title}", "", LEGEND, "",
+    lines = [f"# {art.paper.split(',')[0]}: {art.title}", "", legend(art), "",
              "| Mode | Metric | " + " | ".join(methods) + " |",
              "|---|---|" + "---|" * len(methods)]
     for mode, metric, cells in rows:

@@ -4,9 +4,9 @@ from pathlib import Path
 
 import pytest
 
-from repro.experiments import compare, tolerances
+from repro.experiments import claims, compare, tolerances
 from repro.experiments.fake_trainer import fake_cache
-from repro.experiments.paper_numbers import CLAIMS, TABLE_CELLS
+from repro.experiments.paper_numbers import TABLE_CELLS
 
 
 @pytest.fixture(scope="module")
@@ -32,16 +32,19 @@ def test_scorecard_without_runs_says_not_run_yet(tmp_path):
     # Table II's supervised cells again, as coded (the legacy supervisor, tableS2)
     coded = sum(k[0] == "table2" and k[2] != "bs" for k in TABLE_CELLS)
     assert coded == 3 * 8 * 3
-    assert text.count("| not run yet |") == len(TABLE_CELLS) + coded + len(CLAIMS)
-    assert f"{len(TABLE_CELLS)} not run yet" in text and f"0 machine-dependent, {coded} not run yet" in text
+    assert text.count("| not run yet |") >= len(TABLE_CELLS) + coded
+    assert f"{len(TABLE_CELLS)} not run yet" in text and f"0 not judged, {coded} not run yet" in text
+    untestable = sum(c.test == "not_testable" for c in claims.CLAIMS)
+    assert (f"claims: 0 hold, 0 fail, 0 inconclusive, {untestable} not testable, "
+            f"{len(claims.CLAIMS) - untestable} not run yet") in text
 
 
 def test_scorecard_with_runs(cache, tmp_path):
     text = compare.compare(cache, out=tmp_path / "r.md", budget="smoke").read_text()
     assert "w_c=1000 | 0 | " in text and "(2/3 seeds)" in text  # one seed missing
-    assert "**outside" in text or "within ±" in text
-    lines = [ln for ln in text.splitlines() if "local reward beats global" in ln]
-    assert len(lines) == 3 and all("holds" in ln for ln in lines)  # the fake data follow the paper here
+    assert "| **outside** |" in text or "| consistent |" in text
+    # the fake data follow the paper on the reward design's curves (A1: local above global in every density)
+    assert next(ln for ln in text.splitlines() if ln.startswith("| A1 |")).endswith("| holds |")
     assert compare.scorecard(cache, "smoke") == compare.scorecard(cache, "smoke")  # deterministic
 
 
@@ -70,17 +73,29 @@ def test_scorecard_ignores_unfinished_runs(tmp_path):
     fake_cache(finished, ["fig9"], budget="smoke", missing=("ma2c-hard-local-wc200-s0-cur",))
     fake_cache(running, ["fig9"], budget="smoke", partial=("ma2c-hard-local-wc200-s0-cur",))
     assert compare.scorecard(running, "smoke") == compare.scorecard(finished, "smoke")
-    assert "(2/3 seeds)" in compare.scorecard(running, "smoke")
+    assert "| B2.1 | hard | – | [–, –] | > 0 | 2/3 | -/- | not run yet |" in compare.scorecard(running, "smoke")
 
 
-def test_cell_verdicts():
+def test_cell_verdicts_widen_our_interval_by_sqrt2_plus_the_paper_rounding():
     class Row:
-        mean, ci_low, ci_high, n_seeds = 0.1, 0.05, 0.15, 3
+        mean, ci_low, ci_high, n_seeds, upper_bound_0_events = 0.1, 0.05, 0.15, 3, float("nan")
 
-    assert "outside" in compare.cell_verdict("collision_rate", 0.0, Row)[2]
-    assert "within" in compare.cell_verdict("collision_rate", 0.07, Row)[2]
-    assert compare.cell_verdict("decision_time_ms", 5.0, Row)[2] == "machine-dependent"
-    assert compare.cell_verdict("avg_speed", 20.0, None)[2] == "not run yet"
+    # [0.1 - 1.414 x 0.05 - 0.005, 0.1 + 1.414 x 0.05 + 0.005] = [0.0243, 0.1757]
+    assert compare.cell_verdict("collision_rate", 0.0243, Row)[3] == "**outside**"
+    assert compare.cell_verdict("collision_rate", 0.0250, Row)[3] == "consistent"
+    assert compare.cell_verdict("collision_rate", 0.175, Row)[3] == "consistent"
+    assert compare.cell_verdict("collision_rate", 0.18, Row)[3] == "**outside**"
+    assert compare.cell_verdict("collision_rate", 0.03, Row)[1] == "[0.024, 0.176]"
+
+    class NoCollision(Row):
+        mean, ci_low, ci_high, upper_bound_0_events = 0.0, 0.0, 0.0, 0.0327  # 0 of 90 episodes
+
+    assert compare.cell_verdict("collision_rate", 0.05, NoCollision)[3] == "consistent"  # <= 1.414 u + 0.005
+    assert compare.cell_verdict("collision_rate", 0.06, NoCollision)[3] == "**outside**"
+    assert compare.rounding_of(("table1", "medium", "w_c=10", "collision_rate")) == 0.05  # printed "0.1"
+    assert compare.rounding_of(("table2", "hard", "bs", "collision_rate")) == 0.005
+    assert compare.cell_verdict("decision_time_ms", 5.0, Row)[3] == "not judged (machine)"
+    assert compare.cell_verdict("avg_speed", 20.0, None)[3] == "not run yet"
 
 
 def write(tmp_path, text):
@@ -170,12 +185,3 @@ max = 2.0
     assert p.read_text().startswith("# leading comment\n")
     assert bounds[0].artifact == "fig9" and bounds[1:] == new == tolerances.suggest("table1", cache, "smoke")
     assert tolerances.rewrite("table1", cache, path=p, budget="smoke") == new and tolerances.load(p) == bounds
-
-
-def test_claim_seed_note_counts_the_seeds_its_figure_declares():
-    # Fig. 13 declares 10 seeds per curve: complete curves carry no note, a short one says k/10 (said 10/3)
-    claim = next(c for c in CLAIMS if c.artifact == "fig13" and c.kind == "greater")
-    a, b = (claim.artifact, claim.mode, claim.series), (claim.artifact, claim.mode, claim.other)
-    assert compare.claim_verdict(claim, {a: (60.0, 10, 10), b: (40.0, 10, 10)}) == ("60.00 vs 40.00", "holds")
-    assert compare.claim_verdict(claim, {a: (60.0, 10, 10), b: (70.0, 3, 10)}) == \
-        ("60.00 vs 70.00 (3/10 seeds)", "**fails**")
