@@ -289,11 +289,16 @@ def table(n: str = typer.Argument(..., help=f"Table: {_artifacts('table')} (or i
 
 @app.command()
 def compare(data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
-            out: Path = typer.Option(None, help="Scorecard to write (default: the checkout's docs/reproduction.md).")):
-    """Write the scorecard: every number of the paper beside ours, flagged outside the paper's noise."""
+            out: Path = typer.Option(None, help="Scorecard to write (default: the checkout's docs/reproduction.md); "
+                                                "the claims ledger claims.csv goes beside it (default: the "
+                                                "checkout's paper_figures/).")):
+    """Write the scorecard and the claims ledger: every number of the paper beside ours and every claim scored
+    (DECISIONS.md §7)."""
     from repro.experiments.compare import compare as write_compare
 
-    _out(str(write_compare(data_dir, out=_out_path(out, "--out", is_dir=False))))
+    out = _out_path(out, "--out", is_dir=False)
+    claims_out = out.parent if out is not None else paths.local("paper_figures")
+    _out(str(write_compare(data_dir, out=out, claims_out=claims_out)))
 
 
 @app.command()

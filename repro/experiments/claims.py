@@ -67,6 +67,7 @@ class Claim:
     value: float = 0.0
     tol: float = 0.0
     reason: str = ""  # why a claim is not testable; how a tolerance was read from the wording
+    headline: bool = False  # one of the paper's main results: a line of the reproduction summary
 
 
 def vs(artifact: str, mode: str, a: str, b: str | None = None, case: str | None = None,
@@ -87,7 +88,7 @@ def _declare() -> tuple[Claim, ...]:
         # --- §V-A reward design ---------------------------------------------------------------------------
         Claim("A1", "§V-A", "the proposed local reward outperforms the global reward design in terms of higher "
               "evaluation rewards ... across all three traffic scenarios", "greater", "final",
-              per_mode("fig8", "bs (local reward)", "bs (global reward)")),
+              per_mode("fig8", "bs (local reward)", "bs (global reward)"), headline=True),
         Claim("A2", "§V-A", "as well as faster convergence speed across all three traffic scenarios", "greater", "auc",
               per_mode("fig8", "bs (local reward)", "bs (global reward)")),
         Claim("A3", "§V-A", "it fails the control tasks in the Hard mode, with an evaluation reward less than 0",
@@ -106,7 +107,7 @@ def _declare() -> tuple[Claim, ...]:
         Claim("B1", "§V-B", "learning based on the trained model from easier tasks greatly expedites the speed of "
               "convergence", "greater", "auc", (vs("fig9", "hard", "bs + curriculum", "bs"),)),
         Claim("B2", "§V-B", "and improves the final model performance", "greater", "final",
-              (vs("fig9", "hard", "bs + curriculum", "bs"),)),
+              (vs("fig9", "hard", "bs + curriculum", "bs"),), headline=True),
         Claim("B3", "§V-B", "the curriculum learning strategy also improves the average vehicle speed up to 22 m/s "
               "compared to baseline method at 18 m/s", "about", "final",
               (vs("fig10", "hard", "bs + curriculum", "bs", case="hard: gain"),), value=4.0, tol=1.0,
@@ -129,7 +130,8 @@ def _declare() -> tuple[Claim, ...]:
                Part("medium > hard", (("fig12", "medium", tn8, 1.0), ("fig12", "hard", tn8, -1.0))))),
         Claim("C6", "§V-C", "with the safety supervisor (T_n >= 7), the MARL can run without collisions in all "
               "traffic modes", "no_collisions", "collision_rate",
-              tuple(vs("table2", m, f"bs + T_n={t}", case=f"{m}, T_n={t}") for m in MODES for t in T_N if t >= 7)),
+              tuple(vs("table2", m, f"bs + T_n={t}", case=f"{m}, T_n={t}") for m in MODES for t in T_N if t >= 7),
+              headline=True),
         Claim("C7", "§V-C", "the baseline method has a collision rate of 0.07 and 0.16 for Medium and Hard traffic "
               "densities, respectively", "about", "collision_rate",
               (vs("table2", "medium", "bs", value=0.07), vs("table2", "hard", "bs", value=0.16)), tol=0.005),
@@ -164,14 +166,14 @@ def _declare() -> tuple[Claim, ...]:
         # the central claim, decided over 10 seeds x 500 power episodes (tableS6)
         Claim("C17", "§V-C", "most unsafe actions are replaced with safe ones by the safety supervisor: the supervisor "
               "lowers the collision rate (bs + T_n = 8 vs bs, 10 seeds)", "less", "collision_rate",
-              per_mode("tableS6", tn8, "bs")),
+              per_mode("tableS6", tn8, "bs"), headline=True),
         Claim("C18", "§V-C", "the proposed safety supervisor ... leads to better traffic efficiency (test speed, "
-              "bs + T_n = 8 vs bs, 10 seeds)", "greater", "avg_speed", per_mode("tableS6", tn8, "bs")),
+              "bs + T_n = 8 vs bs, 10 seeds)", "greater", "avg_speed", per_mode("tableS6", tn8, "bs"), headline=True),
         Claim("C19", "§V-C", "achieves higher evaluation reward (test return, bs + T_n = 8 vs bs, 10 seeds)",
-              "greater", "return", per_mode("tableS6", tn8, "bs")),
+              "greater", "return", per_mode("tableS6", tn8, "bs"), headline=True),
         # --- §V-D benchmarks -------------------------------------------------------------------------------
         Claim("D1", "§V-D", "The proposed method (baseline + T_n=8) consistently outperforms the benchmarks in all "
-              "traffic levels", "greater", "final", _ours_vs("fig13", BENCHMARKS)),
+              "traffic levels", "greater", "final", _ours_vs("fig13", BENCHMARKS), headline=True),
         Claim("D2", "§V-D", "The proposed method shows even greater advantage in terms of sample efficiency ... in the "
               "Hard mode over the benchmarks", "greater", "auc", _hard_gap_larger("auc"),
               reason="the gap to each benchmark in Hard minus the same gap in Easy and in Medium"),
@@ -186,9 +188,9 @@ def _declare() -> tuple[Claim, ...]:
         Claim("D6", "§V-D", "high vehicle speed as in MAPPO methods in dense traffic", "greater", "avg_speed",
               (vs("table3", "hard", "MAPPO", OURS, case="hard: MAPPO vs bs + T_n=8"),)),
         Claim("D7", "§V-D", "The testing results also show that the proposed method can run without collisions",
-              "no_collisions", "collision_rate", per_mode("table3", OURS)),
+              "no_collisions", "collision_rate", per_mode("table3", OURS), headline=True),
         Claim("D8", "§V-D", "and achieve higher efficiency than other benchmark algorithms", "greater", "avg_speed",
-              _ours_vs("table3", ("mpc",) + BENCHMARKS)),
+              _ours_vs("table3", ("mpc",) + BENCHMARKS), headline=True),
         Claim("D9", "§V-D", "the MPC can still lead to collisions (0.03, 0.03 and 0.40 collision rate in the Easy, "
               "Medium, and Hard traffic modes, respectively)", "about", "collision_rate",
               tuple(vs("table3", m, "MPC", value=v) for m, v in zip(MODES, (0.03, 0.03, 0.40), strict=True)),
@@ -216,7 +218,7 @@ def _declare() -> tuple[Claim, ...]:
         Claim("S1", "§VI", "the proposed approach consistently outperformed the benchmark approaches in terms of "
               "training efficiency", "greater", "auc", _ours_vs("fig13", BENCHMARKS)),
         Claim("S2", "§VI", "the proposed approach consistently outperformed the benchmark approaches in terms of ... "
-              "collision rate", "less", "collision_rate", _ours_vs("table3", ("mpc",) + BENCHMARKS)),
+              "collision rate", "less", "collision_rate", _ours_vs("table3", ("mpc",) + BENCHMARKS), headline=True),
         Claim("S3", "§VI", "A novel priority-based safety supervisor was also developed to enhance safety, improve "
               "learning efficiency, and increase traffic throughput", "greater", "auc",
               per_mode("fig11", tn8, "bs"), reason="learning efficiency: C1; safety: C17; throughput: C18"),
@@ -281,6 +283,7 @@ class Data:
         self.data_dir, self.budget = Path(data_dir), budget
         self._found: dict = {}
         self._samples: dict = {}
+        self._curves: dict = {}  # (run id, artifact metric) -> the run's raw curve (each training log read once)
 
     def records(self, artifact: str, mode: str, series: str, curves: bool):
         from repro.experiments.results import find_runs
@@ -304,10 +307,17 @@ class Data:
                                         f"{statistic}:{','.join(key[0])}")
         return self._samples[key]
 
-    @staticmethod
-    def _values(art, recs, statistic) -> list:
+    def curve(self, rec, metric: str):
+        from repro.experiments.results import eval_curve, speed_curve
+
+        key = (rec.run_id, metric)
+        if key not in self._curves:
+            self._curves[key] = (eval_curve if metric == "eval_return" else speed_curve)(rec)[1]
+        return self._curves[key]
+
+    def _values(self, art, recs, statistic) -> list:
         if statistic in CURVE_STATISTICS:
-            return _curve_values(art, recs, statistic)
+            return curve_statistic([self.curve(r, art.metric) for r in recs], statistic)
         if statistic in TIMING_STATISTICS:
             from repro.runs import read_timing
 
@@ -329,16 +339,15 @@ def _declared(artifact: str) -> dict:
     return declared_seeds(registry.get(artifact))
 
 
-def _curve_values(art, recs, statistic: str) -> list[float]:
+def curve_statistic(curves, statistic: str) -> list[float]:
     """Per seed: the last point of the smoothed curve (``final``) or the curve's mean over training (``auc`` of
     an evaluation curve, ``mean`` of a training-speed curve), on the epochs every seed has."""
     import numpy as np
 
-    from repro.experiments.results import SMOOTH_WINDOW, eval_curve, speed_curve
+    from repro.experiments.results import SMOOTH_WINDOW
     from repro.experiments.stats import trailing_mean
 
-    per_run = eval_curve if art.metric == "eval_return" else speed_curve
-    curves = [c[1] for c in (per_run(r) for r in recs) if len(c[1])]
+    curves = [c for c in curves if len(c)]
     if not curves:
         return []
     n = min(len(c) for c in curves)

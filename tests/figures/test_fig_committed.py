@@ -20,7 +20,7 @@ DATA = ROOT / "data"
 
 def committed():
     files = sorted(OUT.glob("*.csv")) if OUT.is_dir() else []
-    return [f for f in files if re.fullmatch(r"(fig\d\d|table\d|figS\d|tableS\d)\.csv", f.name)]
+    return [f for f in files if re.fullmatch(r"(fig\d\d|table\d|figS\d|tableS\d|claims)\.csv", f.name)]
 
 
 def artifact_id(f: Path) -> str:
