@@ -107,10 +107,10 @@ def hierarchical_bootstrap_means(groups, n_boot: int = 10_000, seed: int = 0) ->
             continue
         if np.isin(g, (0.0, 1.0)).all():
             sums[at] = rng.binomial(g.size, g.mean(), size=c)
-        else:  # level 2 in blocks of about 2^22 draws
-            block = max(1, (1 << 22) // g.size)
-            sums[at] = np.concatenate([g[rng.integers(0, g.size, size=(min(block, c - i), g.size))].sum(axis=1)
-                                       for i in range(0, c, block)])
+        else:  # level 2 in blocks of about 2^22 draws; 16-bit indices draw about 4x faster than 64-bit ones
+            block, small = max(1, (1 << 22) // g.size), np.uint16 if g.size <= np.iinfo(np.uint16).max else np.int64
+            sums[at] = np.concatenate([g[rng.integers(0, g.size, size=(min(block, c - i), g.size), dtype=small)]
+                                       .sum(axis=1) for i in range(0, c, block)])
     return sums.sum(axis=1) / sizes[drawn].sum(axis=1)
 
 

@@ -87,3 +87,34 @@ def test_distinct_outcomes_keep_the_first_of_identical_seeds():
     assert stats.distinct_outcomes([b"x", b"y", b"x"]) == [0, 1]
     assert stats.distinct_outcomes([b"x"] * 3) == [0]
     assert stats.distinct_outcomes([]) == []
+
+
+def test_hierarchical_bootstrap_means_is_the_tables_two_level_bootstrap():
+    import numpy as np
+
+    from repro.experiments.stats import hierarchical_bootstrap_ci, hierarchical_bootstrap_means, percentile_interval
+
+    rng = np.random.default_rng(3)
+    speeds = [rng.normal(24 + 0.5 * k, 1.0, 40) for k in range(4)]  # seeds with their own means: level 1 matters
+    crashed = [(rng.random(40) < p).astype(float) for p in (0.0, 0.05, 0.1, 0.3)]
+    for groups in (speeds, crashed):  # continuous (resampled episodes) and 0/1 (binomial sums) seeds
+        mean, lo, hi = hierarchical_bootstrap_ci(groups, n_boot=20_000)
+        boot = hierarchical_bootstrap_means(groups, n_boot=20_000, seed=1)
+        blo, bhi = percentile_interval(boot)
+        width = hi - lo
+        assert abs(boot.mean() - mean) < 0.02 * width and abs(blo - lo) < 0.05 * width and abs(bhi - hi) < 0.05 * width
+    twice = [hierarchical_bootstrap_means(speeds, 100, seed=5) for _ in range(2)]
+    assert np.array_equal(*twice)
+    one = hierarchical_bootstrap_means([np.full(10, 2.0)], 50)
+    assert np.all(one == 2.0)
+
+
+def test_clopper_pearson_bounds():
+    from repro.experiments.stats import clopper_pearson, zero_event_upper_bound
+
+    lo, hi = clopper_pearson(0, 1500)
+    assert lo == 0.0 and hi == pytest.approx(1 - 0.025 ** (1 / 1500))  # two-sided: alpha/2 at the bound
+    assert clopper_pearson(0, 90, alpha=0.10)[1] == pytest.approx(zero_event_upper_bound(90))
+    lo, hi = clopper_pearson(5, 100)  # the textbook interval of 5 / 100: [0.0164, 0.1128]
+    assert lo == pytest.approx(0.0164, abs=1e-4) and hi == pytest.approx(0.1128, abs=1e-4)
+    assert clopper_pearson(100, 100)[1] == 1.0
