@@ -23,19 +23,21 @@ import torch
 from repro import algorithms, runs
 from repro.algos.config import EVAL_CAV_OFFSET_BY_LANES, env_config, from_manifest
 from repro.algos.stats import mean_ci
+from repro.protocol import (  # noqa: F401 - the protocol's facts, read here by their users
+    EVAL_SEEDS,
+    POWER_EPISODES_EVAL_ONLY,
+    POWER_SEEDS,
+    STREAM_EVAL,
+    STREAM_INIT,
+    STREAM_POWER,
+    STREAM_TEST,
+    STREAM_TRAIN,
+    TEST_SEEDS,
+    power_seeds,
+)
 from repro.scenario import N_ACTIONS, POLICY_STEPS, SCENE_FEATURES, obs_shape
 
 OBS_SHAPE = obs_shape(1)
-EVAL_SEEDS = (0, 20, 40)
-TEST_SEEDS = tuple(range(0, 600, 20))  # 0, 20, ..., 580
-# The high-power test set (DECISIONS.md §2): 500 episodes with seeds disjoint from the paper's 30; an
-# evaluation-only method (the MPC, about 9 s per Hard episode) plays its first 200.
-POWER_SEEDS = tuple(1_000_000 + 20 * k for k in range(500))
-POWER_EPISODES_EVAL_ONLY = 200
-# Streams of the policy's torch generators, derived from the run seed (see policy_generator); 4 is MAACKTR's
-# Fisher noise and the rollout's (repro.algos.maacktr, repro.experiments.replay).
-STREAM_INIT, STREAM_TRAIN, STREAM_EVAL, STREAM_TEST = 0, 1, 2, 3
-STREAM_POWER = 5
 
 
 def policy_generator(*entropy: int) -> torch.Generator:
@@ -228,11 +230,6 @@ def test_rows(run_dir, seeds=None, progress: bool = False) -> list[dict]:
         rows = evaluate_policy(env, policy, generator, episodes, on_episode=lambda row: advance())
     env.close()
     return rows
-
-
-def power_seeds(algo: str) -> tuple[int, ...]:
-    """The power-set episodes an algorithm plays: all 500, the first 200 for an evaluation-only one."""
-    return POWER_SEEDS[:POWER_EPISODES_EVAL_ONLY] if algorithms.get(algo).eval_only else POWER_SEEDS
 
 
 def power_rows(run_dir, seeds, progress: bool = False) -> list[dict]:

@@ -127,7 +127,7 @@ def _fake_episodes(spec, seeds, offset: int):
 
 def write_fake_power(run_dir: Path, spec) -> None:
     """A made-up high-power test set (test_power.csv) with the real set's seeds."""
-    from repro.algos.evaluate import power_seeds
+    from repro.protocol import power_seeds
 
     df, _ = _fake_episodes(spec, power_seeds(spec.config.algo), 2)
     runs.atomic_write_text(Path(run_dir) / runs.POWER_CSV, df.to_csv(index=False))

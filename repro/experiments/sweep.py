@@ -365,7 +365,9 @@ def _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s)
     failed: set[RunSpec] = set()
     # ETA in training episodes still to do (resumed runs count only their remaining episodes)
     base_eps = {p.spec: min(_episodes_done(data_dir, p.run_id), p.spec.config.episodes) for p in todo}
-    left = {p.spec: max(p.spec.config.episodes - base_eps[p.spec], 1) for p in todo}
+    # a high-power test set still to play counts as its episodes (one costs about a training episode), so a sweep
+    # of power tests only has an ETA too
+    left = {p.spec: max(p.spec.config.episodes - base_eps[p.spec], 1) + _power_episodes(p, data_dir) for p in todo}
 
     # runs with many descendants first, so curriculum chains do not end up alone on the last core
     n_desc = {p.spec: sum(1 for q in todo if p.spec in q.spec.lineage()[:-1]) for p in todo}
@@ -423,6 +425,15 @@ def _drive(launcher, todo, planned, result, data_dir, console, progress, poll_s)
                 bar.update(task, completed=now[s])
             bar.update(overall, completed=done_eps + live_eps(now),
                        description=f"runs {len(result.done)}/{len(todo)}")
+
+
+def _power_episodes(p: PlannedRun, data_dir: Path) -> int:
+    """The high-power test episodes a planned run still has to play (0 when it needs none or has it)."""
+    if not registry.needs_power_test(p.spec) or (Path(data_dir) / "runs" / p.run_id / runs.POWER_CSV).exists():
+        return 0
+    from repro.protocol import power_seeds
+
+    return len(power_seeds(p.spec.config.algo))
 
 
 def _eta_s(elapsed_s: float, done_eps: int, total_eps: int) -> float | None:

@@ -2,13 +2,29 @@
 re-derived from committed runs (each episode on its own policy stream, so any subset re-plays alone)."""
 
 import shutil
+from pathlib import Path
 
 import pandas as pd
 import pytest
 
-from repro import runs
+from repro import protocol, runs
 from repro.algos import evaluate
 from repro.cli import main
+
+DATA = Path(__file__).resolve().parents[2] / "data"
+
+
+@pytest.fixture
+def committed_run():
+    """``committed_run(run_id)``: a committed run directory (a missing one fails, never skips)."""
+
+    def get(run_id: str) -> Path:
+        run = DATA / "runs" / run_id
+        assert (run / runs.MANIFEST).is_file() and (run / runs.MODEL).is_file(), f"committed run {run} is missing"
+        return run
+
+    return get
+
 
 # a supervised Hard run (Table II / III), an unsupervised Medium baseline (Table I / II) and a benchmark
 COMMITTED = ("ma2c-hard-local-wc200-tn8-store-proposed-s0-cur-24a9c775", "ma2c-medium-local-wc200-s0-2fc43ec6",
@@ -39,14 +55,14 @@ def test_committed_power_rows_rederive_exactly(committed_run, run_id):
 
 
 def test_the_power_set_resumes_byte_identical(tmp_path, committed_run, monkeypatch):
-    monkeypatch.setattr(evaluate, "POWER_SEEDS", evaluate.POWER_SEEDS[:7])
+    monkeypatch.setattr(protocol, "POWER_SEEDS", protocol.POWER_SEEDS[:7])
     src = committed_run(COMMITTED[0])
     whole, resumed = tmp_path / "whole", tmp_path / "resumed"
     for d in (whole, resumed):
         shutil.copytree(src, d, ignore=shutil.ignore_patterns(runs.POWER_CSV, runs.POWER_PARTIAL_CSV))
     evaluate.power_test_run(whole, progress=False)
     # an interrupted set: 3 finished episodes in the partial file, the rest played on resume in other chunks
-    part = evaluate.power_rows(resumed, evaluate.POWER_SEEDS[:3])
+    part = evaluate.power_rows(resumed, protocol.POWER_SEEDS[:3])
     runs.atomic_write_csv(resumed / runs.POWER_PARTIAL_CSV, {k: [r[k] for r in part] for k in runs.TEST_COLUMNS},
                           runs.TEST_COLUMNS)
     summary = evaluate.power_test_run(resumed, progress=False, chunk=2)
@@ -58,7 +74,7 @@ def test_the_power_set_resumes_byte_identical(tmp_path, committed_run, monkeypat
 
 
 def test_repro_eval_test_set_power(tmp_path, committed_run, monkeypatch, capsys):
-    monkeypatch.setattr(evaluate, "POWER_SEEDS", evaluate.POWER_SEEDS[:3])
+    monkeypatch.setattr(protocol, "POWER_SEEDS", protocol.POWER_SEEDS[:3])
     run = tmp_path / "run"
     shutil.copytree(committed_run(COMMITTED[1]), run,
                     ignore=shutil.ignore_patterns(runs.POWER_CSV, runs.POWER_PARTIAL_CSV))
