@@ -45,7 +45,8 @@ POLICY_STEPS = 100  # 20 s at 5 Hz; the time limit is terminal
 # --- observations -----------------------------------------------------------------------------------------
 OBS_VEHICLES = 5  # rows of an observation (ego + 4 neighbours), single through lane
 OBS_VEHICLES_BY_LANES = {1: OBS_VEHICLES, 2: 8}
-OBS_FEATURES = 5  # presence, x, y, vx, vy
+OBS_FEATURE_NAMES = ("presence", "x", "y", "vx", "vy")  # the columns of an observation row
+OBS_FEATURES = len(OBS_FEATURE_NAMES)
 SCENE_FEATURES = 6  # rows of MergeEnv.scene_state: presence, is_cav, x, y, vx, vy
 
 # --- the safety supervisor --------------------------------------------------------------------------------

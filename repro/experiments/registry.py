@@ -182,6 +182,16 @@ def _declare() -> dict[str, Artifact]:
                  "analytic", metric="scenario_settings", panels=()),
         Artifact("fig3", "figure", "Merging cost r_m over the merge section", "Fig. 3, §III-A", "analytic",
                  metric="merging_cost", panels=()),
+        # the drawn figures, from the code (repro.figures.schematics, repro.figures.scenes): the system with a run's
+        # settings, the network built from its class, the supervisor's safety margins on a real decision
+        Artifact("fig2", "figure", "System and simulation setup, labelled from a run's config (Hard, T_n=8)",
+                 "Fig. 2, §III-A, §IV", "runs", metric="system", panels=("hard",),
+                 groups=(Group("hard", "bs + T_n=8", (bs("hard", SEEDS[0], tn=8, curriculum=True),)),)),
+        Artifact("fig4", "figure", "Network architecture read from ActorCritic (N = 5 and N = 8), with action masking",
+                 "Fig. 4, §III-C", "analytic", metric="network", panels=()),
+        Artifact("fig6", "figure", "Safety margins, turning left vs keeping straight: a test decision (Hard, T_n=8)",
+                 "Fig. 6, §IV-B", "runs", metric="margins", panels=("hard",),
+                 groups=(Group("hard", "bs + T_n=8", (bs("hard", SEEDS[0], tn=8, curriculum=True),)),)),
         Artifact("fig8", "figure", "Evaluation reward: local vs global reward", "Fig. 8, §V-A", "runs",
                  metric="eval_return", groups=fig8),
         Artifact("table1", "table", "Effect of w_c (Medium)", "Table I, §V-A", "runs", metric="test",

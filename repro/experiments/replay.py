@@ -246,15 +246,22 @@ class RecordingActor:
         return a
 
 
-def supervisor_report(pre: PreStep, proposed, tn: int):
-    """The :class:`~repro.safety.SupervisorReport` of the decision taken at a replayed step: the same
-    random draws (from the saved generator state), every candidate predicted over the whole horizon."""
+def supervisor_draws(pre: PreStep):
+    """(sigma, gain): the supervisor's random draws at a replayed step, from the saved generator state."""
     import numpy as np
 
-    from repro.safety import decide, draw_noise
+    from repro.safety import draw_noise
 
     rng = np.random.Generator(getattr(np.random, pre.rng_state["bit_generator"])())
     rng.bit_generator.state = pre.rng_state
     st = pre.state
-    sigma, gain = draw_noise(rng, st.n_cav, st.n, st.f.shape[1])
-    return decide(st.clone(), proposed, pre.last_executed, tn, sigma, gain, report=True)[1]
+    return draw_noise(rng, st.n_cav, st.n, st.f.shape[1])
+
+
+def supervisor_report(pre: PreStep, proposed, tn: int):
+    """The :class:`~repro.safety.SupervisorReport` of the decision taken at a replayed step: the same
+    random draws (:func:`supervisor_draws`), every candidate predicted over the whole horizon."""
+    from repro.safety import decide
+
+    sigma, gain = supervisor_draws(pre)
+    return decide(pre.state.clone(), proposed, pre.last_executed, tn, sigma, gain, report=True)[1]

@@ -5,7 +5,8 @@
 compares. A missing run raises ``MissingRunsError`` (message: the missing runs and the ``repro sweep``
 command that makes them); ``allow_partial=True`` draws what exists and lists the rest in ``.missing``.
 Imports stay lazy and torch-free so a figure takes a second or two from a fresh clone; the scene figures that
-replay a cached policy (Fig. 1, Fig. 5: :mod:`repro.figures.scenes`) import torch.
+replay a cached policy (Fig. 1, 5, 6: :mod:`repro.figures.scenes`) import torch only without an action log, and
+Fig. 4 (:mod:`repro.figures.schematics`) builds the network it draws.
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ def figure(n, budget: str = "full", out: Path | None = None, allow_partial: bool
     ``running``: training curves also draw runs still training (default: with ``allow_partial``, to watch a
     sweep); False draws finished runs only, as the committed outputs are."""
     from repro.experiments.results import curve_frame, find_runs
-    from repro.figures import draw, scenes
+    from repro.figures import draw, scenes, schematics
     from repro.figures.style import paper_style, save
 
     art = registry.get(n, "figure")
@@ -85,6 +86,8 @@ def figure(n, budget: str = "full", out: Path | None = None, allow_partial: bool
         raise NotBuildableError(f"{art.id} is not buildable yet: {art.reason}")
     if art.metric in scenes.SCENE_METRICS:
         df, render = scenes.build(art, budget, data_dir)
+    elif art.metric in schematics.METRICS:
+        df, render = schematics.build(art, budget, data_dir)
     elif art.source == "analytic":
         df = draw.merging_cost_frame()
         render = draw.merging_cost
@@ -171,7 +174,7 @@ def _report(artifact_id: str, missing) -> None:
 
 
 # figures drawn from a run's final test (its test episodes replayed or recorded), not from its training
-TESTED_METRICS = ("policy", "scene", "conflict", "aggregate")  # drawn from tested runs
+TESTED_METRICS = ("policy", "scene", "conflict", "margins", "aggregate")  # drawn from tested runs
 
 
 @dataclass(frozen=True)

@@ -9,10 +9,16 @@
   :class:`~repro.safety.SupervisorReport`: the ego's predicted trajectory under its proposal, the
   conflicting vehicle's (the vehicle nearest the ego at the predicted collision sub-step), the
   replacement's, the collision sub-step, and every candidate's prediction.
+- **Fig. 6** (``metric="margins"``), the safety margins (paper §IV-B, Eq. 11): in the first final-test episode of the
+  cached supervised Hard run with a supervisor replacement, the first decision of a CAV on the merge section
+  that may turn left, with all four neighbour slots filled and a vehicle ahead within the margin cap; its
+  prediction turning left (LANE_LEFT) and keeping straight (IDLE) as the supervisor runs them
+  (:func:`repro.safety.supervisor.margin_trace`: its ``rollout`` and ``safety_margin``), the margin at every
+  predicted sub-step, and the vehicles setting the minimum.
 - **Fig. 7** (``metric="scenario_settings"``, analytic), the scenario settings: spawn points, segment
   lengths and vehicle counts of Easy / Medium / Hard, one and two through lanes (repro.sim.scene).
 
-Replays check that they reproduce the cached test episode (same return as test.csv).  Fig. 1 and Fig. 5 replay
+Replays check that they reproduce the cached test episode (same return as test.csv).  Fig. 1, 5 and 6 replay
 the policy's proposals from the run's action log (``test_actions/``, written by the first replay, re-derived by
 the tests), so they import no torch; without a log the policy acts again.
 """
@@ -25,12 +31,14 @@ from repro.experiments import registry
 from repro.figures.style import palette
 from repro.runs import RunStatus
 
-SCENE_METRICS = ("scene", "conflict", "scenario_settings")
+SCENE_METRICS = ("scene", "conflict", "margins", "scenario_settings")
 VIEW = (270.0, 470.0)  # the merge area of the authors' videos (600 px at 3 px/m around x = 370)
 CAR_LENGTH, CAR_WIDTH = 5.0, 2.0
 SCENE_COLUMNS = ["run", "test_seed", "step", "vehicle", "kind", "x", "y", "heading", "speed", "lane"]
 CONFLICT_COLUMNS = ["test_seed", "step", "tn", "ego", "other", "proposed", "executed", "kind", "vehicle", "is_cav",
                     "action", "substep", "x", "y", "heading", "valid", "crash_substep", "margin"]
+MARGIN_COLUMNS = ["test_seed", "step", "tn", "ego", "proposed", "executed", "case", "action", "kind", "vehicle", "is_cav",
+                  "substep", "x", "y", "heading", "lane", "margin", "crash_substep", "role"]
 SETTINGS_COLUMNS = ["kind", "lanes", "lane", "x", "y", "mode", "cav_min", "cav_max", "hdv_min", "hdv_max",
                     "length_m"]
 
@@ -42,6 +50,8 @@ def build(art: registry.Artifact, budget: str, data_dir):
     run_dir = _run_dir(art, budget, data_dir)
     if art.metric == "scene":
         return scene_frame(run_dir), scene
+    if art.metric == "margins":
+        return margins_frame(run_dir), margins
     return conflict_frame(run_dir), conflict
 
 
@@ -165,24 +175,33 @@ def nearest_other(traj: np.ndarray, ego: int, substep: int, obstacle) -> int:
 def find_conflict(run_dir):
     """(test row, step, pre-step state, report, ego, other) of the first replacement of the run's final
     test whose predicted collision is with another vehicle (ValueError if there is none)."""
+    from repro.experiments import replay
+    from repro.sim import road
+
+    run, replaced = _supervised_run(run_dir)
+    obstacle = road.road_spec(run.lanes).obstacle
+    for index in replaced:
+        row, hits = _vehicle_conflicts(replay, run, index, obstacle)
+        if hits:
+            return (row, *hits[0])
+    raise ValueError(f"{run_dir.name}: no replacement with a vehicle conflict in the final test")
+
+
+def _supervised_run(run_dir):
+    """(the cached run, indices of its final-test episodes with a supervisor replacement, in test order) of a
+    paper-mode supervised run (ValueError otherwise)."""
     import pandas as pd
 
     from repro import runs
     from repro.experiments import replay
-    from repro.sim import road
 
     run = replay.load_run(run_dir)
     if run.cfg.tn is None:
         raise ValueError(f"{run_dir.name} has no safety supervisor")
     if getattr(run.cfg, "supervisor_mode", "paper") != "paper":  # the report replayed is the paper mode's
-        raise ValueError(f"{run_dir.name}: the conflict scene is drawn for paper-mode supervisor runs only")
+        raise ValueError(f"{run_dir.name}: the supervisor scenes are drawn for paper-mode supervisor runs only")
     test = pd.read_csv(run.path / runs.TEST_CSV)
-    obstacle = road.road_spec(run.lanes).obstacle
-    for index in np.flatnonzero(test["interventions"].to_numpy() > 0):
-        row, hits = _vehicle_conflicts(replay, run, int(index), obstacle)
-        if hits:
-            return (row, *hits[0])
-    raise ValueError(f"{run_dir.name}: no replacement with a vehicle conflict in the final test")
+    return run, [int(i) for i in np.flatnonzero(test["interventions"].to_numpy() > 0)]
 
 
 def _vehicle_conflicts(replay, run, index: int, obstacle):
@@ -304,6 +323,222 @@ def conflict(df, plt):
     bx.set_title(f"candidates of CAV {ego}", fontsize=12)
     fig.tight_layout()
     return fig
+
+
+# --- Fig. 6: the safety margins ---------------------------------------------------------------------------
+# the two cases of Eq. 11: a lane change (the merge: LANE_LEFT) and keeping straight (IDLE)
+MARGIN_CASES = (("lane_change", 0), ("straight", 1))  # (case, action): rules.LANE_LEFT, rules.IDLE
+SLOT_ROLES = ("front", "rear")
+
+
+def margin_ego(state) -> int:
+    """The first CAV (index order) of a state that is on the merge section, not crashed, may turn left (action
+    mask), has all four neighbour slots filled and a vehicle ahead within the margin cap; -1 if none."""
+    from repro.safety.supervisor import MARGIN_CAP
+    from repro.sim import dynamics as dyn
+    from repro.sim import road, rules
+
+    f, k, n = state.f, state.k, state.n
+    x, lane = f[dyn.X], k[dyn.LANE]
+    mask = np.zeros(rules.N_ACTIONS, np.bool_)
+    for i in range(state.n_cav):
+        if not road.IS_MERGE[lane[i]] or k[dyn.CRASHED, i]:
+            continue
+        rules.action_mask_row(x[i], f[dyn.Y, i], lane[i], k[dyn.SIDX, i], mask)
+        if mask[rules.LANE_LEFT] and min(rules.neighbour_slots(i, x, lane, n)) >= 0 and \
+                rules.headway_distance(i, x, f[dyn.Y], lane, n) < MARGIN_CAP:
+            return i
+    return -1
+
+
+def find_margin_scene(run_dir):
+    """(test row, step, pre-step state, proposed actions, ego) of Fig. 6's decision: the first step with a
+    :func:`margin_ego` in the run's final-test episodes with a supervisor replacement, in test order."""
+    from repro.experiments import replay
+
+    run, replaced = _supervised_run(run_dir)
+    for index in replaced:
+        hits = []
+
+        def look(env, pre, info):
+            if pre is not None and not hits and (ego := margin_ego(pre.state)) >= 0:
+                hits.append((info["step"], pre, np.asarray(info["proposed_actions"]).copy(), ego))
+
+        row = replay.replay_test_episode(run, index, look)
+        if hits:
+            return (row, *hits[0])
+    raise ValueError(f"{run_dir.name}: no merging CAV with four neighbours in the final test's supervised episodes")
+
+
+def margin_vehicles(trace, ego: int, substep: int, lane_change: bool) -> tuple[list[tuple[int, str]], int]:
+    """([(vehicle, role)] the margin considers, the vehicle setting it) at a predicted sub-step of a
+    :class:`~repro.safety.supervisor.MarginTrace`: for a lane change the four neighbour slots (the shared rule,
+    roles front/rear on the ego's own and the other lane), keeping straight the vehicle ahead at the margin.
+    The setting vehicle is the first considered one at exactly the margin's x-distance; -1 = the 60 m cap,
+    -2 = the obstacle."""
+    from repro.safety.supervisor import MARGIN_CAP
+    from repro.sim import rules
+
+    x, lanes = np.ascontiguousarray(trace.trajectory[substep, :, 0]), np.ascontiguousarray(trace.lanes[substep])
+    m = trace.margins[substep - 1]
+    if lane_change:
+        slots = rules.neighbour_slots(ego, x, lanes, len(x))
+        own = rules.own_slot_pair(lanes[ego], x[ego])
+        sides = ("own", "other") if own == 0 else ("other", "own")
+        considered = [(int(j), f"{SLOT_ROLES[s % 2]}_{sides[s // 2]}") for s, j in enumerate(slots) if j >= 0]
+    else:
+        considered = [(j, "ahead") for j in range(len(x)) if j != ego and x[j] - x[ego] == m]
+    setting = next((j for j, _ in considered if abs(x[j] - x[ego]) == m), -1 if m == MARGIN_CAP else -2)
+    return considered, setting
+
+
+def margins_frame(run_dir):
+    """Fig. 6's data: the decision (``test_seed``, ``step``, ``tn``, ``ego``, ``proposed``, ``executed`` of the ego on
+    every row) and its rows by ``kind``: ``scene`` (every vehicle now), then per ``case`` (lane_change /
+    straight, its ``action``): ``trajectory`` (predicted x, y, lane of every vehicle per sub-step, 0 = now),
+    ``margin`` (the margin at each sub-step), ``summary`` (the min-over-horizon margin the supervisor scores the
+    candidate with, the first sub-step at that minimum, the vehicle setting it, the predicted crash sub-step) and
+    ``considered`` (the vehicles the margin looks at, at that sub-step, with their ``role``)."""
+    import pandas as pd
+
+    from repro.experiments import replay
+    from repro.safety.supervisor import margin_trace
+    from repro.sim import dynamics as dyn
+
+    row, step, pre, proposed, ego = find_margin_scene(run_dir)
+    rep = replay.supervisor_report(pre, proposed, replay.load_run(run_dir).cfg.tn)
+    _, gain = replay.supervisor_draws(pre)
+    st = pre.state
+    rows = [{"kind": "scene", "vehicle": i, "is_cav": int(i < st.n_cav), "x": st.f[dyn.X, i], "y": st.f[dyn.Y, i],
+             "heading": st.f[dyn.H, i], "lane": int(st.k[dyn.LANE, i])} for i in range(st.n)]
+    for case, action in MARGIN_CASES:
+        acts = rep.joint[ego].copy()
+        acts[ego] = action
+        tr = margin_trace(st, acts, gain, rep.tn, ego)
+        if tr.margin != rep.margins[ego, action]:  # the same prediction as the supervisor's decision
+            raise RuntimeError(f"{run_dir.name}: the margin trace of action {action} is not the supervisor's")
+        scored = tr.margins[: tr.crash_substep] if tr.crash_substep > 0 else tr.margins
+        k = int(np.argmin(scored)) + 1
+        considered, setting = margin_vehicles(tr, ego, k, case == "lane_change")
+        c = {"case": case, "action": action}
+        for s in range(tr.trajectory.shape[0]):
+            rows += [{**c, "kind": "trajectory", "vehicle": v, "is_cav": int(v < st.n_cav), "substep": s,
+                      "x": tr.trajectory[s, v, 0], "y": tr.trajectory[s, v, 1], "lane": int(tr.lanes[s, v])}
+                     for v in range(st.n)]
+        rows += [{**c, "kind": "margin", "vehicle": ego, "is_cav": 1, "substep": s + 1, "margin": m}
+                 for s, m in enumerate(tr.margins)]
+        rows.append({**c, "kind": "summary", "vehicle": setting, "substep": k, "margin": tr.margin,
+                     "crash_substep": tr.crash_substep})
+        rows += [{**c, "kind": "considered", "vehicle": j, "is_cav": int(j < st.n_cav), "substep": k,
+                  "x": tr.trajectory[k, j, 0], "y": tr.trajectory[k, j, 1], "role": role} for j, role in considered]
+    meta = {"test_seed": int(row["seed"]), "step": int(step), "tn": int(rep.tn), "ego": int(ego),
+            "proposed": int(rep.proposed[ego]), "executed": int(rep.executed[ego])}
+    return pd.DataFrame([{**meta, **r} for r in rows], columns=MARGIN_COLUMNS)
+
+
+def _ghost(ax, plt, x, y, heading, color):
+    """A vehicle's predicted body: an outline."""
+    from matplotlib.transforms import Affine2D
+
+    body = plt.Rectangle((x - CAR_LENGTH / 2, y - CAR_WIDTH / 2), CAR_LENGTH, CAR_WIDTH, fill=False, ec=color,
+                         lw=1.6, ls=(0, (2, 1.5)))
+    body.set_transform(Affine2D().rotate_around(x, y, heading) + ax.transData)
+    ax.add_patch(body)
+
+
+def margins(df, plt):
+    """Left: the two cases on the road (now: filled bodies; the prediction: lines, and outlines at the sub-step
+    of the minimum margin with the x-distances it takes the minimum over); right: the margin per sub-step."""
+    from repro.figures.draw import draw_road
+    from repro.sim import rules
+
+    colors = palette()
+    meta = df.iloc[0]
+    ego, tn = int(meta.ego), int(meta.tn)
+    names = rules.ACTION_NAMES
+    scene_rows = df[df.kind == "scene"].set_index("vehicle")
+    who = {v: f"{'CAV' if r.is_cav else 'HDV'} {v}" for v, r in scene_rows.iterrows()}
+    who[ego] += " (ego)"
+    kind_color = {1: colors[0], 0: colors[2]}
+    case_color = {"lane_change": colors[3], "straight": colors[4]}
+    case_title = {"lane_change": "turns left", "straight": "keeps straight"}
+    rule = {"lane_change": "x-distance to the nearest front / rear vehicle on its and the other lane",
+            "straight": "distance headway to the vehicle ahead"}
+    ranges = [pd_concat_xy(df[(df.case == case) & (df.kind == "trajectory") & df.vehicle.isin(vs)], scene_rows.loc[vs])
+              for case, vs in ((c, [ego, *df[(df.case == c) & (df.kind == "considered")].vehicle.astype(int)])
+                               for c, _ in MARGIN_CASES)]
+    x_range = (min(r[0] for r in ranges) - 8, max(r[1] for r in ranges) + 8)  # one scale for both cases
+    fig = plt.figure(figsize=(16, 8.2))
+    gs = fig.add_gridspec(2, 2, width_ratios=[2.7, 1], hspace=0.75, wspace=0.12)
+    curves = fig.add_subplot(gs[:, 1])
+    for r, (case, action) in enumerate(MARGIN_CASES):
+        d = df[df.case == case]
+        summary = d[d.kind == "summary"].iloc[0]
+        k, setter = int(summary.substep), int(summary.vehicle)
+        considered = d[d.kind == "considered"]
+        involved = [ego] + [int(v) for v in considered.vehicle]
+        traj = d[d.kind == "trajectory"]
+        ax = fig.add_subplot(gs[r, 0])
+        draw_road(ax, lines=True)
+        _merge_marks(ax, label=False)
+        for v, sr in scene_rows.iterrows():
+            _vehicle(ax, plt, sr.x, sr.y, sr.heading, kind_color[int(sr.is_cav)], alpha=1.0 if v in involved else 0.3)
+        for v in involved:
+            t = traj[traj.vehicle == v].sort_values("substep")
+            c = case_color[case] if v == ego else kind_color[int(scene_rows.is_cav[v])]
+            ax.plot(t.x, t.y, color=c, lw=2.2 if v == ego else 1.4, ls="-" if v == ego else "--", zorder=3)
+            at, prev = t[t.substep == k].iloc[0], t[t.substep == k - 1].iloc[0]
+            heading = float(np.arctan2(at.y - prev.y, at.x - prev.x))
+            _ghost(ax, plt, at.x, at.y, heading, c)
+            ax.text(scene_rows.x[v], scene_rows.y[v] - 1.45, who[v], ha="center", va="bottom", fontsize=10.5,
+                    zorder=5)
+        e = traj[(traj.vehicle == ego) & (traj.substep == k)].iloc[0]
+        ax.plot([e.x, e.x], [-2.6, 6.6], color="0.25", lw=1, ls=":", zorder=2)
+        ax.text(e.x + 0.6, -2.7, f"ego at k = {k}", fontsize=9.5, color="0.25", va="bottom")
+        for j in considered.itertuples():
+            sets = int(j.vehicle) == setter
+            ax.annotate("", (j.x, j.y), (e.x, j.y), zorder=4,
+                        arrowprops=dict(arrowstyle="<->", color=colors[3] if sets else "0.45", lw=2.2 if sets else 1.0,
+                                        shrinkA=0, shrinkB=0))
+            if sets:
+                ax.text((j.x + e.x) / 2, j.y + 0.45, f"$d_{{sm}}$ = {summary.margin:.2f} m", ha="center", va="top",
+                        fontsize=11.5, color=colors[3], fontweight="bold", zorder=6,
+                        bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.85))
+        ax.set_xlim(*x_range)
+        ax.set_ylim(7.5, -4.2)
+        ax.set_yticks([])
+        ax.grid(False)
+        ax.tick_params(labelsize=11)
+        ax.set_xlabel("x (m)", fontsize=12)
+        setter_name = {-1: "the 60 m cap", -2: "the obstacle"}.get(setter, who.get(setter, str(setter)))
+        ax.set_title(f"({'ab'[r]}) CAV {ego} {case_title[case]} ({names[action]})\nmargin: {rule[case]}\n"
+                     f"minimum over the {3 * tn} predicted sub-steps: $d_{{sm}}$ = {summary.margin:.2f} m at k = {k} (t + {k / 15:.2f} s), set by {setter_name}", fontsize=11.5, loc="left")
+        m = d[d.kind == "margin"].sort_values("substep")
+        curves.plot(m.substep, m.margin, color=case_color[case], lw=2, marker="o", ms=3.5,
+                    label=f"{case_title[case]} ({names[action]})")
+        curves.plot([k], [summary.margin], "o", ms=11, mfc="none", mec=case_color[case], mew=2)
+        curves.annotate(f"min {summary.margin:.2f} m", (k, summary.margin), (-12, 10 if r == 0 else -10),
+                        textcoords="offset points", ha="right", va="bottom" if r == 0 else "top", fontsize=11,
+                        color=case_color[case])
+    curves.set_xlabel("predicted sub-step k (1/15 s)", fontsize=12)
+    curves.set_ylabel("safety margin $d_{sm,k}$ (m)", fontsize=12)
+    curves.set_xticks(range(0, 3 * tn + 1, 3))
+    lo, hi = curves.get_ylim()
+    curves.set_ylim(lo - 0.08 * (hi - lo), hi)  # room for the lower minimum's label
+    curves.tick_params(labelsize=11)
+    curves.legend(fontsize=11, loc="upper right", frameon=False)
+    curves.set_title(f"(c) CAV {ego}'s margin $d_{{sm,k}}$ per sub-step;\na candidate's score is its minimum "
+                     "(Eq. 11)", fontsize=11.5, loc="left")
+    fig.suptitle(f"Hard test episode (seed {int(meta.test_seed)}), step {int(meta.step)}, supervisor T_n = {tn}: "
+                 f"CAV {ego} on the merge section (proposed {names[int(meta.proposed)]}, executed "
+                 f"{names[int(meta.executed)]}); filled: now, outlined: at the minimum", fontsize=12.5, x=0.01,
+                 y=1.0, ha="left")
+    return fig
+
+
+def pd_concat_xy(traj, now) -> tuple[float, float]:
+    """The x range of some predicted and current positions."""
+    return float(min(traj.x.min(), now.x.min())), float(max(traj.x.max(), now.x.max()))
 
 
 # --- Fig. 7: scenario settings ----------------------------------------------------------------------------

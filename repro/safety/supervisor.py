@@ -809,6 +809,40 @@ def decide(state, proposed, last_executed, tn: int, sigma, gain, report: bool = 
     return executed, rep
 
 
+@dataclass
+class MarginTrace:
+    """One prediction of the ego's candidate as the supervisor runs it (:func:`rollout`, report mode) and its
+    safety margin (Eq. 11, :func:`safety_margin`) at every predicted sub-step (for the paper's Fig. 6)."""
+
+    action: int
+    crash_substep: int  # the ego's predicted crash sub-step, -1 = none
+    margin: float  # rollout's min-over-horizon margin (sub-steps 1..crash or 1..3 T_n): the candidate's score
+    margins: np.ndarray  # (3 T_n,) the margin at sub-steps 1..3 T_n
+    trajectory: np.ndarray  # (3 T_n + 1, n, 2) predicted x, y of every vehicle, row 0 = now
+    lanes: np.ndarray  # (3 T_n + 1, n) predicted lane codes, row 0 = now
+
+
+def margin_trace(state, actions, gain, tn: int, ego: int) -> MarginTrace:
+    """The supervisor's prediction of the joint CAV ``actions`` (``actions[ego]`` = the candidate; the others as
+    the supervisor assumes them while checking the ego: ``SupervisorReport.joint[ego]``) over ``tn`` policy
+    steps with the HDV ``gain`` draws: one non-incremental :func:`rollout` call, as ``decide(report=True)``
+    predicts each candidate, then :func:`safety_margin` on each taped post-collision state.  ``margin``
+    equals the report's ``margins[ego, action]``."""
+    n, n_cav, nsub = int(state.n), int(state.n_cav), 3 * int(tn)
+    acts = np.ascontiguousarray(actions, np.int64).reshape(-1).copy()
+    ws = Workspace(state.f.shape[1], n_cav, max(int(tn), 14))
+    traj = np.full((nsub + 1, state.f.shape[1], 2), np.nan)
+    iw = ws.iw
+    step, margin, _, _ = rollout(state.f, state.k, n, n_cav, acts, np.ascontiguousarray(gain, np.float64), nsub, ego,
+                                 ws.fs, ws.ks, ws.tf, ws.tk, 0, 1, False, iw[W_BASEACTS], iw[W_IND], iw[W_JOIN],
+                                 iw[W_DLIST], False, -2, 0.0, traj, iw[W_CAVSTEP], True)
+    lane_change = acts[ego] in (rules.LANE_LEFT, rules.LANE_RIGHT)
+    after = [4 * s + 3 for s in range(nsub)]  # the post-collision phase of each sub-step, as rollout scores it
+    margins = np.array([safety_margin(ws.tf[1, p], ws.tk[1, p], n, ego, lane_change) for p in after])
+    lanes = np.vstack([state.k[dyn.LANE, :n], ws.tk[1, after, dyn.LANE, :n]])
+    return MarginTrace(int(acts[ego]), int(step), float(margin), margins, traj[:, :n].copy(), lanes)
+
+
 class PaperSupervisor(KernelSupervisor):
     """The paper's supervisor (Algorithm 1, DECISIONS.md §4) of horizon ``tn`` as the env calls it
     (:class:`repro.sim.env.Supervisor`): the env's traffic state, the random draws from ``env.rng``
