@@ -19,11 +19,12 @@ MASKED_LOGIT = -1e8  # the logit of a masked (invalid) action
 
 def linear(n_in: int, n_out: int, generator: torch.Generator) -> nn.Linear:
     """nn.Linear with PyTorch's default init U(+-1/sqrt(fan_in)), drawn from ``generator``."""
-    layer = torch.nn.utils.skip_init(nn.Linear, n_in, n_out)  # no draw from the global RNG
+    # built on the meta device (no data, so no draw from the global RNG), then given real parameters: what
+    # torch.nn.utils.skip_init does, without its to_empty, whose first call costs a second of torch set-up
+    layer = nn.Linear(n_in, n_out, device="meta")
     bound = 1.0 / np.sqrt(n_in)
-    with torch.no_grad():
-        layer.weight.uniform_(-bound, bound, generator=generator)
-        layer.bias.uniform_(-bound, bound, generator=generator)
+    layer.weight = nn.Parameter(torch.empty(n_out, n_in).uniform_(-bound, bound, generator=generator))
+    layer.bias = nn.Parameter(torch.empty(n_out).uniform_(-bound, bound, generator=generator))
     return layer
 
 

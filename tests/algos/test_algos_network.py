@@ -132,3 +132,19 @@ def test_multi_lane_network_is_sized_from_the_observation(tmp_path):
     assert all(torch.equal(a, b) for a, b in zip(small.state_dict().values(),
                                                   ActorCritic(policy_generator(0, 0)).state_dict().values(),
                                                   strict=True))
+
+
+def test_linear_draws_what_skip_init_and_uniform_draw():
+    """The layers' init is the one every cached run was trained from: skip_init, then U(+-1/sqrt(fan_in)) for the
+    weight and then the bias from the generator."""
+    from repro.algos.nets import linear
+
+    ref = torch.nn.utils.skip_init(torch.nn.Linear, 10, 64)
+    g = policy_generator(3, 0)
+    with torch.no_grad():
+        ref.weight.uniform_(-1 / np.sqrt(10), 1 / np.sqrt(10), generator=g)
+        ref.bias.uniform_(-1 / np.sqrt(10), 1 / np.sqrt(10), generator=g)
+    ours = linear(10, 64, policy_generator(3, 0))
+    assert [n for n, _ in ours.named_parameters()] == ["weight", "bias"]
+    assert all(p.requires_grad and p.device.type == "cpu" and p.dtype == torch.float32 for p in ours.parameters())
+    assert torch.equal(ours.weight, ref.weight) and torch.equal(ours.bias, ref.bias)
