@@ -37,8 +37,8 @@ CAR_LENGTH, CAR_WIDTH = 5.0, 2.0
 SCENE_COLUMNS = ["run", "test_seed", "step", "vehicle", "kind", "x", "y", "heading", "speed", "lane"]
 CONFLICT_COLUMNS = ["test_seed", "step", "tn", "ego", "other", "proposed", "executed", "kind", "vehicle", "is_cav",
                     "action", "substep", "x", "y", "heading", "valid", "crash_substep", "margin"]
-MARGIN_COLUMNS = ["test_seed", "step", "tn", "ego", "proposed", "executed", "case", "action", "kind", "vehicle", "is_cav",
-                  "substep", "x", "y", "heading", "lane", "margin", "crash_substep", "role"]
+MARGIN_COLUMNS = ["test_seed", "step", "tn", "ego", "proposed", "executed", "case", "action", "kind", "vehicle",
+                  "is_cav", "substep", "x", "y", "heading", "lane", "margin", "crash_substep", "role"]
 SETTINGS_COLUMNS = ["kind", "lanes", "lane", "x", "y", "mode", "cav_min", "cav_max", "hdv_min", "hdv_max",
                     "length_m"]
 
@@ -180,10 +180,21 @@ def find_conflict(run_dir):
 
     run, replaced = _supervised_run(run_dir)
     obstacle = road.road_spec(run.lanes).obstacle
+
+    def vehicle_conflict(env, pre, info):
+        """At a step with a replacement, the first replaced CAV in the supervisor's order, if its conflict is
+        with a vehicle: (step, pre, report, ego, other)."""
+        if not info["interventions"].any():
+            return None
+        rep = replay.supervisor_report(pre, info["proposed_actions"], env.tn)
+        ego = next(i for i in rep.order if rep.interventions[i])
+        other = nearest_other(rep.trajectory(ego), ego, rep.conflict[ego], obstacle)
+        return (info["step"], pre, rep, ego, other) if other >= 0 else None
+
     for index in replaced:
-        row, hits = _vehicle_conflicts(replay, run, index, obstacle)
-        if hits:
-            return (row, *hits[0])
+        row, hit = _first_step(run, index, vehicle_conflict)
+        if hit is not None:
+            return (row, *hit)
     raise ValueError(f"{run_dir.name}: no replacement with a vehicle conflict in the final test")
 
 
@@ -204,21 +215,19 @@ def _supervised_run(run_dir):
     return run, [int(i) for i in np.flatnonzero(test["interventions"].to_numpy() > 0)]
 
 
-def _vehicle_conflicts(replay, run, index: int, obstacle):
-    """(test row, [(step, pre, report, ego, other)]) of one replayed test episode: at each step with a
-    replacement, the first replaced CAV in the supervisor's order, if its conflict is with a vehicle."""
+def _first_step(run, index: int, pick):
+    """(test row, the first ``pick(env, pre, info)`` that is not None over the steps of the replayed test
+    episode, or None)."""
+    from repro.experiments import replay
+
     hits = []
 
     def look(env, pre, info):
-        if pre is None or hits or not info["interventions"].any():
-            return
-        rep = replay.supervisor_report(pre, info["proposed_actions"], env.tn)
-        ego = next(i for i in rep.order if rep.interventions[i])
-        other = nearest_other(rep.trajectory(ego), ego, rep.conflict[ego], obstacle)
-        if other >= 0:
-            hits.append((info["step"], pre, rep, ego, other))
+        if pre is not None and not hits and (hit := pick(env, pre, info)) is not None:
+            hits.append(hit)
 
-    return replay.replay_test_episode(run, index, look), hits
+    row = replay.replay_test_episode(run, index, look)
+    return row, hits[0] if hits else None
 
 
 def conflict_frame(run_dir):
@@ -354,19 +363,15 @@ def margin_ego(state) -> int:
 def find_margin_scene(run_dir):
     """(test row, step, pre-step state, proposed actions, ego) of Fig. 6's decision: the first step with a
     :func:`margin_ego` in the run's final-test episodes with a supervisor replacement, in test order."""
-    from repro.experiments import replay
+    def merging_ego(env, pre, info):
+        ego = margin_ego(pre.state)
+        return None if ego < 0 else (info["step"], pre, np.asarray(info["proposed_actions"]).copy(), ego)
 
     run, replaced = _supervised_run(run_dir)
     for index in replaced:
-        hits = []
-
-        def look(env, pre, info):
-            if pre is not None and not hits and (ego := margin_ego(pre.state)) >= 0:
-                hits.append((info["step"], pre, np.asarray(info["proposed_actions"]).copy(), ego))
-
-        row = replay.replay_test_episode(run, index, look)
-        if hits:
-            return (row, *hits[0])
+        row, hit = _first_step(run, index, merging_ego)
+        if hit is not None:
+            return (row, *hit)
     raise ValueError(f"{run_dir.name}: no merging CAV with four neighbours in the final test's supervised episodes")
 
 
@@ -512,7 +517,8 @@ def margins(df, plt):
         ax.set_xlabel("x (m)", fontsize=12)
         setter_name = {-1: "the 60 m cap", -2: "the obstacle"}.get(setter, who.get(setter, str(setter)))
         ax.set_title(f"({'ab'[r]}) CAV {ego} {case_title[case]} ({names[action]})\nmargin: {rule[case]}\n"
-                     f"minimum over the {3 * tn} predicted sub-steps: $d_{{sm}}$ = {summary.margin:.2f} m at k = {k} (t + {k / 15:.2f} s), set by {setter_name}", fontsize=11.5, loc="left")
+                     f"minimum over the {3 * tn} predicted sub-steps: $d_{{sm}}$ = {summary.margin:.2f} m at k = {k} "
+                     f"(t + {k / 15:.2f} s), set by {setter_name}", fontsize=11.5, loc="left")
         m = d[d.kind == "margin"].sort_values("substep")
         curves.plot(m.substep, m.margin, color=case_color[case], lw=2, marker="o", ms=3.5,
                     label=f"{case_title[case]} ({names[action]})")

@@ -132,7 +132,8 @@ def describe_network(net, shape: tuple[int, int]) -> list[dict]:
     probs = torch.softmax(logits, dim=-1)
     rows.append({"kind": "mask", "name": "masked logit", "role": "actor", "value": float(logits[0, SLOWER].detach()),
                  "activation": "unmasked equal" if torch.equal(logits[mask], free[mask]) else "unmasked differ"})
-    rows.append({"kind": "mask", "name": "masked probability", "role": "actor", "value": float(probs[0, SLOWER].detach())})
+    rows.append({"kind": "mask", "name": "masked probability", "role": "actor",
+                 "value": float(probs[0, SLOWER].detach())})
     rows.append({"kind": "parameters", "name": "parameters", "value": sum(p.numel() for p in net.parameters())})
     return rows
 
@@ -189,8 +190,9 @@ def network(df, plt):
         ys = [26 - 9.5 * k for k in range(len(enc))] if len(enc) > 1 else [17]
         for k, (name, r) in enumerate(enc.iterrows()):
             y = ys[k]
-            _box(ax, 13.5, y - 3, 25.5, y + 3, f"$s_i^{k + 1}$: {_group_name(r.reads)}\n{r.reads} ({int(r.in_features)})",
-                 light["input"], fontsize=10.5)
+            _box(ax, 13.5, y - 3, 25.5, y + 3,
+                 f"$s_i^{k + 1}$: {_group_name(r.reads)}\n{r.reads} ({int(r.in_features)})", light["input"],
+                 fontsize=10.5)
             _arrow(ax, (10.8, y), (13.2, y))
             _box(ax, 29.5, y - 3, 40, y + 3, f"FC ({int(r.out_features)})\n{name}", light["encoder"])
             _arrow(ax, (25.8, y), (29.2, y))
@@ -200,7 +202,7 @@ def network(df, plt):
         if len(concat):
             c = concat.iloc[0]
             _box(ax, 44, 8, 50.5, 26, f"concat\n({int(c.out_features)})", light["concat"])
-            for k, (_, r) in enumerate(enc.iterrows()):
+            for k in range(len(enc)):
                 _arrow(ax, (40.3, ys[k]), (43.7, ys[k] if 8 < ys[k] < 26 else min(max(ys[k], 9), 25)),
                        act[c.activation], text_offset=(0, 0.5), fontsize=9.5)
             trunk_from = 50.8
@@ -239,19 +241,20 @@ def system_frame(art: registry.Artifact, budget: str, data_dir):
     import pandas as pd
 
     from repro import scenario
+    from repro.algos.config import config_class, from_manifest, run_lanes
     from repro.experiments.results import find_runs
 
     found = find_runs(art, budget, data_dir, allow_partial=False, need=RunStatus.TRAINED)
     rec = next(iter(found.records.values()))[0]
-    cfg = rec.config
-    lanes = int(cfg.get("lanes", 1))
+    cfg = from_manifest(config_class(rec.config["algo"]), rec.config)  # the run's config, defaults filled in
+    lanes = run_lanes(cfg)
     n_obs, n_features = scenario.obs_shape(lanes)
-    (c0, c1), (h0, h1) = scenario.DENSITY_BY_LANES[lanes][cfg["mode"]]
-    tn = cfg["tn"]
+    (c0, c1), (h0, h1) = scenario.DENSITY_BY_LANES[lanes][cfg.mode]
+    tn = cfg.tn
     items = {
-        "run": rec.run_id, "algo": cfg["algo"], "mode": cfg["mode"], "lanes": lanes, "backend": cfg["backend"],
-        "tn": tn, "supervisor_mode": cfg.get("supervisor_mode", "paper"), "reward": cfg["reward"], "w_c": cfg["w_c"],
-        "stored_action": cfg.get("stored_action", "executed"), "sim_frequency_hz": scenario.SIM_FREQUENCY,
+        "run": rec.run_id, "algo": cfg.algo, "mode": cfg.mode, "lanes": lanes, "backend": cfg.backend, "tn": tn,
+        "supervisor_mode": getattr(cfg, "supervisor_mode", "paper"), "reward": cfg.reward, "w_c": cfg.w_c,
+        "stored_action": getattr(cfg, "stored_action", "executed"), "sim_frequency_hz": scenario.SIM_FREQUENCY,
         "policy_frequency_hz": scenario.POLICY_FREQUENCY, "substeps": scenario.SUBSTEPS,
         "prediction_substeps": None if tn is None else scenario.SUBSTEPS * tn,
         "prediction_s": None if tn is None else tn / scenario.POLICY_FREQUENCY,
@@ -298,8 +301,8 @@ def system(df, plt):
     else:
         sup = (f"priority-based safety supervisor (Algorithm 1, {v['supervisor_mode']} mode)\n"
                f"priority $p = p_m + p_d + p_h + σ$, checked highest first\n"
-               f"predicts $T_n$ = {tn} policy steps = {v['prediction_substeps']} sub-steps ({float(v['prediction_s']):g} s)"
-               f"\nwith the simulator's dynamics (HDVs: IDM + MOBIL, noisy)\n"
+               f"predicts $T_n$ = {tn} policy steps = {v['prediction_substeps']} sub-steps "
+               f"({float(v['prediction_s']):g} s)\nwith the simulator's dynamics (HDVs: IDM + MOBIL, noisy)\n"
                f"a conflicting $a_i$ → the valid action of max min-margin (Eq. 11)")
     _box(ax, 40, 4, 78, 19.5, sup, "#f6ddd4", fontsize=11)
     proposed = v["stored_action"] == "proposed"

@@ -24,13 +24,15 @@ def cached_run(aid: str) -> Path:
 
 
 def test_scene_figures_are_declared():
-    for aid, metric in (("fig1", "scene"), ("fig5", "conflict"), ("fig7", "scenario_settings")):
+    for aid, metric in (("fig1", "scene"), ("fig5", "conflict"), ("fig6", "margins"), ("fig7", "scenario_settings")):
         assert registry.get(aid).metric == metric and registry.get(aid).kind == "figure"
     assert registry.get("fig7").source == "analytic"
     assert registry.get("fig5").specs()[-1].config.tn == 8 and registry.get("fig1").specs()[-1].config.tn is None
-    # no new runs: the scene figures draw runs other artifacts already need
-    others = {s for a in registry.ARTIFACTS if a not in ("fig1", "fig5") for s in registry.get(a).specs()}
-    assert set(registry.get("fig1").specs()) | set(registry.get("fig5").specs()) <= others
+    assert registry.get("fig6").specs() == registry.get("fig5").specs()
+    # no new runs: the drawn figures draw runs other artifacts already need
+    drawn = ("fig1", "fig2", "fig5", "fig6")
+    others = {s for a in registry.ARTIFACTS if a not in drawn for s in registry.get(a).specs()}
+    assert {s for a in drawn for s in registry.get(a).specs()} <= others
     status = {s.id: s.status for s in figures.figure_list("full", DATA)}
     assert status["fig7"] == "analytic"
 
@@ -181,3 +183,47 @@ def test_an_action_log_that_is_not_the_policys_is_refused(tmp_path):
     log.write_text("step,cav_0\n0,1\n2,3\n")  # a skipped step
     with pytest.raises(DamagedFileError, match="not an action log.*delete it"):
         replay.replay_test_episode(replay.load_run(copy), 0, lambda env, pre, info: None)
+
+
+def test_fig6_margins_are_the_supervisors(tmp_path, drawn_texts):
+    """Fig. 6's numbers are the supervisor's scores of turning left and keeping straight at a real decision."""
+    from repro.experiments import replay
+
+    run = cached_run("fig6")
+    figures.figure(6, out=tmp_path, data_dir=DATA)
+    df = pd.read_csv(tmp_path / "fig06.csv")
+    assert list(df.columns) == scenes.MARGIN_COLUMNS
+    meta = df.iloc[0]
+    ego, tn = int(meta.ego), int(meta.tn)
+    row, step, pre, proposed, found = scenes.find_margin_scene(run)
+    assert (int(row["seed"]), step, found) == (meta.test_seed, meta.step, ego) and scenes.margin_ego(pre.state) == ego
+    rep = replay.supervisor_report(pre, proposed, tn)
+    assert (rep.proposed[ego], rep.executed[ego]) == (meta.proposed, meta.executed)
+    scene_now = df[df.kind == "scene"].set_index("vehicle")
+    for case, action in scenes.MARGIN_CASES:
+        d = df[df.case == case]
+        assert (d.action == action).all() and rep.valid[ego, action]
+        summary = d[d.kind == "summary"].iloc[0]
+        k, setter = int(summary.substep), int(summary.vehicle)
+        assert summary.margin == pytest.approx(rep.margins[ego, action], abs=1e-6)
+        assert summary.crash_substep == rep.candidate_conflict[ego, action]
+        m = d[d.kind == "margin"].sort_values("substep")
+        assert m.substep.tolist() == list(range(1, 3 * tn + 1))
+        scored = m.margin.to_numpy()[: int(summary.crash_substep)] if summary.crash_substep > 0 else m.margin.to_numpy()
+        assert scored.min() == pytest.approx(summary.margin, abs=1e-6) and int(np.argmin(scored)) + 1 == k
+        traj = d[d.kind == "trajectory"]
+        for v in scene_now.index:  # the prediction starts from the scene and is the report's
+            t = traj[traj.vehicle == v].sort_values("substep")
+            assert np.allclose(t[["x", "y"]].to_numpy(), rep.trajectories[ego, action, :, v], atol=1e-6)
+            assert (t.x.iloc[0], t.y.iloc[0]) == pytest.approx((scene_now.x[v], scene_now.y[v]), abs=1e-6)
+        at = traj[traj.substep == k].set_index("vehicle")
+        assert abs(at.x[setter] - at.x[ego]) == pytest.approx(summary.margin, abs=2e-6)
+        considered = d[d.kind == "considered"]
+        if case == "lane_change":  # the four neighbour slots; the margin is the nearest of them
+            assert len(considered) == 4 and setter in considered.vehicle.tolist()
+            assert (abs(considered.x - at.x[ego]) >= summary.margin - 1e-6).all()
+        else:  # the vehicle ahead
+            assert considered.vehicle.tolist() == [setter] and at.x[setter] > at.x[ego]
+    texts = drawn_texts(scenes.margins, df)
+    for case, _ in scenes.MARGIN_CASES:
+        assert f"= {df[(df.case == case) & (df.kind == 'summary')].margin.iloc[0]:.2f} m" in texts
