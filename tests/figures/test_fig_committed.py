@@ -47,3 +47,11 @@ def test_committed_output_matches_the_cache(path, tmp_path):
             pd.testing.assert_series_equal(ours[c].astype(float), theirs[c].astype(float), rtol=1e-6, atol=1e-6)
         else:
             assert ours[c].astype(str).tolist() == theirs[c].astype(str).tolist(), c
+
+
+def test_every_paper_figure_is_available_and_committed():
+    """Fig. 1-16 of the paper: each declared, drawable from data/ (or analytic), and its outputs committed."""
+    status = {s.id: s.status for s in figures.figure_list("full", DATA)}
+    for n in range(1, 17):
+        assert status.get(f"fig{n}") in ("complete", "analytic"), (n, status.get(f"fig{n}"))
+        assert all((OUT / f"fig{n:02d}.{ext}").is_file() for ext in ("png", "pdf", "csv")), n
