@@ -23,6 +23,20 @@ RC = {
     "savefig.dpi": 100,
     "path.simplify": False,
 }
+# seaborn 0.13's axes_style("whitegrid") and color_palette("deep") as constants (tests/figures pins them to
+# seaborn's): importing seaborn (scipy.stats) would cost about a second of every figure's time.  Without its
+# "image.cmap" (seaborn's own "rocket" colormap, registered by the import; no figure draws an image)
+WHITEGRID = {
+    "figure.facecolor": "white", "axes.labelcolor": ".15", "xtick.direction": "out", "ytick.direction": "out",
+    "xtick.color": ".15", "ytick.color": ".15", "axes.axisbelow": True, "grid.linestyle": "-", "text.color": ".15",
+    "font.family": ["sans-serif"], "font.sans-serif": ["Arial", "DejaVu Sans", "Liberation Sans", "Bitstream Vera Sans",
+                                                       "sans-serif"],
+    "lines.solid_capstyle": "round", "patch.edgecolor": "w", "patch.force_edgecolor": True, "xtick.top": False,
+    "ytick.right": False, "axes.grid": True, "axes.facecolor": "white", "axes.edgecolor": ".8", "grid.color": ".8",
+    "axes.spines.left": True, "axes.spines.bottom": True, "axes.spines.right": True, "axes.spines.top": True,
+    "xtick.bottom": False, "ytick.left": False,
+}
+DEEP = ("#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860", "#da8bc3", "#8c8c8c", "#ccb974", "#64b5cd")
 PDF_METADATA = {"CreationDate": None, "ModDate": None, "Producer": None, "Creator": None}
 PNG_METADATA = {"Software": None}
 
@@ -33,19 +47,17 @@ def paper_style():
 
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
-    import seaborn as sns
 
-    with plt.rc_context(), sns.axes_style("whitegrid"):
+    with plt.rc_context():
         plt.rcdefaults()
-        plt.rcParams.update(sns.axes_style("whitegrid"))
+        plt.rcParams.update(WHITEGRID)
         plt.rcParams.update(RC)
         yield plt
 
 
-def palette(n: int = 10):
-    import seaborn as sns
-
-    return sns.color_palette("deep", n)
+def palette(n: int = 10) -> list[tuple[float, float, float]]:
+    """The first ``n`` colours of seaborn's "deep" palette (RGB in [0, 1])."""
+    return [tuple(int(c[i:i + 2], 16) / 255 for i in (1, 3, 5)) for c in DEEP[:n]]
 
 
 def save(fig, out: Path, stem: str) -> list[Path]:
