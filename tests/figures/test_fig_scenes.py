@@ -23,6 +23,15 @@ def cached_run(aid: str) -> Path:
     return rec.path
 
 
+def drawn(aid: str, columns, out: Path):
+    """(its run, its CSV) of a scene figure drawn from the committed cache into ``out``."""
+    run = cached_run(aid)
+    figures.figure(aid, out=out, data_dir=DATA)
+    df = pd.read_csv(out / f"{figures.stem(registry.get(aid))}.csv")
+    assert list(df.columns) == columns
+    return run, df
+
+
 def test_scene_figures_are_declared():
     for aid, metric in (("fig1", "scene"), ("fig5", "conflict"), ("fig6", "margins"), ("fig7", "scenario_settings")):
         assert registry.get(aid).metric == metric and registry.get(aid).kind == "figure"
@@ -82,10 +91,7 @@ def test_fig1_is_a_state_of_the_first_test_episode(tmp_path):
 
 
 def test_fig5_is_a_real_supervisor_decision(tmp_path):
-    run = cached_run("fig5")
-    figures.figure(5, out=tmp_path, data_dir=DATA)
-    df = pd.read_csv(tmp_path / "fig05.csv")
-    assert list(df.columns) == scenes.CONFLICT_COLUMNS
+    run, df = drawn("fig5", scenes.CONFLICT_COLUMNS, tmp_path)
     meta = df.iloc[0]
     ego, other = int(meta.ego), int(meta.other)
     assert int(meta.proposed) != int(meta.executed) and other != ego
@@ -189,10 +195,7 @@ def test_fig6_margins_are_the_supervisors(tmp_path, drawn_texts):
     """Fig. 6's numbers are the supervisor's scores of turning left and keeping straight at a real decision."""
     from repro.experiments import replay
 
-    run = cached_run("fig6")
-    figures.figure(6, out=tmp_path, data_dir=DATA)
-    df = pd.read_csv(tmp_path / "fig06.csv")
-    assert list(df.columns) == scenes.MARGIN_COLUMNS
+    run, df = drawn("fig6", scenes.MARGIN_COLUMNS, tmp_path)
     meta = df.iloc[0]
     ego, tn = int(meta.ego), int(meta.tn)
     row, step, pre, proposed, found = scenes.find_margin_scene(run)
