@@ -16,9 +16,9 @@ def runs_of(*artifact_ids):
 
 
 def test_every_paper_artifact_is_declared():
-    assert set(registry.ARTIFACTS) == {"fig1", "fig3", "fig5", "fig7", "fig8", "table1", "fig9", "fig10", "fig11",
-                                       "fig12", "table2", "fig13", "fig14", "table3", "fig15", "fig16", "figS1",
-                                       "tableS1", "tableS2", "tableS3", "tableS4", "figS4"}
+    assert set(registry.ARTIFACTS) == {"fig1", "fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "table1", "fig9",
+                                       "fig10", "fig11", "fig12", "table2", "fig13", "fig14", "table3", "fig15",
+                                       "fig16", "figS1", "tableS1", "tableS2", "tableS3", "tableS4", "figS4"}
     assert registry.get("fig3").source == "analytic"
     assert registry.get("tables1") is registry.get("tableS1")  # ids are case-insensitive
     assert registry.get("fig16").source == "runs"
@@ -151,7 +151,7 @@ def test_an_unbuildable_artifact_fails_with_one_line_and_is_skipped_by_all(monke
         registry.runs_for(["figX"])
     ok, skipped = registry.resolve("all")
     assert [a.id for a, _ in skipped] == ["figX"]
-    assert {a.id for a in ok} == set(registry.ARTIFACTS) - {"figX", "fig3", "fig7"}
+    assert {a.id for a in ok} == set(registry.ARTIFACTS) - {"figX", "fig3", "fig4", "fig7"}  # the analytic ones
 
 
 def test_policy_episode_only_for_fig15_run():
