@@ -284,16 +284,19 @@ class Data:
         self._found: dict = {}
         self._samples: dict = {}
         self._curves: dict = {}  # (run id, artifact metric) -> the run's raw curve (each training log read once)
+        self._cache = None  # the data directory's index, read once
 
     def records(self, artifact: str, mode: str, series: str, curves: bool):
+        from repro.experiments.cache import Cache
         from repro.experiments.results import find_runs
         from repro.runs import RunStatus
 
         key = (artifact, curves)
         if key not in self._found:
-            art = registry.get(artifact)
-            self._found[key] = find_runs(art, self.budget, self.data_dir, allow_partial=True, running=False,
-                                         need=RunStatus.TRAINED if curves else RunStatus.COMPLETE)
+            self._cache = self._cache or Cache(self.data_dir)
+            self._found[key] = find_runs(registry.get(artifact), self.budget, self.data_dir, allow_partial=True,
+                                         running=False, need=RunStatus.TRAINED if curves else RunStatus.COMPLETE,
+                                         cache=self._cache)
         return self._found[key].records.get((mode, series), [])
 
     def sample(self, artifact: str, mode: str, series: str, statistic: str) -> Sample:

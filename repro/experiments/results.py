@@ -65,17 +65,18 @@ def _default_or_none(budget: str) -> Path | None:
 
 
 def find_runs(art: registry.Artifact, budget="full", data_dir=None, allow_partial=False,
-              need=RunStatus.COMPLETE, running: bool | None = None) -> Found:
+              need=RunStatus.COMPLETE, running: bool | None = None, cache: Cache | None = None) -> Found:
     """Look up every group's runs; raise ``MissingRunsError`` unless all are there or ``allow_partial``.
 
     ``need``: ``RunStatus.TRAINED`` for training curves, ``COMPLETE`` (trained and tested) for tables.  ``running``:
     also return unfinished runs for curves (default: with ``allow_partial``, to watch a sweep); numbers
-    that are committed (scorecard, tolerance checks) pass False so they depend on finished runs only.
+    that are committed (scorecard, tolerance checks) pass False so they depend on finished runs only.  ``cache``:
+    the data directory's index, when the caller looks up several artifacts (read once).
     """
     if running is None:
         running = allow_partial
     data_dir = Path(data_dir) if data_dir is not None else default_data_dir(budget)
-    cache = Cache(data_dir)
+    cache = cache or Cache(data_dir)
     out = Found()
     ok = {RunStatus.COMPLETE} if need == RunStatus.COMPLETE else {RunStatus.COMPLETE, RunStatus.TRAINED}
     for g in art.groups:

@@ -91,7 +91,8 @@ def hierarchical_bootstrap_means(groups, n_boot: int = 10_000, seed: int = 0) ->
     every drawn seed as many of its episodes as it has, with replacement), one method's bootstrap distribution.
 
     Drawn per seed rather than per resample, so large sets (10 seeds x 500 episodes) stay fast: a 0/1 seed (a
-    collision column) draws the sum of its resampled episodes from the binomial it exactly follows."""
+    collision column) draws the sum of its resampled episodes from the binomial it exactly follows, any other
+    seed's resampled sums come from a compiled loop (:mod:`repro.experiments.bootstrap_kernel`)."""
     groups = _seed_groups(groups)
     if not groups:
         return np.full(n_boot, np.nan)
@@ -107,10 +108,10 @@ def hierarchical_bootstrap_means(groups, n_boot: int = 10_000, seed: int = 0) ->
             continue
         if np.isin(g, (0.0, 1.0)).all():
             sums[at] = rng.binomial(g.size, g.mean(), size=c)
-        else:  # level 2 in blocks of about 2^22 draws; 16-bit indices draw about 4x faster than 64-bit ones
-            block, small = max(1, (1 << 22) // g.size), np.uint16 if g.size <= np.iinfo(np.uint16).max else np.int64
-            sums[at] = np.concatenate([g[rng.integers(0, g.size, size=(min(block, c - i), g.size), dtype=small)]
-                                       .sum(axis=1) for i in range(0, c, block)])
+        else:  # level 2, compiled (its own explicit stream, seeded from this generator)
+            from repro.experiments.bootstrap_kernel import resample_sums
+
+            sums[at] = resample_sums(g, c, np.uint64(rng.integers(0, 2 ** 63)))
     return sums.sum(axis=1) / sizes[drawn].sum(axis=1)
 
 
@@ -133,10 +134,12 @@ def _hierarchical_means(groups: list[np.ndarray], rng: np.random.Generator, n_bo
         values[i, :g.size] = g
     drawn = rng.integers(0, k, size=(n_boot, k))  # level 1: seeds
     n = sizes[drawn]  # (n_boot, k) episodes of each drawn seed
-    # level 2: episodes, uniform over each drawn seed's own episodes; columns past its size are padding
+    # level 2: episodes, uniform over each drawn seed's own episodes; columns past its size are padding (one flat
+    # gather: the same draws and sums as values[drawn[..., None], idx], without the 3-d fancy index)
     idx = np.floor(rng.random((n_boot, k, width)) * n[..., None]).astype(np.int64)
-    picked = values[drawn[..., None], idx]
-    picked[np.arange(width)[None, None, :] >= n[..., None]] = 0.0
+    picked = values.reshape(-1)[drawn[..., None] * width + idx]
+    if (sizes < width).any():
+        picked[np.arange(width)[None, None, :] >= n[..., None]] = 0.0
     return picked.sum(axis=(1, 2)) / n.sum(axis=1)
 
 
@@ -145,7 +148,7 @@ def welch_contrast_ci(samples, weights, alpha: float = 0.05) -> tuple[float, flo
     freedom): per-seed values of independent groups.  ``[a, b], [1, -1]`` is Welch's difference of two means,
     ``[a], [1]`` the one-sample t-interval.  A group of one value gives NaN bounds (no spread to estimate);
     groups without spread give the point."""
-    from scipy import stats as st
+    from scipy.special import stdtrit  # the t quantile (scipy.stats.t.ppf without its per-call overhead)
 
     xs = [np.asarray(x, dtype=float).reshape(-1) for x in samples]
     w = np.asarray(weights, dtype=float)
@@ -159,7 +162,7 @@ def welch_contrast_ci(samples, weights, alpha: float = 0.05) -> tuple[float, flo
     if var == 0.0:
         return est, est, est
     df = var ** 2 / float(sum(t ** 2 / (x.size - 1) for t, x in zip(terms, xs, strict=True)))
-    half = float(st.t.ppf(1 - alpha / 2, df)) * var ** 0.5
+    half = float(stdtrit(df, 1 - alpha / 2)) * var ** 0.5
     return est, est - half, est + half
 
 
