@@ -159,6 +159,11 @@ def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."
 
     manifest = _run_manifest(run)
     if not runs.is_trained(run):
+        holder = runs.lock_holder(run)
+        if holder is not None:
+            raise InputError(f"{run} is being trained by process {holder} (episode {manifest.get('episodes_done', 0)}"
+                             f" of {manifest.get('config', {}).get('episodes', '?')}): test it when its training "
+                             "has finished")
         raise InputError(f"{run}: training unfinished (manifest status {manifest.get('status')!r}, episode "
                          f"{manifest.get('episodes_done', 0)}): the same repro train command resumes it")
     runs.check_model(run)
@@ -177,6 +182,7 @@ def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."
         with _on_interrupt(lambda: "nothing written (--tn writes nothing)"):
             summary = evaluate_with_horizon(run, horizon, supervisor_mode)
     elif runs.is_complete(run) and not force:
+        runs.read_run_csv(run, runs.TEST_CSV, manifest)  # the cached result's episodes as their contract says
         summary = runs.read_test_summary(run)
         _out(f"cached result: {run / runs.TEST_JSON} (--force re-tests)", err)
     else:
@@ -504,8 +510,11 @@ def main(argv: list[str] | None = None) -> int:
     except Interrupted as e:
         _out(f"interrupted: {e}", err)
         return 130
-    except typer.Abort:  # end of input at a prompt
-        _out("aborted", err)
+    except typer.Abort as e:
+        if isinstance(e.__cause__, EOFError):  # click's word for any EOFError: a file that ended early, no Ctrl-C
+            _out(f"error: a file ended early ({first_line(e.__cause__)}); repro cache verify names damaged runs", err)
+            return 2
+        _out("aborted", err)  # end of input at a prompt
         return 130
     except UsageError as e:
         if type(e).__name__ == "NoArgsIsHelpError" and e.ctx is not None:  # bare `repro`: show the help

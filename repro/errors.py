@@ -18,9 +18,9 @@ class ReproUsageError(Exception):
 class DamagedFileError(ReproUsageError):
     """A file of a run directory (or the cache) cannot be read; the message names it and the fix."""
 
-    def __init__(self, path, problem: str, fix: str):
-        self.path = Path(path)
-        super().__init__(f"{self.path} is unreadable ({problem}): {fix}")
+    def __init__(self, path, problem: str, fix: str, state: str = "unreadable"):
+        self.path, self.problem, self.fix = Path(path), problem, fix
+        super().__init__(f"{self.path} is {state} ({problem}): {fix}")
 
 
 def first_line(exc: BaseException, limit: int = 120) -> str:

@@ -83,6 +83,7 @@ TRAIN_COLUMNS = ("episode", "n_cav", "steps", "return", "avg_speed", "crashed", 
 EVAL_COLUMNS = ("train_episode", "eval_index", "seed", "n_cav", "return", "avg_speed", "crashed", "steps",
                 "merged", "interventions")
 TEST_COLUMNS = ("seed", "n_cav", "return", "avg_speed", "crashed", "steps", "merged", "interventions")
+POLICY_EPISODE_COLUMNS = ("step", "vehicle", "is_cav", "x", "y", "speed", "lane", "crashed", "action")
 
 
 
@@ -456,6 +457,187 @@ def read_test_summary(run_dir) -> dict:
     return summary
 
 
+# --- the run files' contract -------------------------------------------------------------------------
+def retest_fix(run_dir) -> str:
+    return f"re-test the run: repro eval --force {run_dir}"
+
+
+def retrain_fix(run_dir) -> str:
+    return f"restore it (git checkout) or delete {run_dir} and train the run again"
+
+
+def _finished(status: RunStatus, manifest: dict) -> bool:
+    """Training finished and made the training files (an evaluation-only run makes none)."""
+    return status in (RunStatus.TRAINED, RunStatus.COMPLETE) and manifest.get("eval_only") is not True
+
+
+def _tested(status: RunStatus, manifest: dict) -> bool:
+    return status is RunStatus.COMPLETE
+
+
+def _never(status: RunStatus, manifest: dict) -> bool:
+    return False
+
+
+def _undeclared(manifest: dict, run_dir: Path) -> None:
+    return None
+
+
+def rerecord_fix(run_dir) -> str:
+    return f"delete it: repro sweep records the episode of {Path(run_dir).name} again"
+
+
+def declared_in(summary: str):
+    """Row count of a test file: the ``episodes`` its summary JSON declares (an unreadable summary is named by its
+    own reader, :func:`read_test_summary`)."""
+
+    def rows(manifest: dict, run_dir: Path) -> tuple[int, ...] | None:
+        try:
+            return (int(json.loads((run_dir / summary).read_text())["episodes"]),)
+        except (OSError, ValueError, KeyError, TypeError):
+            return None
+
+    return rows
+
+
+def _eval_rows(manifest: dict, run_dir: Path) -> tuple[int, ...] | None:
+    """evals.csv: ``eval_episodes`` rows per ``eval_every`` training episodes done; a running run's file may be
+    one checkpoint ahead of its manifest (the trainer writes it just before)."""
+    cfg = manifest.get("config", {})
+    try:
+        every, per = int(cfg["eval_every"]), int(cfg.get("eval_episodes", 3))
+        if manifest.get("status") == RunStatus.COMPLETE:
+            return (int(cfg["episodes"]) // every * per,)
+        epochs = int(manifest.get("episodes_done", 0)) // every
+    except (KeyError, TypeError, ValueError, ZeroDivisionError):
+        return None
+    return epochs * per, (epochs + 1) * per
+
+
+def _train_rows(manifest: dict, run_dir: Path) -> tuple[int, ...] | None:
+    """train.csv.gz: one row per training episode (written when training finishes)."""
+    try:
+        return (int(manifest["config"]["episodes"]),) if manifest.get("status") == RunStatus.COMPLETE else None
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+@dataclass(frozen=True)
+class RunFile:
+    """The contract of one kind of per-run CSV file: its columns, the row counts its run's manifest (or test
+    summary) declares, whether a run of a status must have it, and the command that makes it again."""
+
+    name: str
+    columns: tuple[str, ...]
+    rows: object  # (manifest, run_dir) -> accepted row counts, or None (not declared)
+    required: object  # (status, manifest) -> bool
+    fix: object  # run_dir -> the fix said in the error
+    may_be_empty: tuple[str, ...] = ()  # columns whose cells may be empty (no learner update that episode)
+
+
+RUN_FILES: dict[str, RunFile] = {f.name: f for f in (
+    RunFile(TEST_CSV, TEST_COLUMNS, declared_in(TEST_JSON), _tested, retest_fix),
+    RunFile(EVALS_CSV, EVAL_COLUMNS, _eval_rows, _finished, retrain_fix),
+    RunFile(TRAIN_CSV, TRAIN_COLUMNS, _train_rows, _finished, retrain_fix, may_be_empty=("loss", "entropy")),
+    RunFile(POLICY_EPISODE, POLICY_EPISODE_COLUMNS, _undeclared, _never, rerecord_fix),
+)}
+"""Every per-run CSV a reader reads, by file name: adding a kind of file is one entry here."""
+
+
+def _damaged(path: Path, problem: str, fix: str) -> DamagedFileError:
+    return DamagedFileError(path, problem, fix, state="damaged")
+
+
+def read_run_csv(run_dir, name: str, manifest: dict | None = None, columns=None):
+    """The frame of a run's CSV file ``name`` (a :data:`RUN_FILES` entry), checked against its contract:
+    readable, every declared column, parseable values, the declared row count; ``DamagedFileError`` naming the
+    file, what is wrong and the fix otherwise.  ``columns``: only these (after the whole file is checked)."""
+    import pandas as pd
+
+    run_dir, spec = Path(run_dir), RUN_FILES[name]
+    path, fix = run_dir / name, spec.fix(run_dir)
+    manifest = read_manifest(run_dir) if manifest is None else manifest
+    if not path.is_file():
+        raise DamagedFileError(path, "no such file", fix, state="missing")
+    try:
+        text = read_csv_text(path)
+    except (OSError, EOFError, ValueError) as e:  # gzip's EOFError / BadGzipFile, zlib.error, not UTF-8
+        raise DamagedFileError(path, f"truncated or not {'gzip' if name.endswith('.gz') else 'text'}: "
+                                     f"{first_line(e)}", fix) from None
+    except Exception as e:  # noqa: BLE001 - zlib.error is not a ValueError
+        raise DamagedFileError(path, f"truncated or corrupt: {first_line(e)}", fix) from None
+    try:
+        frame = pd.read_csv(io.StringIO(text))
+    except (ValueError, pd.errors.EmptyDataError, pd.errors.ParserError) as e:
+        raise DamagedFileError(path, f"not a CSV table: {first_line(e)}", fix) from None
+    missing = [c for c in spec.columns if c not in frame.columns]
+    if missing:
+        raise _damaged(path, f"no column {', '.join(missing)}", fix)
+    for c in spec.columns:
+        if (row := _first_bad_value(frame[c], c in spec.may_be_empty)) is not None:
+            raise _damaged(path, f"column {c}: row {row} is not a number", fix)
+    accepted = spec.rows(manifest, run_dir) if manifest is not None else None
+    if accepted is not None and len(frame) not in accepted:
+        raise _damaged(path, f"{len(frame)} rows, its run declares {accepted[0]}", fix)
+    return frame if columns is None else frame[list(columns)]
+
+
+def _first_bad_value(col, may_be_empty: bool = False) -> int | None:
+    """The 1-based data row of a column's first non-numeric (or, unless ``may_be_empty``, empty) cell; True and
+    False count as numbers."""
+    import pandas as pd
+
+    if pd.api.types.is_numeric_dtype(col) and (may_be_empty or not col.isna().any()):  # bools are numeric
+        return None
+    text = col.astype(str)
+    ok = (col.isna() & may_be_empty) | (pd.to_numeric(text, errors="coerce").notna() | text.isin(("True", "False")))
+    bad = (~ok).to_numpy().nonzero()[0]
+    return int(bad[0]) + 1 if len(bad) else None
+
+
+def model_sha256(path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def validate_run(run_dir) -> list[DamagedFileError]:
+    """Every damaged file of a run directory, checked against its manifest: the manifest itself, each
+    :data:`RUN_FILES` file the run's status requires (or that is there), test.json, model.pt (it loads, and
+    matches the manifest's ``model_sha256`` when it records one); [] for an intact run."""
+    run_dir = Path(run_dir)
+    try:
+        manifest = read_manifest(run_dir)
+    except DamagedFileError as e:
+        return [e]
+    if manifest is None:
+        return [DamagedFileError(run_dir / MANIFEST, "no such file", _RESTORE, state="missing")]
+    status = status_of(manifest, run_dir)
+    out = []
+    if manifest.get("status") == RunStatus.COMPLETE and manifest.get("eval_only") is not True \
+            and not (run_dir / MODEL).is_file():
+        out.append(DamagedFileError(run_dir / MODEL, "no such file, its manifest says complete",
+                                    retrain_fix(run_dir), state="missing"))
+    elif _finished(status, manifest):
+        try:
+            check_model(run_dir)
+            if manifest.get("model_sha256") and model_sha256(run_dir / MODEL) != manifest["model_sha256"]:
+                out.append(_damaged(run_dir / MODEL, "its SHA-256 differs from the manifest's model_sha256",
+                                    retrain_fix(run_dir)))
+        except DamagedFileError as e:
+            out.append(e)
+    if (run_dir / TEST_JSON).is_file():
+        try:
+            read_test_summary(run_dir)
+        except DamagedFileError as e:
+            out.append(e)
+    for name, spec in RUN_FILES.items():
+        if spec.required(status, manifest) or (run_dir / name).is_file():
+            try:
+                read_run_csv(run_dir, name, manifest)
+            except DamagedFileError as e:
+                out.append(e)
+    return out
+
+
 class RunLockedError(ReproUsageError):
     """Another process is training in the run directory."""
 
@@ -495,6 +677,19 @@ def training_lock(run_dir):
         os.close(fd)
 
 
+def lock_holder(run_dir) -> int | None:
+    """The pid of the live process training in ``run_dir`` (its lock file's), or None.  Reads the pid without
+    taking the lock (a reader holding it even briefly would make a trainer starting then fail)."""
+    try:
+        pid = int((Path(run_dir) / LOCK).read_text().strip())
+        os.kill(pid, 0)
+    except PermissionError:  # alive, another user's
+        return pid
+    except (OSError, ValueError):  # no lock file, no pid in it, no such process (a killed training's stale file)
+        return None
+    return pid
+
+
 def read_own_manifest(run_dir, cfg) -> dict | None:
     """The manifest of ``run_dir`` (None for a new run), after checking it holds ``cfg``'s run."""
     manifest = read_manifest(run_dir)
@@ -531,22 +726,23 @@ class RunRecord:
         return Path(str(p)).name if p else None
 
     def test_summary(self) -> dict | None:
-        f = self.path / TEST_JSON
-        return json.loads(f.read_text()) if f.exists() else None
+        return read_test_summary(self.path) if (self.path / TEST_JSON).exists() else None
+
+    def read_file(self, name: str, columns=None):
+        """A run file of :data:`RUN_FILES`, checked against its contract (``DamagedFileError``); a file the run's
+        status does not require and that is not there reads as an empty frame."""
+        import pandas as pd
+
+        spec = RUN_FILES[name]
+        if not (self.path / name).exists() and not spec.required(self.status, self.manifest):
+            return pd.DataFrame(columns=list(columns or spec.columns))
+        return read_run_csv(self.path, name, self.manifest, columns)
 
     def test_episodes(self):
-        import pandas as pd
-
-        return pd.read_csv(self.path / TEST_CSV)
+        return self.read_file(TEST_CSV)
 
     def evals(self):
-        import pandas as pd
-
-        f = self.path / EVALS_CSV
-        return pd.read_csv(f) if f.exists() else pd.DataFrame()
+        return self.read_file(EVALS_CSV)
 
     def train_log(self, columns=None):
-        import pandas as pd
-
-        f = self.path / TRAIN_CSV
-        return pd.read_csv(f, usecols=columns) if f.exists() else pd.DataFrame(columns=columns or [])
+        return self.read_file(TRAIN_CSV, columns)

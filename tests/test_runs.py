@@ -137,7 +137,9 @@ def test_the_record_reads_the_run_files(tmp_path):
     r = RunRecord.read(tmp_path)
     assert r.run_id == runs.run_id(cfg) and r.config["mode"] == "easy" and r.parent_id == "parent-0123abcd"
     assert r.test_summary() is None and r.evals().empty and list(r.train_log(["episode"]).columns) == ["episode"]
-    runs.atomic_write_csv(tmp_path / runs.EVALS_CSV, {c: [1] for c in runs.EVAL_COLUMNS}, runs.EVAL_COLUMNS)
+    # a running run's evals.csv may be one checkpoint (eval_episodes rows) ahead of its manifest
+    runs.atomic_write_csv(tmp_path / runs.EVALS_CSV, {c: [1] * cfg.eval_episodes for c in runs.EVAL_COLUMNS},
+                          runs.EVAL_COLUMNS)
     runs.atomic_write_json(tmp_path / runs.TEST_JSON, {"episodes": 30})
     assert list(r.evals().columns) == list(runs.EVAL_COLUMNS) and r.test_summary() == {"episodes": 30}
 

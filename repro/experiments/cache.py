@@ -12,6 +12,7 @@ from pathlib import Path
 
 from repro import runs
 from repro.algorithms import WITH_VARIANTS
+from repro.errors import DamagedFileError
 from repro.experiments.specs import RunSpec
 from repro.runs import RunRecord, RunStatus
 
@@ -37,9 +38,33 @@ class Cache:
                     out[d.name] = r
         return out
 
+    @cached_property
+    def damaged(self) -> dict[str, DamagedFileError]:
+        """Directory name -> the error of every run directory whose manifest.json is there but unreadable."""
+        out = {}
+        if self.runs_dir.is_dir():
+            for d in sorted(self.runs_dir.iterdir()):
+                if d.name not in self.records and (d / runs.MANIFEST).exists():
+                    try:
+                        runs.read_manifest(d)
+                    except DamagedFileError as e:
+                        out[d.name] = e
+        return out
+
     def find(self, spec: RunSpec) -> RunRecord | None:
         """The cached run of the spec (by its exact run id), or None."""
         return self.records.get(spec.run_id)
+
+    def find_intact(self, spec: RunSpec) -> RunRecord | None:
+        """:meth:`find`, raising the ``DamagedFileError`` of a run whose manifest is unreadable (a reader must
+        not call it missing)."""
+        if spec.run_id in self.damaged:
+            raise self.damaged[spec.run_id]
+        r = self.find(spec)
+        if r is not None and r.manifest.get("status") == RunStatus.COMPLETE and r.status is RunStatus.RUNNING:
+            raise DamagedFileError(r.path / runs.MODEL, "no such file, its manifest says the training is complete",
+                                   runs.retrain_fix(r.path), state="missing")
+        return r
 
     def complete(self, spec: RunSpec) -> RunRecord | None:
         r = self.find(spec)

@@ -48,7 +48,6 @@ class TimedEnv:
 def measure_run(run_dir: Path | str, episodes: int = EPISODES) -> dict:
     """Replay ``episodes`` cached test episodes of a supervised run and time them (see the module doc)."""
     import numpy as np
-    import pandas as pd
 
     from repro.algos.config import from_manifest
     from repro.algos.evaluate import (
@@ -73,7 +72,7 @@ def measure_run(run_dir: Path | str, episodes: int = EPISODES) -> dict:
     policy = mod.load_policy(run_dir / runs.MODEL)
     env = TimedEnv(make_train_env(cfg))
     generator = policy_generator(cfg.seed, STREAM_TEST)
-    cached = pd.read_csv(run_dir / runs.TEST_CSV)  # pandas >= 3 parses floats round-trip
+    cached = runs.read_run_csv(run_dir, runs.TEST_CSV)  # pandas >= 3 parses floats round-trip
     timed_from = 0
     for i, seed in enumerate(TEST_SEEDS[:episodes]):
         if i == 1:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from repro import runs
 
-COLUMNS = ("step", "vehicle", "is_cav", "x", "y", "speed", "lane", "crashed", "action")
+COLUMNS = runs.POLICY_EPISODE_COLUMNS
 
 
 def record_policy_episode(run_dir: Path | str, seed: int = 0, n_cav: int | None = None) -> Path:

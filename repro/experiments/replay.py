@@ -69,6 +69,7 @@ def _load_policy(run_dir: Path, algo: str):
     from repro import algorithms, runs
 
     mod = algorithms.get(algo).load_module()
+    runs.check_model(run_dir)  # a damaged model.pt: one line naming it, not torch's traceback
     if algo == "ma2c":  # the acting weights straight from the state dict (see _Weights)
         return mod.NumpyPolicy(_Weights(torch.load(run_dir / runs.MODEL, weights_only=True)))
     return mod.load_policy(run_dir / runs.MODEL)
@@ -116,13 +117,12 @@ def rollout_actor(run: CachedRun, seed: int) -> PolicyActor:
 def test_episode(run: CachedRun, index: int) -> tuple[int, PolicyActor]:
     """(env seed, actor) of the run's ``index``-th final-test episode: the test stream advanced past the
     uniform blocks of the episodes before it (their CAV counts from test.csv)."""
-    import pandas as pd
     import torch
 
     from repro import runs
     from repro.algos import evaluate
 
-    test = pd.read_csv(run.path / runs.TEST_CSV)
+    test = runs.read_run_csv(run.path, runs.TEST_CSV)
     if not 0 <= index < len(test):
         raise ValueError(f"{run.path.name}: no test episode {index} (test.csv has {len(test)})")
     generator = evaluate.policy_generator(run.cfg.seed, evaluate.STREAM_TEST)
@@ -153,11 +153,10 @@ def replay_test_episode(run: CachedRun, index: int, on_step) -> dict:
     import copy
 
     import numpy as np
-    import pandas as pd
 
     from repro import runs
 
-    test = pd.read_csv(run.path / runs.TEST_CSV)
+    test = runs.read_run_csv(run.path, runs.TEST_CSV)
     log = action_log_path(run.path, index)
     if log.is_file():
         if not 0 <= index < len(test):  # test_episode's check, for the path that does not call it

@@ -83,7 +83,7 @@ def find_runs(art: registry.Artifact, budget="full", data_dir=None, allow_partia
         for spec in g.specs:
             spec = spec.with_budget(budget)
             out.total += 1
-            r = cache.find(spec)
+            r = cache.find_intact(spec)
             if r is not None and (r.status in ok or (running and need != RunStatus.COMPLETE)):
                 recs.append(r)
             if r is None or r.status not in ok:

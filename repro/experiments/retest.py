@@ -113,10 +113,16 @@ def rows_csv(rows: list[dict]) -> str:
     return runs.csv_text({k: [r[k] for r in rows] for k in runs.TEST_COLUMNS}, runs.TEST_COLUMNS)
 
 
+def cached_test(run_dir: Path) -> str:
+    """The cached test.csv's text, after checking it against the run contract (``DamagedFileError``)."""
+    runs.read_run_csv(run_dir, runs.TEST_CSV)
+    return (run_dir / runs.TEST_CSV).read_text()
+
+
 def retest(run_dir: Path | str, seeds=None) -> Retest:
     """Re-test a cached run (all test episodes, or those of ``seeds``) and compare with its test.csv."""
     run_dir = Path(run_dir)
-    cached = (run_dir / runs.TEST_CSV).read_text()
+    cached = cached_test(run_dir)
     rows = fresh_rows(run_dir, seeds)
     return Retest(run_dir.name, len(rows), differences(cached, rows_csv(rows)))
 
@@ -139,9 +145,10 @@ def _retest_into(run_dir: Path, shadow_dir: Path) -> Retest:
     """Re-test one run; write its fresh test.csv / test.json into the shadow run directory."""
     from repro.algos import evaluate
 
+    cached = cached_test(run_dir)
     rows = fresh_rows(run_dir)
     evaluate.write_test(shadow_dir, runs.read_manifest(run_dir), rows)
-    return Retest(run_dir.name, len(rows), differences((run_dir / runs.TEST_CSV).read_text(), rows_csv(rows)))
+    return Retest(run_dir.name, len(rows), differences(cached, rows_csv(rows)))
 
 
 def retest_cache(data_dir: Path | str, shadow: Path | str, jobs: int = 1, progress: bool = True) -> list[Retest]:

@@ -118,8 +118,6 @@ def figure(n, budget: str = "full", out: Path | None = None, allow_partial: bool
 
 
 def _policy_episode(art, budget, data_dir, allow_partial):
-    import pandas as pd
-
     from repro.experiments.results import find_runs, sweep_command
 
     found = find_runs(art, budget, data_dir, allow_partial=False, need=RunStatus.COMPLETE)
@@ -128,7 +126,7 @@ def _policy_episode(art, budget, data_dir, allow_partial):
     if not f.exists():
         raise MissingRunsError(art.id, [f"{rec.run_id}/{f.name}"], 1, sweep_command(art.id, budget, data_dir),
                                data_dir)
-    return pd.read_csv(f), []
+    return rec.read_file(runs.POLICY_EPISODE), []
 
 
 def table(n, budget: str = "full", out: Path | None = None, allow_partial: bool = False,

@@ -165,7 +165,6 @@ def nearest_other(traj: np.ndarray, ego: int, substep: int, obstacle) -> int:
 def find_conflict(run_dir):
     """(test row, step, pre-step state, report, ego, other) of the first replacement of the run's final
     test whose predicted collision is with another vehicle (ValueError if there is none)."""
-    import pandas as pd
 
     from repro import runs
     from repro.experiments import replay
@@ -176,7 +175,7 @@ def find_conflict(run_dir):
         raise ValueError(f"{run_dir.name} has no safety supervisor")
     if getattr(run.cfg, "supervisor_mode", "paper") != "paper":  # the report replayed is the paper mode's
         raise ValueError(f"{run_dir.name}: the conflict scene is drawn for paper-mode supervisor runs only")
-    test = pd.read_csv(run.path / runs.TEST_CSV)
+    test = runs.read_run_csv(run.path, runs.TEST_CSV)
     obstacle = road.road_spec(run.lanes).obstacle
     for index in np.flatnonzero(test["interventions"].to_numpy() > 0):
         row, hits = _vehicle_conflicts(replay, run, int(index), obstacle)
