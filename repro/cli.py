@@ -35,6 +35,8 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
                   help="Reproduction suite for Chen et al. (IEEE T-ITS 2023): MARL on-ramp merging.")
 bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks: simulator, supervisor, training speed.")
 app.add_typer(bench_app, name="bench")
+cache_app = typer.Typer(no_args_is_help=True, help="The run cache: check it against the run contract.")
+app.add_typer(cache_app, name="cache")
 console = Console()
 err = Console(stderr=True)
 
@@ -406,6 +408,35 @@ def _rollout_policy(policy: str, seed: int, lanes: int | None, horizon):
     if horizon != "run":
         config["tn"] = horizon
     return (lambda: rollout_actor(run, seed)), config, f"policy {run.path.name}"
+
+
+@cache_app.command("verify")
+def cache_verify(run: list[str] = typer.Argument(None, help="Run ids or run directories (default: every run of "
+                                                           "the cache)."),
+                 data_dir: Path = typer.Option(None, help=DATA_DIR_HELP)):
+    """Check cached runs against their manifests: every file the run contract declares (columns, row counts,
+    values), test.json, model.pt (it loads; its SHA-256 when the manifest records model_sha256); a table of
+    the damaged files, exit 1 if there is one."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+    from rich.table import Table
+
+    from repro.experiments import cache
+
+    dirs = cache.run_dirs(paths.cached_data_dir(data_dir), run)
+    with Progress(TextColumn("verify"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), console=err,
+                  transient=True) as bar:
+        task = bar.add_task("runs", total=len(dirs))
+        damaged = cache.verify(dirs, on_run=lambda: bar.advance(task))
+    if damaged:
+        t = Table(title=f"{len(damaged)} of {len(dirs)} runs damaged")
+        for column in ("run", "file", "problem", "fix"):
+            t.add_column(column, overflow="fold")
+        for name, errors in damaged.items():
+            for e in errors:
+                t.add_row(name, e.path.name, getattr(e, "problem", str(e)), getattr(e, "fix", ""))
+        console.print(t, highlight=False, markup=False)
+        raise typer.Exit(1)
+    _out(f"{len(dirs)} runs verified: no damaged file")
 
 
 @bench_app.command("sim")

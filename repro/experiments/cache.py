@@ -71,6 +71,35 @@ class Cache:
         return r if r is not None and r.status is RunStatus.COMPLETE else None
 
 
+def run_dirs(data_dir: Path | str, names=None) -> list[Path]:
+    """The run directories of the cache (every one, or those ``names``: run ids or paths of run directories);
+    ``ReproUsageError`` for a name that is neither."""
+    from repro.errors import ReproUsageError
+
+    runs_dir = Path(data_dir) / "runs"
+    if not names:
+        return sorted(d for d in runs_dir.iterdir() if d.is_dir()) if runs_dir.is_dir() else []
+    out = []
+    for name in names:
+        d = Path(name) if Path(name).is_dir() else runs_dir / str(name)
+        if not d.is_dir():
+            raise ReproUsageError(f"{name} is neither a run directory nor a run id of {runs_dir}")
+        out.append(d)
+    return out
+
+
+def verify(dirs, on_run=None) -> dict[str, list[DamagedFileError]]:
+    """Run directory name -> its damaged files (:func:`repro.runs.validate_run`) of every damaged run of
+    ``dirs``; ``on_run()`` after each run (a progress bar)."""
+    out = {}
+    for d in dirs:
+        if damaged := runs.validate_run(d):
+            out[d.name] = damaged
+        if on_run is not None:
+            on_run()
+    return out
+
+
 def index_rows(data_dir: Path | str) -> list[dict]:
     cache = Cache(data_dir)
     rows = []
