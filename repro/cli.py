@@ -556,6 +556,11 @@ def main(argv: list[str] | None = None) -> int:
     except (InputError, *USER_ERRORS) as e:
         _out(f"error: {first_line(e, 400)}", err)
         return 2
+    except OSError as e:  # a path the command cannot create or open (read-only, no permission, no space)
+        if e.filename is None or not USER_ERRORS:
+            raise
+        _out(f"error: {e.filename}: {e.strerror or first_line(e)}", err)
+        return 2
     if code == 130:  # typer turned a Ctrl-C outside the commands' own handlers into exit code 130
         _out(f"interrupted: {NOTHING_HALF_WRITTEN}", err)
     return code if isinstance(code, int) else 0

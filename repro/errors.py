@@ -23,6 +23,15 @@ class DamagedFileError(ReproUsageError):
         super().__init__(f"{self.path} is {state} ({problem}): {fix}")
 
 
+class UnwritableError(ReproUsageError):
+    """An output file cannot be written (read-only, no permission, no space); the message names it."""
+
+    def __init__(self, path, error: OSError):
+        self.path = Path(path)
+        super().__init__(f"cannot write {self.path}: {error.strerror or first_line(error)} (make {self.path.parent} "
+                         "writable or write elsewhere)")
+
+
 def first_line(exc: BaseException, limit: int = 120) -> str:
     """An exception's message as one short line (its type name when it has none)."""
     lines = str(exc).strip().splitlines()

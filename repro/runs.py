@@ -60,7 +60,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
 
-from repro.errors import DamagedFileError, ReproUsageError, first_line
+from repro.errors import DamagedFileError, ReproUsageError, UnwritableError, first_line
 
 MANIFEST = "manifest.json"
 TRAIN_CSV = "train.csv.gz"
@@ -189,8 +189,11 @@ def atomic_write_bytes(path, data: bytes) -> Path:
     writer of run files and ``INDEX.csv`` (after a crash ``path`` holds the old bytes or the new, never a part,
     and no temp file is left)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as e:  # read-only, no permission, no space: name the file asked for, not the temp file
+        raise UnwritableError(path, e) from None
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
@@ -198,10 +201,23 @@ def atomic_write_bytes(path, data: bytes) -> Path:
             os.fsync(f.fileno())
         os.chmod(tmp, 0o644)  # mkstemp makes 0600; run files are meant to be shared
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(e, OSError):
+            raise UnwritableError(path, e) from None
         raise
     return path
+
+
+def write_if_changed(path, text: str) -> Path:
+    """:func:`atomic_write_text` unless ``path`` holds ``text`` already (a read-only file that is up to date
+    needs no write)."""
+    try:
+        if Path(path).read_text() == text:
+            return Path(path)
+    except (OSError, UnicodeDecodeError):
+        pass
+    return atomic_write_text(path, text)
 
 
 def atomic_write_text(path, text: str) -> Path:

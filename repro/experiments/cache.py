@@ -137,7 +137,8 @@ def _variant(cfg: dict) -> str | None:
 
 
 def write_index(data_dir: Path | str) -> Path:
-    """Rewrite ``<data_dir>/INDEX.csv`` from the manifests, atomically, sorted by run id."""
+    """Rewrite ``<data_dir>/INDEX.csv`` from the manifests, atomically, sorted by run id (an INDEX.csv that is
+    up to date is not written: a complete cache needs no write access)."""
     import csv
     import io
 
@@ -146,4 +147,4 @@ def write_index(data_dir: Path | str) -> Path:
     w.writeheader()
     for row in index_rows(data_dir):
         w.writerow({k: ("" if v is None else v) for k, v in row.items()})
-    return runs.atomic_write_text(Path(data_dir) / INDEX, buf.getvalue())
+    return runs.write_if_changed(Path(data_dir) / INDEX, buf.getvalue())

@@ -110,7 +110,7 @@ def figure(n, budget: str = "full", out: Path | None = None, allow_partial: bool
 
     out.mkdir(parents=True, exist_ok=True)
     csv = out / f"{stem(art)}.csv"
-    df.to_csv(csv, index=False, float_format="%.6f", lineterminator="\n")
+    runs.atomic_write_text(csv, df.to_csv(index=False, float_format="%.6f", lineterminator="\n"))
     with paper_style() as plt:
         paths = save(render(df, plt), out, stem(art))
     _report(art.id, missing)

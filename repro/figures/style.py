@@ -49,11 +49,16 @@ def palette(n: int = 10):
 
 
 def save(fig, out: Path, stem: str) -> list[Path]:
-    out.mkdir(parents=True, exist_ok=True)
-    png, pdf = out / f"{stem}.png", out / f"{stem}.pdf"
-    fig.savefig(png, metadata=PNG_METADATA, bbox_inches="tight")
-    fig.savefig(pdf, metadata=PDF_METADATA, bbox_inches="tight")
+    import io
+
     import matplotlib.pyplot as plt
 
+    from repro import runs
+
+    paths = []
+    for ext, metadata in (("png", PNG_METADATA), ("pdf", PDF_METADATA)):
+        buf = io.BytesIO()
+        fig.savefig(buf, format=ext, metadata=metadata, bbox_inches="tight")
+        paths.append(runs.atomic_write_bytes(out / f"{stem}.{ext}", buf.getvalue()))
     plt.close(fig)
-    return [png, pdf]
+    return paths

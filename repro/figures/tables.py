@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from repro import runs
 from repro.experiments.results import LEGEND, _fmt, cell_text, declared_seeds, table_metrics  # noqa: F401
 
 METRIC_NAMES = {"collision_rate": "collision rate", "avg_speed": "avg. speed (m/s)",
@@ -87,7 +88,7 @@ def write(art, df, out: Path, missing=(), markdown=markdown, latex=latex) -> lis
     """The table's csv, md and tex (``markdown`` / ``latex``: another layout's writers, e.g. the aggregates')."""
     out.mkdir(parents=True, exist_ok=True)
     csv, md, tex = (out / f"{art.id}.{ext}" for ext in ("csv", "md", "tex"))
-    df.to_csv(csv, index=False, float_format=CSV_FLOAT, lineterminator="\n")
-    md.write_text(markdown(art, df, missing))
-    tex.write_text(latex(art, df))
+    runs.atomic_write_text(csv, df.to_csv(index=False, float_format=CSV_FLOAT, lineterminator="\n"))
+    runs.atomic_write_text(md, markdown(art, df, missing))
+    runs.atomic_write_text(tex, latex(art, df))
     return [csv, md, tex]
