@@ -24,6 +24,7 @@ from repro import __version__, paths
 from repro.algos.config import CONFIGS
 from repro.config import union_options
 from repro.experiments.registry import T_N
+from repro.scenario import TN_MAX
 
 try:  # typer >= 0.24 vendors click
     from typer._click.exceptions import UsageError
@@ -56,6 +57,34 @@ def _on_interrupt(saved: Callable[[], str]):
         yield
     except KeyboardInterrupt:
         raise Interrupted(saved()) from None
+
+
+TN_RANGE = f"an integer 1 to {TN_MAX} (the longest horizon the supervisor supports)"
+
+
+def horizon(text: str | None, none_ok: bool = True) -> int | None:
+    """A supervisor horizon T_n given on the command line: an integer 1..TN_MAX, or 'none' (off) when
+    ``none_ok``; checked when the command line is parsed (``typer.BadParameter`` names the option)."""
+    if text is None:
+        return None
+    t = str(text).strip().lower()
+    if none_ok and t == "none":
+        return None
+    if not t.isdigit() or not 1 <= int(t) <= TN_MAX:
+        raise typer.BadParameter(f"takes {TN_RANGE}" + (" or 'none'" if none_ok else "") + f", got {text!r}")
+    return int(t)
+
+
+def _horizons(text: str, none_ok: bool = True) -> list[int | None]:
+    """A comma list of --tn values (each checked as :func:`horizon` checks one)."""
+    out = [horizon(t, none_ok) for t in str(text).split(",") if t.strip()]
+    if not out:
+        raise typer.BadParameter(f"takes a comma list of horizons, got {text!r}")
+    return out
+
+
+def _horizon_option(default, text: str) -> typer.Option:
+    return typer.Option(default, "--tn", callback=lambda v: "run" if v is None else horizon(v), help=text)
 
 
 NOTHING_HALF_WRITTEN = "nothing is half-written (every file is written atomically)"
@@ -96,7 +125,7 @@ TRAIN_HELP = {"lr": "Learning rate: RMSprop's (ma2c, maa2c), mappo's actor's (Ad
               "variant": "Benchmark implementation (mappo, maacktr): standard (the published algorithm: MAPPO of Yu "
                          "et al. 2022, K-FAC at lr 0.25; the default) or coded (the authors' code, as in the runs "
                          "cached before the variants existed).",
-              "tn": "Safety-supervisor horizon T_n in policy steps: an integer >= 1 (omit it for no supervisor; "
+              "tn": f"Safety-supervisor horizon T_n in policy steps: {TN_RANGE} (omit it for no supervisor; "
                     "ma2c only).",
               "w_c": "Collision penalty weight w_c of the reward: a number >= 0.",
               "w_l": "Lane-change cost weight w_l of the reward, >= 0 (r_l = -1 per executed valid lane change); "
@@ -147,9 +176,8 @@ def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."
           progress: bool = typer.Option(True, help="Show a progress bar."),
           force: bool = typer.Option(False, "--force", help="Re-test a run that has a test.json already (rewrites "
                                                             "test.csv and test.json)."),
-          tn: str = typer.Option(None, "--tn", help="Test under this supervisor horizon instead of the run's own: "
-                                                    "an integer >= 1 or 'none' (off); prints the summary, writes "
-                                                    "nothing."),
+          tn: str = _horizon_option(None, f"Test under this supervisor horizon instead of the run's own: "
+                                          f"{TN_RANGE}, or 'none' (off); prints the summary, writes nothing."),
           supervisor_mode: str = typer.Option(None, "--supervisor-mode",
                                               help="With --tn: the supervisor tested, paper (Algorithm 1) or "
                                                    "legacy (the authors' code, docs/supervisor.md); default the "
@@ -169,20 +197,17 @@ def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."
         raise InputError(f"{run}: training unfinished (manifest status {manifest.get('status')!r}, episode "
                          f"{manifest.get('episodes_done', 0)}): the same repro train command resumes it")
     runs.check_model(run)
-    if supervisor_mode is not None and tn is None:
+    if supervisor_mode is not None and tn == "run":
         raise InputError("--supervisor-mode needs --tn (the horizon to test under)")
     from repro.scenario import SUPERVISOR_MODES
 
     if supervisor_mode is not None and supervisor_mode not in SUPERVISOR_MODES:
         raise InputError(f"--supervisor-mode takes {' or '.join(SUPERVISOR_MODES)}, got {supervisor_mode!r}")
-    if tn is not None:
+    if tn != "run":
         from repro.experiments.horizon_swap import evaluate_with_horizon
 
-        horizon = None if tn.strip().lower() == "none" else int(tn) if tn.strip().isdigit() else 0
-        if horizon is not None and horizon < 1:
-            raise InputError(f"--tn takes a horizon >= 1 or 'none', got {tn!r}")
         with _on_interrupt(lambda: "nothing written (--tn writes nothing)"):
-            summary = evaluate_with_horizon(run, horizon, supervisor_mode)
+            summary = evaluate_with_horizon(run, tn, supervisor_mode)
     elif runs.is_complete(run) and not force:
         runs.read_run_csv(run, runs.TEST_CSV, manifest)  # the cached result's episodes as their contract says
         summary = runs.read_test_summary(run)
@@ -350,8 +375,8 @@ def rollout(backend: str = typer.Option("highway", help="fast or highway."),
                                                     "(e.g. data/runs/<run>): its trained policy, sampled."),
             lanes: int = typer.Option(None, help="Through lanes: 1 (the paper's main scenario) or 2 (§V-G); "
                                                  "default 1, or the policy run's."),
-            tn: str = typer.Option(None, "--tn", help="Safety supervisor horizon T_n ('none' = off); default off, "
-                                                      "or the policy run's own."),
+            tn: str = _horizon_option(None, f"Safety supervisor horizon T_n: {TN_RANGE}, or 'none' (off); default "
+                                            "off, or the policy run's own."),
             out: Path = typer.Option(None, help="CSV of per-step vehicle states and rewards (default rollout.csv "
                                                 "when no --video is asked for)."),
             video: Path = typer.Option(None, "--video", help="Video of the episode, one frame per 1/15 s sub-step "
@@ -362,14 +387,9 @@ def rollout(backend: str = typer.Option("highway", help="fast or highway."),
     from repro.envs import make_env
     from repro.sim.rollout import rollout as run_rollout
 
-    horizon = "run"
-    if tn is not None:
-        horizon = None if tn.strip().lower() == "none" else int(tn) if tn.strip().isdigit() else 0
-        if horizon is not None and horizon < 1:
-            raise InputError(f"--tn takes a horizon >= 1 or 'none', got {tn!r}")
     if video is not None and video.suffix.lower() not in (".gif", ".mp4"):
         raise InputError(f"--video must name a .gif or .mp4 file, got {video.name!r}")
-    make_act, config, title = _rollout_policy(policy, seed, lanes, horizon)
+    make_act, config, title = _rollout_policy(policy, seed, lanes, tn)
     if out is None and video is None:
         out = Path("rollout.csv")
     out, video = _out_path(out, "--out", is_dir=False), _out_path(video, "--video", is_dir=False)
@@ -453,7 +473,8 @@ def bench_sim(mode: str = typer.Option("hard", help="easy, medium or hard."),
 
 @bench_app.command("supervisor")
 def bench_supervisor(modes: str = typer.Option("easy,medium,hard", help="Comma-separated modes."),
-                     tns: str = typer.Option(",".join(map(str, T_N)), help="Comma-separated horizons T_n."),
+                     tns: str = typer.Option(",".join(map(str, T_N)), callback=lambda v: _horizons(v, False),
+                                             help=f"Comma-separated horizons T_n, each {TN_RANGE}."),
                      states: int = typer.Option(1000, min=1, help="States per (mode, T_n) for the timing."),
                      episodes: int = typer.Option(100, min=1, help="Episodes per collision-rate cell."),
                      as_json: bool = typer.Option(False, "--json", help="Print JSON lists.")):
@@ -462,13 +483,14 @@ def bench_supervisor(modes: str = typer.Option("easy,medium,hard", help="Comma-s
     from repro.safety.bench import bench_supervisor as run
     from repro.safety.bench import print_supervisor
 
-    result = run(_csv(modes, str), _csv(tns, int), states, episodes)
+    result = run(_csv(modes, str), tns, states, episodes)
     _print_json(result) if as_json else print_supervisor(result, console)
 
 
 @bench_app.command("train")
 def bench_train(modes: str = typer.Option("easy,medium,hard", help="Comma-separated modes."),
-                tns: str = typer.Option("none,8", help="Comma-separated T_n ('none' = no supervisor)."),
+                tns: str = typer.Option("none,8", callback=lambda v: _horizons(v),
+                                        help=f"Comma-separated T_n, each {TN_RANGE} or 'none' (no supervisor)."),
                 episodes: int = typer.Option(500, help="Training episodes per cell."),
                 algo: str = typer.Option("ma2c", help="ma2c, or a benchmark: maa2c, mappo, maacktr (use --tns none)."),
                 as_json: bool = typer.Option(False, "--json", help="Print a JSON list.")):
@@ -477,8 +499,7 @@ def bench_train(modes: str = typer.Option("easy,medium,hard", help="Comma-separa
     from repro.algos.bench import bench_train as run
     from repro.algos.bench import print_train
 
-    tn_list = [None if t.lower() == "none" else _csv(t, int)[0] for t in _csv(tns, str)]
-    result = run(_csv(modes, str), tn_list, episodes, algo=algo)
+    result = run(_csv(modes, str), tns, episodes, algo=algo)
     _print_json(result) if as_json else print_train(result, console)
 
 

@@ -52,6 +52,9 @@ SCENE_FEATURES = 6  # rows of MergeEnv.scene_state: presence, is_cav, x, y, vx, 
 # Its variants (repro.safety): the paper's Algorithm 1 predicted with the simulator (DECISIONS.md §4) and the
 # authors' code with its quirks (reference-code.md §6; docs/supervisor.md, "Legacy mode").
 SUPERVISOR_MODES = ("paper", "legacy")
+# The longest safety-supervisor horizon T_n in policy steps: Table II's longest, what both supervisors'
+# workspaces are sized for; every --tn is bounded by it (a longer one costs minutes per episode).
+TN_MAX = 14
 
 
 def obs_shape(lanes: int = 1) -> tuple[int, int]:

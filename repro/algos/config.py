@@ -18,7 +18,7 @@ from typing import ClassVar
 
 from repro.algorithms import ALGORITHMS, EVAL_ONLY, TRAINED
 from repro.runs import LATER_FIELDS
-from repro.scenario import DENSITY_BY_LANES, LANE_COUNTS, MAX_CAV_BY_LANES, MODES, SUPERVISOR_MODES  # noqa: F401
+from repro.scenario import DENSITY_BY_LANES, LANE_COUNTS, MAX_CAV_BY_LANES, MODES, SUPERVISOR_MODES, TN_MAX  # noqa: F401
 
 REWARDS = ("local", "global")
 BACKENDS = ("fast", "highway")
@@ -439,7 +439,8 @@ def _check_run_fields(cfg, algos, supervisor: bool = False, eval_only: bool = Fa
     _check(cfg.reward in REWARDS, f"unknown reward {cfg.reward!r}; choose 'local' or 'global'")
     _check(cfg.backend in BACKENDS, f"unknown backend {cfg.backend!r}; choose 'fast' or 'highway'")
     if supervisor:
-        _check(cfg.tn is None or cfg.tn >= 1, f"tn (supervisor horizon) must be >= 1 policy step, got {cfg.tn}")
+        _check(cfg.tn is None or 1 <= cfg.tn <= TN_MAX,
+               f"tn (supervisor horizon) must be 1 to {TN_MAX} policy steps, got {cfg.tn}")
     else:
         _check(cfg.tn is None, f"tn must be None for {cfg.algo}: the benchmarks run without the supervisor, "
                                f"got {cfg.tn}")

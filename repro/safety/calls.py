@@ -9,7 +9,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from repro.scenario import MAX_CAV_ALL
+from repro.scenario import MAX_CAV_ALL, TN_MAX
 
 
 class KernelSupervisor(ABC):
@@ -26,8 +26,8 @@ class KernelSupervisor(ABC):
     draw: Callable[..., tuple]
 
     def __init__(self, tn: int):
-        if int(tn) < 1:
-            raise ValueError(f"supervisor horizon T_n must be >= 1 policy step, got {tn}")
+        if not 1 <= int(tn) <= TN_MAX:
+            raise ValueError(f"supervisor horizon T_n must be 1 to {TN_MAX} policy steps, got {tn}")
         self.tn = int(tn)
         self._workspace = None
 
@@ -39,7 +39,7 @@ class KernelSupervisor(ABC):
         ws = self._workspace
         n_max = state.f.shape[1]
         if ws is None or not ws.fits(n_max, state.n_cav, self.tn):
-            ws = self._workspace = self.workspace_cls(n_max, max(state.n_cav, MAX_CAV_ALL), max(self.tn, 14))
+            ws = self._workspace = self.workspace_cls(n_max, max(state.n_cav, MAX_CAV_ALL), max(self.tn, TN_MAX))
         return ws
 
     def step(self, env, proposed: np.ndarray) -> tuple[np.ndarray, float]:

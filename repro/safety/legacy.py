@@ -40,6 +40,7 @@ import numpy as np
 from numba import njit
 
 from repro.safety.calls import KernelSupervisor
+from repro.scenario import TN_MAX
 from repro.sim import dynamics as dyn
 from repro.sim import road, rules
 
@@ -274,7 +275,7 @@ class Workspace:
     """Preallocated scratch and outputs of :func:`legacy_kernel` for up to ``n_max`` vehicles, ``cav_max`` CAVs
     and horizons up to ``tn_max`` policy steps."""
 
-    def __init__(self, n_max: int, cav_max: int, tn_max: int = 14):
+    def __init__(self, n_max: int, cav_max: int, tn_max: int = TN_MAX):
         self.n_max, self.cav_max, self.tn_max = n_max, cav_max, tn_max
         c, nsub = max(cav_max, 1), 3 * tn_max
         self.fs = np.zeros((dyn.NF, n_max))
@@ -352,7 +353,7 @@ def decide(state, proposed, tn: int, prio_u, gain, report: bool = False, workspa
         raise ValueError(f"expected {n_cav} proposed actions, got {proposed.shape[0]}")
     n_max = state.f.shape[1]
     ws = workspace if workspace is not None and workspace.fits(n_max, n_cav, tn) else \
-        Workspace(n_max, max(n_cav, 1), max(tn, 14))
+        Workspace(n_max, max(n_cav, 1), max(tn, TN_MAX))
     prio_u = np.ascontiguousarray(prio_u, np.float64)
     gain = np.ascontiguousarray(gain, np.float64)
     t0 = time.perf_counter()

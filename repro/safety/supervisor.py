@@ -46,6 +46,7 @@ import numpy as np
 from numba import njit
 
 from repro.safety.calls import KernelSupervisor
+from repro.scenario import TN_MAX
 from repro.sim import dynamics as dyn
 from repro.sim import road, rules
 
@@ -683,7 +684,7 @@ class Workspace:
     """Preallocated scratch and output arrays of :func:`decide_kernel` for states of up to ``n_max``
     vehicles, ``cav_max`` CAVs and horizons up to ``tn_max`` policy steps."""
 
-    def __init__(self, n_max: int, cav_max: int, tn_max: int = 14):
+    def __init__(self, n_max: int, cav_max: int, tn_max: int = TN_MAX):
         self.n_max, self.cav_max, self.tn_max = n_max, cav_max, tn_max
         c = max(cav_max, 1)
         phases = 4 * 3 * tn_max
@@ -779,7 +780,7 @@ def decide(state, proposed, last_executed, tn: int, sigma, gain, report: bool = 
     gain = np.ascontiguousarray(gain, np.float64)
     n_max = state.f.shape[1]
     ws = workspace if workspace is not None and workspace.fits(n_max, n_cav, tn) else \
-        Workspace(n_max, n_cav, max(tn, 14))
+        Workspace(n_max, n_cav, max(tn, TN_MAX))
     traj = None
     if report:
         traj = np.full((n_cav, rules.N_ACTIONS, 3 * tn + 1, n_max, 2), np.nan)
