@@ -412,9 +412,11 @@ def rollout(backend: str = typer.Option("highway", help="fast or highway."),
 
 def _rollout_policy(policy: str, seed: int, lanes: int | None, horizon):
     """(fresh-actor factory, make_env config, label) of ``repro rollout --policy``."""
-    if policy in ("idle", "random"):
+    from repro.sim.rollout import POLICIES, actor
+
+    if policy in POLICIES:  # a fresh actor each time: the CSV and the video play the same episode
         config = {"lanes": 1 if lanes is None else lanes, "tn": None if horizon == "run" else horizon}
-        return (lambda: policy), config, f"{policy} policy"
+        return (lambda: actor(policy, seed)), config, f"{policy} policy"
     if not Path(policy).is_dir():
         raise InputError(f"unknown policy {policy!r}; choose idle, random or a run directory")
     from repro.experiments.replay import load_run, rollout_actor

@@ -433,3 +433,15 @@ def test_a_real_ctrl_c_stops_a_parallel_sweep_at_once(tmp_path):
     finally:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
+
+
+@pytest.mark.parametrize("policy", ["idle", "random"])
+def test_rollout_video_works_with_the_scripted_policies(capsys, tmp_path, policy):
+    """`rollout --video` with idle / random (it once handed the policy's name to the video as the actor); the CSV
+    and the video play the same episode."""
+    gif, out = tmp_path / "ep.gif", tmp_path / "ep.csv"
+    code, stdout, err = run(capsys, "rollout", "--backend", "fast", "--mode", "easy", "--policy", policy, "--seed", 3,
+                            "--video", gif, "--out", out)
+    assert code == 0, err
+    steps = int(stdout.split(" policy steps")[0].rsplit(" ", 1)[1])
+    assert gif.stat().st_size > 0 and steps == int(out.read_text().splitlines()[-1].split(",")[0])
