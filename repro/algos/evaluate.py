@@ -134,7 +134,7 @@ class _Advance:
         obs, reward, terminated, truncated, info = self.env.step(actions)
         self.obs, self.reward, self.action_mask, self.info = obs, reward, info["action_mask"], info
         self.global_reward, self.speeds, self.executed = info["global_reward"], info["speeds"], info["executed_actions"]
-        self.interventions, self.supervisor_ms = info.get("interventions"), info.get("supervisor_ms", 0.0)
+        self.interventions, self.supervisor_ms = info.get("interventions"), getattr(self.env, "supervisor_ms", 0.0)
         self.terminated = terminated or truncated
         return self
 

@@ -139,7 +139,7 @@ class HoldPolicy:
 
 class MPCEpisodeEnv:
     """The env run_episode plays: ``step`` ignores the meta-actions and drives every CAV by the MPC through
-    ``step_commands``; ``info["supervisor_ms"]`` = the decision time (ms) of the step, no interventions.
+    ``step_commands``; ``supervisor_ms`` = the decision time (ms) of the step, no interventions.
     ``reset(seed)`` also reseeds the controller's prediction noise from SeedSequence([run seed, seed])."""
 
     def __init__(self, cfg: TrainConfig):
@@ -165,7 +165,7 @@ class MPCEpisodeEnv:
         obs, reward, terminated, truncated, info = self.env.step_commands(commands)
         self._ramp = self._ramp & ~np.asarray(info["on_main_road"], bool)
         info["interventions"] = np.zeros(self.env.n_cav, bool)
-        info["supervisor_ms"] = ms
+        self.supervisor_ms = ms  # a wall time: an attribute, as the merge env's supervisor time
         return obs, reward, terminated, truncated, info
 
     def close(self):

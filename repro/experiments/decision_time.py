@@ -3,7 +3,7 @@
 The supervisor's wall time per call depends on what else the machine does (identical computations in the
 cache differ 5x between runs), so it is not read from the runs' test episodes. This pass replays the first
 cached test episodes of a supervised run (same seeds, same policy stream: the same decisions, checked against
-test.csv), times every ``env.step`` and reads the supervisor's own time from ``info["supervisor_ms"]``. The
+test.csv), times every ``env.step`` and reads the supervisor's own time from ``env.supervisor_ms``. The
 first episode is a warm-up. Reported per run, in the run's ``timing.json`` (section ``decision_time``):
 
 - ``supervisor_ms_median``: median wall time of one supervisor call (all CAVs of a policy step);
@@ -38,7 +38,7 @@ class TimedEnv:
         t0 = time.perf_counter()
         out = self.env.step(actions)
         ms = (time.perf_counter() - t0) * 1e3
-        self.samples.append((ms, float(out[4].get("supervisor_ms", 0.0))))
+        self.samples.append((ms, float(self.env.supervisor_ms)))
         return out
 
     def close(self):

@@ -66,7 +66,8 @@ class StepResult:
 
     ``obs`` (n_cav, N, 5) float32, ``reward`` (n_cav,) the training reward, ``action_mask`` (n_cav, 5) the
     masks of the new state, ``global_reward``, ``speeds`` (n_cav,), ``executed`` (n_cav,) the executed
-    actions, ``interventions`` (bool per CAV, None without a supervisor), ``supervisor_ms``, ``terminated``.
+    actions, ``interventions`` (bool per CAV, None without a supervisor), ``supervisor_ms`` (the wall time of the
+    step's supervisor decision, also ``env.supervisor_ms``), ``terminated``.
     """
 
     __slots__ = ("obs", "reward", "action_mask", "global_reward", "speeds", "executed", "interventions",
@@ -114,6 +115,9 @@ class MergeEnv(ABC):
         self.render_mode = render_mode
         self.rng = np.random.default_rng(seed)
         self.steps = 0
+        # wall time (ms) of the last step's supervisor decision, 0.0 without one: an attribute, not in ``info``
+        # (a wall-clock value would make two identical steps' infos differ: gymnasium's determinism check)
+        self.supervisor_ms = 0.0
         self.n = self.n_cav = 0
         self.scene: Scene | None = None
         self.last_executed = np.zeros(0, np.int64)
@@ -190,8 +194,9 @@ class MergeEnv(ABC):
         obs, info = self._observe(changed)
         info["proposed_actions"] = proposed
         info["executed_actions"] = a.copy()
+        self.supervisor_ms = 0.0 if ms is None else ms
         if ms is not None:
-            info["interventions"], info["supervisor_ms"] = a != proposed, ms
+            info["interventions"] = a != proposed
         return self._outcome(obs, info)
 
     def advance(self, actions) -> StepResult:
@@ -202,7 +207,7 @@ class MergeEnv(ABC):
         r = self._result
         r.obs, r.reward, r.action_mask, r.terminated = obs, reward, info["action_mask"], terminated
         r.global_reward, r.speeds, r.executed = info["global_reward"], info["speeds"], info["executed_actions"]
-        r.interventions, r.supervisor_ms = info.get("interventions"), info.get("supervisor_ms", 0.0)
+        r.interventions, r.supervisor_ms = info.get("interventions"), self.supervisor_ms
         return r
 
     def cav_flags(self) -> tuple[np.ndarray, np.ndarray]:

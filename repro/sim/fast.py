@@ -91,6 +91,7 @@ class FastMergeEnv(MergeEnv):
         if self.supervisor is not None:
             a, sup = self.supervisor.step(self, a)
         self.steps += 1
+        self.supervisor_ms = 0.0 if sup is None else sup
         st = self.state
         crashed, glob = _env_step(st.f, st.k, st.n, st.n_cav, a, self.steps >= POLICY_STEPS, self._gain,
                                   self._weights, self._obs, self._out, self._mask_buf)
@@ -107,7 +108,7 @@ class FastMergeEnv(MergeEnv):
         info["proposed_actions"] = proposed.copy()
         if sup is not None:
             info["executed_actions"] = a.copy()
-            info["interventions"], info["supervisor_ms"] = a != proposed, sup
+            info["interventions"] = a != proposed
         return self._obs[: self.n_cav].copy(), self._reward(glob).copy(), terminated, False, info
 
     def advance(self, actions):

@@ -52,6 +52,12 @@ class MergeGymEnv(gymnasium.Env):
         info["rewards"] = rewards  # the configured training reward per agent ("local" or "global")
         return self._pad_obs(obs), float(info["global_reward"]), terminated, truncated, self._pad_info(info)
 
+    @property
+    def supervisor_ms(self) -> float:
+        """Wall time (ms) of the last step's supervisor decision (0.0 without one); not in ``info``, whose
+        values are a function of the seed and the actions."""
+        return self.env.supervisor_ms
+
     def render(self):
         return self.env.render()
 

@@ -144,7 +144,7 @@ def test_env_integration_and_determinism():
     assert info["executed_actions"].dtype == np.int64
     assert info["interventions"].dtype == np.bool_ and info["interventions"].shape == (env.n_cav,)
     np.testing.assert_array_equal(info["interventions"], info["executed_actions"] != info["proposed_actions"])
-    assert info["supervisor_ms"] >= 0.0
+    assert "supervisor_ms" not in info and env.supervisor_ms > 0.0  # a wall time: an attribute, not in info
 
 
 def test_without_a_supervisor_nothing_changes():
@@ -157,7 +157,7 @@ def test_without_a_supervisor_nothing_changes():
         _, _, term, _, info = env.step(a)
         np.testing.assert_array_equal(info["executed_actions"], a)
         np.testing.assert_array_equal(info["proposed_actions"], a)
-        assert "interventions" not in info and "supervisor_ms" not in info
+        assert "interventions" not in info and "supervisor_ms" not in info and env.supervisor_ms == 0.0
         if term:
             break
     assert env.rng.bit_generator.state == rng_state  # the supervisor's draws are the only ones per step
