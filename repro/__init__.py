@@ -62,4 +62,25 @@ def _numba_cache_dir() -> None:
     os.environ["NUMBA_CACHE_DIR"] = str(base / digest.hexdigest()[:16])
 
 
+# Wall time of the first compile of the simulator's and the supervisor's kernels into an empty cache (repro
+# figure 5 on a fresh clone, 2-core machine under load: see note_numba_compile).
+COMPILE_SECONDS = 100
+
+
+def note_numba_compile() -> None:
+    """Say on stderr, once per process tree and only to a terminal, that the compiled kernels are not cached
+    yet for this code (a fresh clone, an edited kernel): the command compiles them first, once."""
+    import os
+    import sys
+    from pathlib import Path
+
+    cache = os.environ.get("NUMBA_CACHE_DIR")
+    if not cache or os.environ.get("REPRO_COMPILE_NOTED"):
+        return
+    os.environ["REPRO_COMPILE_NOTED"] = "1"  # inherited by worker processes: one line per command
+    if sys.stderr.isatty() and not any(Path(cache).rglob("*.nbi")):
+        sys.stderr.write(f"compiling the simulator (numba, once for this version of the code: about "
+                         f"{COMPILE_SECONDS} s; cached in {cache})\n")
+
+
 _numba_cache_dir()

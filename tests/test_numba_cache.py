@@ -41,3 +41,19 @@ def test_module_level_imports_are_followed_transitively(tmp_path):
         (pkg / name).write_text(text)
     assert _names(repro.numba_sources(pkg), pkg) == {"kernel.py", "__init__.py", "sub/__init__.py", "sub/consts.py",
                                                       "sub/helper.py", "other.py", "deep.py"}
+
+
+def test_an_empty_cache_is_announced_once_to_a_terminal(tmp_path, monkeypatch, capsys):
+    import sys
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv("REPRO_COMPILE_NOTED", raising=False)
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    repro.note_numba_compile()
+    repro.note_numba_compile()
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("compiling the simulator (numba, once") and str(tmp_path) in lines[0]
+    monkeypatch.delenv("REPRO_COMPILE_NOTED")
+    (tmp_path / "k.nbi").write_bytes(b"")  # a cache with kernels in it: nothing to say
+    repro.note_numba_compile()
+    assert capsys.readouterr().err == ""

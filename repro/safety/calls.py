@@ -26,6 +26,9 @@ class KernelSupervisor(ABC):
     draw: Callable[..., tuple]
 
     def __init__(self, tn: int):
+        import repro  # not at module level: the numba cache key follows module-level imports only
+
+        repro.note_numba_compile()
         if not 1 <= int(tn) <= TN_MAX:
             raise ValueError(f"supervisor horizon T_n must be 1 to {TN_MAX} policy steps, got {tn}")
         self.tn = int(tn)

@@ -27,6 +27,9 @@ class FastMergeEnv(MergeEnv):
     backend = "fast"
 
     def __init__(self, mode: str = "easy", **config):
+        import repro  # not at module level: the numba cache key follows module-level imports only
+
+        repro.note_numba_compile()
         super().__init__(mode, **config)
         w = self.weights
         self._weights = np.array([w.w_c, w.w_s, w.w_h, w.w_m, w.w_l], np.float64)
