@@ -460,16 +460,15 @@ def check_model(run_dir) -> None:
             raise DamagedFileError(Path(run_dir) / MODEL, "not a state_dict", "restore it or train the run again")
 
 
-def read_test_summary(run_dir) -> dict:
-    """test.json of a tested run (``DamagedFileError`` when unreadable)."""
-    p = Path(run_dir) / TEST_JSON
+def read_test_summary(run_dir, name: str = TEST_JSON) -> dict:
+    """test.json (or another test summary ``name``) of a tested run (``DamagedFileError`` when unreadable)."""
+    p = Path(run_dir) / name
     try:
         summary = json.loads(p.read_text())
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise DamagedFileError(p, f"not valid JSON: {first_line(e)}", "re-test the run: repro eval RUN --force") \
-            from None
+        raise DamagedFileError(p, f"not valid JSON: {first_line(e)}", retest_fix(run_dir)) from None
     if not isinstance(summary, dict):
-        raise DamagedFileError(p, "not a JSON object", "re-test the run: repro eval RUN --force")
+        raise DamagedFileError(p, "not a JSON object", retest_fix(run_dir))
     return summary
 
 
@@ -504,14 +503,16 @@ def rerecord_fix(run_dir) -> str:
 
 
 def declared_in(summary: str):
-    """Row count of a test file: the ``episodes`` its summary JSON declares (an unreadable summary is named by its
-    own reader, :func:`read_test_summary`)."""
+    """Row count of a test file: the ``episodes`` its summary JSON declares (None without a summary; a damaged
+    summary is a ``DamagedFileError``: the file's rows cannot be checked without it)."""
 
     def rows(manifest: dict, run_dir: Path) -> tuple[int, ...] | None:
-        try:
-            return (int(json.loads((run_dir / summary).read_text())["episodes"]),)
-        except (OSError, ValueError, KeyError, TypeError):
+        if not (run_dir / summary).is_file():
             return None
+        episodes = read_test_summary(run_dir, summary).get("episodes")
+        if not isinstance(episodes, int):
+            raise _damaged(run_dir / summary, "no integer 'episodes'", retest_fix(run_dir))
+        return (episodes,)
 
     return rows
 
@@ -651,7 +652,7 @@ def validate_run(run_dir) -> list[DamagedFileError]:
                 read_run_csv(run_dir, name, manifest)
             except DamagedFileError as e:
                 out.append(e)
-    return out
+    return list({e.path: e for e in reversed(out)}.values())[::-1]  # a file once (test.json: its own, test.csv's)
 
 
 class RunLockedError(ReproUsageError):
