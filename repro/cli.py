@@ -313,7 +313,11 @@ def compare(data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
 
 
 @app.command()
-def check(data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
+def check(run: list[str] = typer.Argument(None, help="With --rerun: re-test only these runs (run ids or run "
+                                                     "directories; default every cached run)."),
+          artifact: str = typer.Option(None, "--artifact", help=f"With --rerun: re-test only the cached runs of "
+                                                                 f"this artifact ({_artifacts()})."),
+          data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
           bounds: Path = typer.Option(None, help="Tolerance bands (default: tolerances.toml of the data directory)."),
           suggest: str = typer.Option(None, help=f"Print bands around the cached cells of this table "
                                                  f"({_artifacts('table')}) as TOML to append to the bounds file."),
@@ -338,6 +342,9 @@ def check(data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
             console.print(tolerances.to_toml(tolerances.suggest(suggest, data_dir)), end="", highlight=False,
                           markup=False, soft_wrap=True)
         return
+    if (run or artifact) and not rerun:
+        raise InputError("runs to re-test and --artifact need --rerun")
+    only = _rerun_selection(data_dir, run, artifact) if (run or artifact) else None
     loaded = tolerances.load(bounds)
     if not rerun:
         failed = _report_bands(tolerances.check(data_dir, bounds=loaded), len(loaded))
@@ -349,7 +356,7 @@ def check(data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
         with tempfile.TemporaryDirectory(prefix="repro-rerun-") as shadow, \
                 _on_interrupt(lambda: f"nothing written (the re-tests ran in a temporary directory; {data_dir} is "
                                       "untouched)"):
-            results = retest.retest_cache(data_dir, shadow, jobs=jobs)
+            results = retest.retest_cache(data_dir, shadow, jobs=jobs, only=only)
             differ = [r for r in results if not r.equal]
             for r in differ:
                 _out(f"differs: {r}", err)
@@ -358,6 +365,20 @@ def check(data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
             failed = _report_bands(tolerances.check(shadow, bounds=loaded), len(loaded)) or bool(differ)
     if failed:
         raise typer.Exit(1)
+
+
+def _rerun_selection(data_dir: Path, names, artifact: str | None) -> list[Path]:
+    """The run directories ``check --rerun RUN... --artifact NAME`` re-tests (both given: the union)."""
+    from repro.experiments import cache, registry
+
+    dirs = cache.run_dirs(data_dir, names) if names else []
+    if artifact is not None:
+        ids = [s.run_id for s in registry.get(artifact).specs()]
+        found = [data_dir / "runs" / i for i in ids if (data_dir / "runs" / i / "test.csv").is_file()]
+        if not found:
+            raise InputError(f"--artifact {artifact}: none of its {len(ids)} runs is tested in {data_dir}")
+        dirs += found
+    return dirs
 
 
 def _report_bands(violations, n_bounds: int) -> bool:

@@ -134,10 +134,11 @@ def tested_runs(data_dir: Path) -> list[Path]:
     return sorted(d for d in runs_dir.iterdir() if (d / runs.TEST_CSV).is_file() and (d / runs.MANIFEST).is_file())
 
 
-def _shadow_links(run_dir: Path, shadow_dir: Path) -> None:
+def _shadow_links(run_dir: Path, shadow_dir: Path, retested: bool = True) -> None:
+    """Link the run's files into its shadow directory: all but its test files when it is ``retested``."""
     shadow_dir.mkdir(parents=True, exist_ok=True)
     for f in run_dir.iterdir():
-        if f.name not in TESTED_FILES and f.is_file():
+        if f.is_file() and not (retested and f.name in TESTED_FILES):
             os.symlink(f.resolve(), shadow_dir / f.name)
 
 
@@ -151,17 +152,22 @@ def _retest_into(run_dir: Path, shadow_dir: Path) -> Retest:
     return Retest(run_dir.name, len(rows), differences(cached, rows_csv(rows)))
 
 
-def retest_cache(data_dir: Path | str, shadow: Path | str, jobs: int = 1, progress: bool = True) -> list[Retest]:
+def retest_cache(data_dir: Path | str, shadow: Path | str, jobs: int = 1, progress: bool = True,
+                 only=None) -> list[Retest]:
     """Re-test every tested run of ``data_dir`` into the shadow cache ``shadow`` (``shadow/runs/<id>/``: fresh
     test.csv and test.json, every other file a link to the cached one; untested runs linked as they are), with
-    ``jobs`` worker processes; one :class:`Retest` per re-tested run, in run-id order."""
+    ``jobs`` worker processes; one :class:`Retest` per re-tested run, in run-id order.  ``only``: re-test just
+    these run directories (by name)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     data_dir, shadow = Path(data_dir), Path(shadow)
     tested = tested_runs(data_dir)
+    if only is not None:  # some runs (names of run directories); the others' cached test is linked as it is
+        tested = [d for d in tested if d.name in {Path(o).name for o in only}]
+    names = {d.name for d in tested}
     for d in sorted((data_dir / "runs").iterdir()):
         if d.is_dir():
-            _shadow_links(d, shadow / "runs" / d.name)
+            _shadow_links(d, shadow / "runs" / d.name, retested=d.name in names)
     results: dict[str, Retest] = {}
     cols = (TextColumn("re-test {task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
     with Progress(*cols, disable=not progress, transient=False) as bar:

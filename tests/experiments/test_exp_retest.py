@@ -33,6 +33,15 @@ STRATIFIED = {
 # episodes reseed the controller each, so any of them replays alone.  Every episode: repro check --rerun.
 MPC_SEEDS = (40,)
 PREFIX_EPISODES = 10  # training episodes re-derived per run (the whole 400-episode prefix: test_exp_rederive)
+# The headline runs: a regression only the supervised or the benchmark code paths show moves their numbers.
+# Their first test episodes (a learned policy's test episodes share one generator stream: a prefix replays).
+HEADLINE = {
+    "table2-tn8": "ma2c-hard-local-wc200-tn8-store-proposed-s0-cur-24a9c775",  # Table II, bs + T_n = 8
+    "fig16-two-lanes-tn8": "ma2c-easy-local-wc200-tn8-lanes2-store-proposed-s0-d256c52c",  # §V-G, supervised
+    "table3-mappo-standard": "mappo-hard-global-wc200-standard-s0-b2e7ef5b",
+    "table3-maacktr-standard": "maacktr-hard-global-wc200-standard-s0-fe7d4f5d",
+}
+HEADLINE_EPISODES = 3
 
 
 @pytest.mark.parametrize("key", list(STRATIFIED))
@@ -41,6 +50,27 @@ def test_cached_model_retests_equal(key, committed_run):
     result = retest.retest(run, MPC_SEEDS if key == "mpc" else None)
     assert result.episodes == (len(MPC_SEEDS) if key == "mpc" else len(evaluate.TEST_SEEDS))
     assert result.equal, str(result)
+
+
+@pytest.mark.parametrize("key", list(HEADLINE))
+def test_headline_run_retests_its_first_episodes_exactly(key, committed_run):
+    run = committed_run(HEADLINE[key])
+    result = retest.retest(run, evaluate.TEST_SEEDS[:HEADLINE_EPISODES])
+    assert result.episodes == HEADLINE_EPISODES and result.equal, str(result)
+
+
+def test_check_rerun_retests_only_the_runs_named(capsys, tmp_path, committed_run):
+    """`repro check --rerun RUN` re-tests that run only (the others' cached tests judged as they are)."""
+    from repro.cli import main
+
+    data = tmp_path / "data"
+    (data / "runs").mkdir(parents=True)
+    for key in ("ma2c", "maa2c"):
+        (data / "runs" / STRATIFIED[key]).symlink_to(committed_run(STRATIFIED[key]))
+    (data / "tolerances.toml").write_text("")
+    code = main(["check", "--rerun", "--data-dir", str(data), STRATIFIED["ma2c"]])
+    out = capsys.readouterr().out
+    assert code == 0 and "re-tested 1 runs with the current code: 1 equal to the cache, 0 differ" in out, out
 
 
 @pytest.mark.parametrize("key", [k for k in STRATIFIED if k != "mpc"])
