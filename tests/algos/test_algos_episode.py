@@ -31,8 +31,8 @@ class FakeEnv:
         self.t += 1
         self.log.append((proposed, executed))
         info = self._info()
-        info.update(executed_actions=executed, proposed_actions=proposed,
-                    interventions=np.array([True, False]), supervisor_ms=2.0 * self.t)
+        info.update(executed_actions=executed, proposed_actions=proposed, interventions=np.array([True, False]))
+        self.supervisor_ms = 2.0 * self.t  # a wall time: the env's attribute, never in info
         obs = np.full((2, 5, 5), float(self.t), np.float32)
         terminated = self.t >= self.steps or self.t == self.crash_at
         return obs, np.array([1.0, 2.0]) * self.t, terminated, False, info
