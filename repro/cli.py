@@ -24,6 +24,7 @@ from repro import __version__, paths
 from repro.algos.config import CONFIGS
 from repro.config import union_options
 from repro.experiments.registry import T_N
+from repro.scenario import TN_MAX
 
 try:  # typer >= 0.24 vendors click
     from typer._click.exceptions import UsageError
@@ -35,6 +36,8 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
                   help="Reproduction suite for Chen et al. (IEEE T-ITS 2023): MARL on-ramp merging.")
 bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks: simulator, supervisor, training speed.")
 app.add_typer(bench_app, name="bench")
+cache_app = typer.Typer(no_args_is_help=True, help="The run cache: check it against the run contract.")
+app.add_typer(cache_app, name="cache")
 console = Console()
 err = Console(stderr=True)
 
@@ -54,6 +57,34 @@ def _on_interrupt(saved: Callable[[], str]):
         yield
     except KeyboardInterrupt:
         raise Interrupted(saved()) from None
+
+
+TN_RANGE = f"an integer 1 to {TN_MAX} (the longest horizon the supervisor supports)"
+
+
+def horizon(text: str | None, none_ok: bool = True) -> int | None:
+    """A supervisor horizon T_n given on the command line: an integer 1..TN_MAX, or 'none' (off) when
+    ``none_ok``; checked when the command line is parsed (``typer.BadParameter`` names the option)."""
+    if text is None:
+        return None
+    t = str(text).strip().lower()
+    if none_ok and t == "none":
+        return None
+    if not t.isdigit() or not 1 <= int(t) <= TN_MAX:
+        raise typer.BadParameter(f"takes {TN_RANGE}" + (" or 'none'" if none_ok else "") + f", got {text!r}")
+    return int(t)
+
+
+def _horizons(text: str, none_ok: bool = True) -> list[int | None]:
+    """A comma list of --tn values (each checked as :func:`horizon` checks one)."""
+    out = [horizon(t, none_ok) for t in str(text).split(",") if t.strip()]
+    if not out:
+        raise typer.BadParameter(f"takes a comma list of horizons, got {text!r}")
+    return out
+
+
+def _horizon_option(default, text: str) -> typer.Option:
+    return typer.Option(default, "--tn", callback=lambda v: "run" if v is None else horizon(v), help=text)
 
 
 NOTHING_HALF_WRITTEN = "nothing is half-written (every file is written atomically)"
@@ -94,7 +125,7 @@ TRAIN_HELP = {"lr": "Learning rate: RMSprop's (ma2c, maa2c), mappo's actor's (Ad
               "variant": "Benchmark implementation (mappo, maacktr): standard (the published algorithm: MAPPO of Yu "
                          "et al. 2022, K-FAC at lr 0.25; the default) or coded (the authors' code, as in the runs "
                          "cached before the variants existed).",
-              "tn": "Safety-supervisor horizon T_n in policy steps: an integer >= 1 (omit it for no supervisor; "
+              "tn": f"Safety-supervisor horizon T_n in policy steps: {TN_RANGE} (omit it for no supervisor; "
                     "ma2c only).",
               "w_c": "Collision penalty weight w_c of the reward: a number >= 0.",
               "w_l": "Lane-change cost weight w_l of the reward, >= 0 (r_l = -1 per executed valid lane change); "
@@ -145,9 +176,8 @@ def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."
           progress: bool = typer.Option(True, help="Show a progress bar."),
           force: bool = typer.Option(False, "--force", help="Re-test a run that has a test.json already (rewrites "
                                                             "test.csv and test.json)."),
-          tn: str = typer.Option(None, "--tn", help="Test under this supervisor horizon instead of the run's own: "
-                                                    "an integer >= 1 or 'none' (off); prints the summary, writes "
-                                                    "nothing."),
+          tn: str = _horizon_option(None, f"Test under this supervisor horizon instead of the run's own: "
+                                          f"{TN_RANGE}, or 'none' (off); prints the summary, writes nothing."),
           supervisor_mode: str = typer.Option(None, "--supervisor-mode",
                                               help="With --tn: the supervisor tested, paper (Algorithm 1) or "
                                                    "legacy (the authors' code, docs/supervisor.md); default the "
@@ -165,17 +195,22 @@ def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."
         raise InputError(f"--test-set takes paper or power, got {test_set!r}")
     manifest = _run_manifest(run)
     if not runs.is_trained(run):
+        holder = runs.lock_holder(run)
+        if holder is not None:
+            raise InputError(f"{run} is being trained by process {holder} (episode {manifest.get('episodes_done', 0)}"
+                             f" of {manifest.get('config', {}).get('episodes', '?')}): test it when its training "
+                             "has finished")
         raise InputError(f"{run}: training unfinished (manifest status {manifest.get('status')!r}, episode "
                          f"{manifest.get('episodes_done', 0)}): the same repro train command resumes it")
     runs.check_model(run)
-    if supervisor_mode is not None and tn is None:
+    if supervisor_mode is not None and tn == "run":
         raise InputError("--supervisor-mode needs --tn (the horizon to test under)")
     from repro.scenario import SUPERVISOR_MODES
 
     if supervisor_mode is not None and supervisor_mode not in SUPERVISOR_MODES:
         raise InputError(f"--supervisor-mode takes {' or '.join(SUPERVISOR_MODES)}, got {supervisor_mode!r}")
     if test_set == "power":
-        if tn is not None:
+        if tn != "run":
             raise InputError("--test-set power plays the run's own supervisor setting: drop --tn")
         cached = (run / runs.POWER_CSV).exists() and not force
         with _on_interrupt(lambda: f"{run / runs.POWER_PARTIAL_CSV} keeps the finished chunks; the same command "
@@ -185,15 +220,13 @@ def eval_(run: Path = typer.Argument(..., help="Run directory of a trained run."
             _out(f"cached result: {run / runs.POWER_CSV} (--force re-tests)", err)
         _print_json(summary)
         return
-    if tn is not None:
+    if tn != "run":
         from repro.experiments.horizon_swap import evaluate_with_horizon
 
-        horizon = None if tn.strip().lower() == "none" else int(tn) if tn.strip().isdigit() else 0
-        if horizon is not None and horizon < 1:
-            raise InputError(f"--tn takes a horizon >= 1 or 'none', got {tn!r}")
         with _on_interrupt(lambda: "nothing written (--tn writes nothing)"):
-            summary = evaluate_with_horizon(run, horizon, supervisor_mode)
+            summary = evaluate_with_horizon(run, tn, supervisor_mode)
     elif runs.is_complete(run) and not force:
+        runs.read_run_csv(run, runs.TEST_CSV, manifest)  # the cached result's episodes as their contract says
         summary = runs.read_test_summary(run)
         _out(f"cached result: {run / runs.TEST_JSON} (--force re-tests)", err)
     else:
@@ -302,7 +335,11 @@ def compare(data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
 
 
 @app.command()
-def check(data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
+def check(run: list[str] = typer.Argument(None, help="With --rerun: re-test only these runs (run ids or run "
+                                                     "directories; default every cached run)."),
+          artifact: str = typer.Option(None, "--artifact", help=f"With --rerun: re-test only the cached runs of "
+                                                                 f"this artifact ({_artifacts()})."),
+          data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
           bounds: Path = typer.Option(None, help="Tolerance bands (default: tolerances.toml of the data directory)."),
           suggest: str = typer.Option(None, help=f"Print bands around the cached cells of this table "
                                                  f"({_artifacts('table')}) as TOML to append to the bounds file."),
@@ -327,6 +364,9 @@ def check(data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
             console.print(tolerances.to_toml(tolerances.suggest(suggest, data_dir)), end="", highlight=False,
                           markup=False, soft_wrap=True)
         return
+    if (run or artifact) and not rerun:
+        raise InputError("runs to re-test and --artifact need --rerun")
+    only = _rerun_selection(data_dir, run, artifact) if (run or artifact) else None
     loaded = tolerances.load(bounds)
     if not rerun:
         failed = _report_bands(tolerances.check(data_dir, bounds=loaded), len(loaded))
@@ -338,7 +378,7 @@ def check(data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
         with tempfile.TemporaryDirectory(prefix="repro-rerun-") as shadow, \
                 _on_interrupt(lambda: f"nothing written (the re-tests ran in a temporary directory; {data_dir} is "
                                       "untouched)"):
-            results = retest.retest_cache(data_dir, shadow, jobs=jobs)
+            results = retest.retest_cache(data_dir, shadow, jobs=jobs, only=only)
             differ = [r for r in results if not r.equal]
             for r in differ:
                 _out(f"differs: {r}", err)
@@ -347,6 +387,20 @@ def check(data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
             failed = _report_bands(tolerances.check(shadow, bounds=loaded), len(loaded)) or bool(differ)
     if failed:
         raise typer.Exit(1)
+
+
+def _rerun_selection(data_dir: Path, names, artifact: str | None) -> list[Path]:
+    """The run directories ``check --rerun RUN... --artifact NAME`` re-tests (both given: the union)."""
+    from repro.experiments import cache, registry
+
+    dirs = cache.run_dirs(data_dir, names) if names else []
+    if artifact is not None:
+        ids = [s.run_id for s in registry.get(artifact).specs()]
+        found = [data_dir / "runs" / i for i in ids if (data_dir / "runs" / i / "test.csv").is_file()]
+        if not found:
+            raise InputError(f"--artifact {artifact}: none of its {len(ids)} runs is tested in {data_dir}")
+        dirs += found
+    return dirs
 
 
 def _report_bands(violations, n_bounds: int) -> bool:
@@ -364,8 +418,8 @@ def rollout(backend: str = typer.Option("highway", help="fast or highway."),
                                                     "(e.g. data/runs/<run>): its trained policy, sampled."),
             lanes: int = typer.Option(None, help="Through lanes: 1 (the paper's main scenario) or 2 (§V-G); "
                                                  "default 1, or the policy run's."),
-            tn: str = typer.Option(None, "--tn", help="Safety supervisor horizon T_n ('none' = off); default off, "
-                                                      "or the policy run's own."),
+            tn: str = _horizon_option(None, f"Safety supervisor horizon T_n: {TN_RANGE}, or 'none' (off); default "
+                                            "off, or the policy run's own."),
             out: Path = typer.Option(None, help="CSV of per-step vehicle states and rewards (default rollout.csv "
                                                 "when no --video is asked for)."),
             video: Path = typer.Option(None, "--video", help="Video of the episode, one frame per 1/15 s sub-step "
@@ -376,14 +430,9 @@ def rollout(backend: str = typer.Option("highway", help="fast or highway."),
     from repro.envs import make_env
     from repro.sim.rollout import rollout as run_rollout
 
-    horizon = "run"
-    if tn is not None:
-        horizon = None if tn.strip().lower() == "none" else int(tn) if tn.strip().isdigit() else 0
-        if horizon is not None and horizon < 1:
-            raise InputError(f"--tn takes a horizon >= 1 or 'none', got {tn!r}")
     if video is not None and video.suffix.lower() not in (".gif", ".mp4"):
         raise InputError(f"--video must name a .gif or .mp4 file, got {video.name!r}")
-    make_act, config, title = _rollout_policy(policy, seed, lanes, horizon)
+    make_act, config, title = _rollout_policy(policy, seed, lanes, tn)
     if out is None and video is None:
         out = Path("rollout.csv")
     out, video = _out_path(out, "--out", is_dir=False), _out_path(video, "--video", is_dir=False)
@@ -406,9 +455,11 @@ def rollout(backend: str = typer.Option("highway", help="fast or highway."),
 
 def _rollout_policy(policy: str, seed: int, lanes: int | None, horizon):
     """(fresh-actor factory, make_env config, label) of ``repro rollout --policy``."""
-    if policy in ("idle", "random"):
+    from repro.sim.rollout import POLICIES, actor
+
+    if policy in POLICIES:  # a fresh actor each time: the CSV and the video play the same episode
         config = {"lanes": 1 if lanes is None else lanes, "tn": None if horizon == "run" else horizon}
-        return (lambda: policy), config, f"{policy} policy"
+        return (lambda: actor(policy, seed)), config, f"{policy} policy"
     if not Path(policy).is_dir():
         raise InputError(f"unknown policy {policy!r}; choose idle, random or a run directory")
     from repro.experiments.replay import load_run, rollout_actor
@@ -422,6 +473,35 @@ def _rollout_policy(policy: str, seed: int, lanes: int | None, horizon):
     if horizon != "run":
         config["tn"] = horizon
     return (lambda: rollout_actor(run, seed)), config, f"policy {run.path.name}"
+
+
+@cache_app.command("verify")
+def cache_verify(run: list[str] = typer.Argument(None, help="Run ids or run directories (default: every run of "
+                                                           "the cache)."),
+                 data_dir: Path = typer.Option(None, help=DATA_DIR_HELP)):
+    """Check cached runs against their manifests: every file the run contract declares (columns, row counts,
+    values), test.json, model.pt (it loads; its SHA-256 when the manifest records model_sha256); a table of
+    the damaged files, exit 1 if there is one."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+    from rich.table import Table
+
+    from repro.experiments import cache
+
+    dirs = cache.run_dirs(paths.cached_data_dir(data_dir), run)
+    with Progress(TextColumn("verify"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), console=err,
+                  transient=True) as bar:
+        task = bar.add_task("runs", total=len(dirs))
+        damaged = cache.verify(dirs, on_run=lambda: bar.advance(task))
+    if damaged:
+        t = Table(title=f"{len(damaged)} of {len(dirs)} runs damaged")
+        for column in ("run", "file", "problem", "fix"):
+            t.add_column(column, overflow="fold")
+        for name, errors in damaged.items():
+            for e in errors:
+                t.add_row(name, e.path.name, getattr(e, "problem", str(e)), getattr(e, "fix", ""))
+        console.print(t, highlight=False, markup=False)
+        raise typer.Exit(1)
+    _out(f"{len(dirs)} runs verified: no damaged file")
 
 
 @bench_app.command("sim")
@@ -438,7 +518,8 @@ def bench_sim(mode: str = typer.Option("hard", help="easy, medium or hard."),
 
 @bench_app.command("supervisor")
 def bench_supervisor(modes: str = typer.Option("easy,medium,hard", help="Comma-separated modes."),
-                     tns: str = typer.Option(",".join(map(str, T_N)), help="Comma-separated horizons T_n."),
+                     tns: str = typer.Option(",".join(map(str, T_N)), callback=lambda v: _horizons(v, False),
+                                             help=f"Comma-separated horizons T_n, each {TN_RANGE}."),
                      states: int = typer.Option(1000, min=1, help="States per (mode, T_n) for the timing."),
                      episodes: int = typer.Option(100, min=1, help="Episodes per collision-rate cell."),
                      as_json: bool = typer.Option(False, "--json", help="Print JSON lists.")):
@@ -447,13 +528,14 @@ def bench_supervisor(modes: str = typer.Option("easy,medium,hard", help="Comma-s
     from repro.safety.bench import bench_supervisor as run
     from repro.safety.bench import print_supervisor
 
-    result = run(_csv(modes, str), _csv(tns, int), states, episodes)
+    result = run(_csv(modes, str), tns, states, episodes)
     _print_json(result) if as_json else print_supervisor(result, console)
 
 
 @bench_app.command("train")
 def bench_train(modes: str = typer.Option("easy,medium,hard", help="Comma-separated modes."),
-                tns: str = typer.Option("none,8", help="Comma-separated T_n ('none' = no supervisor)."),
+                tns: str = typer.Option("none,8", callback=lambda v: _horizons(v),
+                                        help=f"Comma-separated T_n, each {TN_RANGE} or 'none' (no supervisor)."),
                 episodes: int = typer.Option(500, help="Training episodes per cell."),
                 algo: str = typer.Option("ma2c", help="ma2c, or a benchmark: maa2c, mappo, maacktr (use --tns none)."),
                 as_json: bool = typer.Option(False, "--json", help="Print a JSON list.")):
@@ -462,8 +544,7 @@ def bench_train(modes: str = typer.Option("easy,medium,hard", help="Comma-separa
     from repro.algos.bench import bench_train as run
     from repro.algos.bench import print_train
 
-    tn_list = [None if t.lower() == "none" else _csv(t, int)[0] for t in _csv(tns, str)]
-    result = run(_csv(modes, str), tn_list, episodes, algo=algo)
+    result = run(_csv(modes, str), tns, episodes, algo=algo)
     _print_json(result) if as_json else print_train(result, console)
 
 
@@ -526,8 +607,11 @@ def main(argv: list[str] | None = None) -> int:
     except Interrupted as e:
         _out(f"interrupted: {e}", err)
         return 130
-    except typer.Abort:  # end of input at a prompt
-        _out("aborted", err)
+    except typer.Abort as e:
+        if isinstance(e.__cause__, EOFError):  # click's word for any EOFError: a file that ended early, no Ctrl-C
+            _out(f"error: a file ended early ({first_line(e.__cause__)}); repro cache verify names damaged runs", err)
+            return 2
+        _out("aborted", err)  # end of input at a prompt
         return 130
     except UsageError as e:
         if type(e).__name__ == "NoArgsIsHelpError" and e.ctx is not None:  # bare `repro`: show the help
@@ -537,6 +621,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except (InputError, *USER_ERRORS) as e:
         _out(f"error: {first_line(e, 400)}", err)
+        return 2
+    except OSError as e:  # a path the command cannot create or open (read-only, no permission, no space)
+        if e.filename is None or not USER_ERRORS:
+            raise
+        _out(f"error: {e.filename}: {e.strerror or first_line(e)}", err)
         return 2
     if code == 130:  # typer turned a Ctrl-C outside the commands' own handlers into exit code 130
         _out(f"interrupted: {NOTHING_HALF_WRITTEN}", err)

@@ -18,9 +18,18 @@ class ReproUsageError(Exception):
 class DamagedFileError(ReproUsageError):
     """A file of a run directory (or the cache) cannot be read; the message names it and the fix."""
 
-    def __init__(self, path, problem: str, fix: str):
+    def __init__(self, path, problem: str, fix: str, state: str = "unreadable"):
+        self.path, self.problem, self.fix = Path(path), problem, fix
+        super().__init__(f"{self.path} is {state} ({problem}): {fix}")
+
+
+class UnwritableError(ReproUsageError):
+    """An output file cannot be written (read-only, no permission, no space); the message names it."""
+
+    def __init__(self, path, error: OSError):
         self.path = Path(path)
-        super().__init__(f"{self.path} is unreadable ({problem}): {fix}")
+        super().__init__(f"cannot write {self.path}: {error.strerror or first_line(error)} (make {self.path.parent} "
+                         "writable or write elsewhere)")
 
 
 def first_line(exc: BaseException, limit: int = 120) -> str:

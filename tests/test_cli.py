@@ -54,11 +54,11 @@ def one_line_error(code, err, needle, exit_code=2):
     (["rollout", "--lanes", "3"], "lanes=3"),
     (["rollout", "--out", "no/such/dir/ep.csv"], "directory no/such/dir does not exist"),
     (["eval", "no/such/run"], "not a run directory"),
-    (["eval", str(DATA / "runs" / "none"), "--tn", "x"], "not a run directory"),
-    (["eval", str(CACHED), "--tn", "x"], "--tn takes a horizon >= 1 or 'none'"),
+    (["eval", str(DATA / "runs" / "none"), "--tn", "x"], "Invalid value for '--tn'"),  # parsed first
+    (["eval", str(CACHED), "--tn", "x"], "Invalid value for '--tn': takes an integer 1 to 14"),
     (["eval", str(CACHED), "--supervisor-mode", "legacy"], "--supervisor-mode needs --tn"),
     (["eval", str(CACHED), "--tn", "8", "--supervisor-mode", "x"], "--supervisor-mode takes paper or legacy"),
-    (["bench", "train", "--tns", "x"], "cannot parse"),
+    (["bench", "train", "--tns", "x"], "Invalid value for '--tns': takes an integer 1 to 14"),
     (["bench", "sim", "--episodes", "0"], "--episodes"),
     (["bench", "supervisor", "--states", "0"], "--states"),
     (["compare", "--data-dir", "no/such/data"], "no data directory no/such/data"),
@@ -103,14 +103,14 @@ def test_version(capsys):
 @pytest.mark.parametrize(("argv", "needles"), [
     (["train"], ["easy, medium or hard", "local (regional", "global", "fast (numba) or highway", "ma2c (the",
                  "maa2c, mappo, maacktr", "proposed", "executed", "1 (the paper's main scenario) or 2",
-                 "an integer >= 1", "a number >= 0"]),
+                 "an integer 1 to 14 (the longest horizon the supervisor supports)", "a number >= 0"]),
     (["sweep"], ["full (20,000 episodes) or smoke", "local (process pool) or ray", "ma2c, maa2c, mappo, maacktr, mpc",
                  "an integer >= 1", "or all: fig1, fig5, fig7, fig3, fig8, table1, fig9"]),
     (["figure"], ["full or smoke", "'list'", "fig3, fig8, fig9, fig10"]),
     (["table"], ["full or smoke", "table1, table2, table3, tableS1, tableS2, tableS3, tableS4"]),
     (["check"], ["(table1, table2, table3, tableS1, tableS2, tableS3, tableS4)", "an integer >= 1"]),
-    (["eval"], ["an integer >= 1 or 'none'"]),
-    (["rollout"], ["fast or highway", "easy, medium or hard",
+    (["eval"], ["an integer 1 to 14 (the longest horizon the supervisor supports), or 'none'"]),
+    (["rollout"], ["fast or highway", "easy, medium or hard", "an integer 1 to 14 (the longest horizon",
                    "idle, random (uniform over valid actions), or a run directory",
                    "1 (the paper's main scenario) or 2"]),
 ])
@@ -433,3 +433,15 @@ def test_a_real_ctrl_c_stops_a_parallel_sweep_at_once(tmp_path):
     finally:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
+
+
+@pytest.mark.parametrize("policy", ["idle", "random"])
+def test_rollout_video_works_with_the_scripted_policies(capsys, tmp_path, policy):
+    """`rollout --video` with idle / random (it once handed the policy's name to the video as the actor); the CSV
+    and the video play the same episode."""
+    gif, out = tmp_path / "ep.gif", tmp_path / "ep.csv"
+    code, stdout, err = run(capsys, "rollout", "--backend", "fast", "--mode", "easy", "--policy", policy, "--seed", 3,
+                            "--video", gif, "--out", out)
+    assert code == 0, err
+    steps = int(stdout.split(" policy steps")[0].rsplit(" ", 1)[1])
+    assert gif.stat().st_size > 0 and steps == int(out.read_text().splitlines()[-1].split(",")[0])

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from repro import runs
 from repro.algorithms import WITH_VARIANTS
+from repro.errors import DamagedFileError
 from repro.experiments.specs import RunSpec
 from repro.runs import RunRecord, RunStatus
 
@@ -37,13 +38,66 @@ class Cache:
                     out[d.name] = r
         return out
 
+    @cached_property
+    def damaged(self) -> dict[str, DamagedFileError]:
+        """Directory name -> the error of every run directory whose manifest.json is there but unreadable."""
+        out = {}
+        if self.runs_dir.is_dir():
+            for d in sorted(self.runs_dir.iterdir()):
+                if d.name not in self.records and (d / runs.MANIFEST).exists():
+                    try:
+                        runs.read_manifest(d)
+                    except DamagedFileError as e:
+                        out[d.name] = e
+        return out
+
     def find(self, spec: RunSpec) -> RunRecord | None:
         """The cached run of the spec (by its exact run id), or None."""
         return self.records.get(spec.run_id)
 
+    def find_intact(self, spec: RunSpec) -> RunRecord | None:
+        """:meth:`find`, raising the ``DamagedFileError`` of a run whose manifest is unreadable (a reader must
+        not call it missing)."""
+        if spec.run_id in self.damaged:
+            raise self.damaged[spec.run_id]
+        r = self.find(spec)
+        if r is not None and r.manifest.get("status") == RunStatus.COMPLETE and r.status is RunStatus.RUNNING:
+            raise DamagedFileError(r.path / runs.MODEL, "no such file, its manifest says the training is complete",
+                                   runs.retrain_fix(r.path), state="missing")
+        return r
+
     def complete(self, spec: RunSpec) -> RunRecord | None:
         r = self.find(spec)
         return r if r is not None and r.status is RunStatus.COMPLETE else None
+
+
+def run_dirs(data_dir: Path | str, names=None) -> list[Path]:
+    """The run directories of the cache (every one, or those ``names``: run ids or paths of run directories);
+    ``ReproUsageError`` for a name that is neither."""
+    from repro.errors import ReproUsageError
+
+    runs_dir = Path(data_dir) / "runs"
+    if not names:
+        return sorted(d for d in runs_dir.iterdir() if d.is_dir()) if runs_dir.is_dir() else []
+    out = []
+    for name in names:
+        d = Path(name) if Path(name).is_dir() else runs_dir / str(name)
+        if not d.is_dir():
+            raise ReproUsageError(f"{name} is neither a run directory nor a run id of {runs_dir}")
+        out.append(d)
+    return out
+
+
+def verify(dirs, on_run=None) -> dict[str, list[DamagedFileError]]:
+    """Run directory name -> its damaged files (:func:`repro.runs.validate_run`) of every damaged run of
+    ``dirs``; ``on_run()`` after each run (a progress bar)."""
+    out = {}
+    for d in dirs:
+        if damaged := runs.validate_run(d):
+            out[d.name] = damaged
+        if on_run is not None:
+            on_run()
+    return out
 
 
 def index_rows(data_dir: Path | str) -> list[dict]:
@@ -83,7 +137,8 @@ def _variant(cfg: dict) -> str | None:
 
 
 def write_index(data_dir: Path | str) -> Path:
-    """Rewrite ``<data_dir>/INDEX.csv`` from the manifests, atomically, sorted by run id."""
+    """Rewrite ``<data_dir>/INDEX.csv`` from the manifests, atomically, sorted by run id (an INDEX.csv that is
+    up to date is not written: a complete cache needs no write access)."""
     import csv
     import io
 
@@ -92,4 +147,4 @@ def write_index(data_dir: Path | str) -> Path:
     w.writeheader()
     for row in index_rows(data_dir):
         w.writerow({k: ("" if v is None else v) for k, v in row.items()})
-    return runs.atomic_write_text(Path(data_dir) / INDEX, buf.getvalue())
+    return runs.write_if_changed(Path(data_dir) / INDEX, buf.getvalue())

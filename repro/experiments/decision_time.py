@@ -3,7 +3,7 @@
 The supervisor's wall time per call depends on what else the machine does (identical computations in the
 cache differ 5x between runs), so it is not read from the runs' test episodes. This pass replays the first
 cached test episodes of a supervised run (same seeds, same policy stream: the same decisions, checked against
-test.csv), times every ``env.step`` and reads the supervisor's own time from ``info["supervisor_ms"]``. The
+test.csv), times every ``env.step`` and reads the supervisor's own time from ``env.supervisor_ms``. The
 first episode is a warm-up. Reported per run, in the run's ``timing.json`` (section ``decision_time``):
 
 - ``supervisor_ms_median``: median wall time of one supervisor call (all CAVs of a policy step);
@@ -38,7 +38,7 @@ class TimedEnv:
         t0 = time.perf_counter()
         out = self.env.step(actions)
         ms = (time.perf_counter() - t0) * 1e3
-        self.samples.append((ms, float(out[4].get("supervisor_ms", 0.0))))
+        self.samples.append((ms, float(self.env.supervisor_ms)))
         return out
 
     def close(self):
@@ -48,7 +48,6 @@ class TimedEnv:
 def measure_run(run_dir: Path | str, episodes: int = EPISODES) -> dict:
     """Replay ``episodes`` cached test episodes of a supervised run and time them (see the module doc)."""
     import numpy as np
-    import pandas as pd
 
     from repro.algos.config import from_manifest
     from repro.algos.evaluate import (
@@ -73,7 +72,7 @@ def measure_run(run_dir: Path | str, episodes: int = EPISODES) -> dict:
     policy = mod.load_policy(run_dir / runs.MODEL)
     env = TimedEnv(make_train_env(cfg))
     generator = policy_generator(cfg.seed, STREAM_TEST)
-    cached = pd.read_csv(run_dir / runs.TEST_CSV)  # pandas >= 3 parses floats round-trip
+    cached = runs.read_run_csv(run_dir, runs.TEST_CSV)  # pandas >= 3 parses floats round-trip
     timed_from = 0
     for i, seed in enumerate(TEST_SEEDS[:episodes]):
         if i == 1:

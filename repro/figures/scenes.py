@@ -201,8 +201,6 @@ def find_conflict(run_dir):
 def _supervised_run(run_dir):
     """(the cached run, indices of its final-test episodes with a supervisor replacement, in test order) of a
     paper-mode supervised run (ValueError otherwise)."""
-    import pandas as pd
-
     from repro import runs
     from repro.experiments import replay
 
@@ -211,7 +209,7 @@ def _supervised_run(run_dir):
         raise ValueError(f"{run_dir.name} has no safety supervisor")
     if getattr(run.cfg, "supervisor_mode", "paper") != "paper":  # the report replayed is the paper mode's
         raise ValueError(f"{run_dir.name}: the supervisor scenes are drawn for paper-mode supervisor runs only")
-    test = pd.read_csv(run.path / runs.TEST_CSV)
+    test = runs.read_run_csv(run.path, runs.TEST_CSV)
     return run, [int(i) for i in np.flatnonzero(test["interventions"].to_numpy() > 0)]
 
 

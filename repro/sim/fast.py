@@ -27,6 +27,9 @@ class FastMergeEnv(MergeEnv):
     backend = "fast"
 
     def __init__(self, mode: str = "easy", **config):
+        import repro  # not at module level: the numba cache key follows module-level imports only
+
+        repro.note_numba_compile()
         super().__init__(mode, **config)
         w = self.weights
         self._weights = np.array([w.w_c, w.w_s, w.w_h, w.w_m, w.w_l], np.float64)
@@ -91,6 +94,7 @@ class FastMergeEnv(MergeEnv):
         if self.supervisor is not None:
             a, sup = self.supervisor.step(self, a)
         self.steps += 1
+        self.supervisor_ms = 0.0 if sup is None else sup
         st = self.state
         crashed, glob = _env_step(st.f, st.k, st.n, st.n_cav, a, self.steps >= POLICY_STEPS, self._gain,
                                   self._weights, self._obs, self._out, self._mask_buf)
@@ -107,7 +111,7 @@ class FastMergeEnv(MergeEnv):
         info["proposed_actions"] = proposed.copy()
         if sup is not None:
             info["executed_actions"] = a.copy()
-            info["interventions"], info["supervisor_ms"] = a != proposed, sup
+            info["interventions"] = a != proposed
         return self._obs[: self.n_cav].copy(), self._reward(glob).copy(), terminated, False, info
 
     def advance(self, actions):

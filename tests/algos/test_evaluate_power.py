@@ -56,6 +56,7 @@ def test_committed_power_rows_rederive_exactly(committed_run, run_id):
 
 def test_the_power_set_resumes_byte_identical(tmp_path, committed_run, monkeypatch):
     monkeypatch.setattr(protocol, "POWER_SEEDS", protocol.POWER_SEEDS[:7])
+    monkeypatch.setattr(runs, "POWER_EPISODES", 7)  # the run contract's row count of the shortened set
     src = committed_run(COMMITTED[0])
     whole, resumed = tmp_path / "whole", tmp_path / "resumed"
     for d in (whole, resumed):
@@ -75,6 +76,7 @@ def test_the_power_set_resumes_byte_identical(tmp_path, committed_run, monkeypat
 
 def test_repro_eval_test_set_power(tmp_path, committed_run, monkeypatch, capsys):
     monkeypatch.setattr(protocol, "POWER_SEEDS", protocol.POWER_SEEDS[:3])
+    monkeypatch.setattr(runs, "POWER_EPISODES", 3)
     run = tmp_path / "run"
     shutil.copytree(committed_run(COMMITTED[1]), run,
                     ignore=shutil.ignore_patterns(runs.POWER_CSV, runs.POWER_PARTIAL_CSV))
@@ -85,3 +87,8 @@ def test_repro_eval_test_set_power(tmp_path, committed_run, monkeypatch, capsys)
     assert main(["eval", str(run), "--test-set", "huge"]) == 2
     assert "--test-set takes paper or power" in capsys.readouterr().err
     assert main(["eval", str(run), "--test-set", "power", "--tn", "3"]) == 2
+    pd.read_csv(run / runs.POWER_CSV).head(2).to_csv(run / runs.POWER_CSV, index=False)  # a truncated set
+    capsys.readouterr()
+    assert main(["eval", str(run), "--test-set", "power", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {run / runs.POWER_CSV} is damaged (2 rows, its run declares 3)"), err
