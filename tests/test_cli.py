@@ -105,10 +105,11 @@ def test_version(capsys):
                  "maa2c, mappo, maacktr", "proposed", "executed", "1 (the paper's main scenario) or 2",
                  "an integer 1 to 14 (the longest horizon the supervisor supports)", "a number >= 0"]),
     (["sweep"], ["full (20,000 episodes) or smoke", "local (process pool) or ray", "ma2c, maa2c, mappo, maacktr, mpc",
-                 "an integer >= 1", "or all: fig1, fig5, fig7, fig3, fig8, table1, fig9"]),
-    (["figure"], ["full or smoke", "'list'", "fig3, fig8, fig9, fig10"]),
-    (["table"], ["full or smoke", "table1, table2, table3, tableS1, tableS2, tableS3, tableS4"]),
-    (["check"], ["(table1, table2, table3, tableS1, tableS2, tableS3, tableS4)", "an integer >= 1"]),
+                 "an integer >= 1", "or all: fig1, fig5, fig7, fig3, fig2, fig4, fig6, fig8, table1, fig9"]),
+    (["figure"], ["full or smoke", "'list'", "fig3, fig2, fig4, fig6, fig8, fig9, fig10"]),
+    (["table"], ["full or smoke", "table1, table2, table3, tableS1, tableS2, tableS3, tableS4, tableS6, claims"]),
+    (["check"], ["(table1, table2, table3, tableS1, tableS2, tableS3, tableS4, tableS6, claims)",
+                 "an integer >= 1"]),
     (["eval"], ["an integer 1 to 14 (the longest horizon the supervisor supports), or 'none'"]),
     (["rollout"], ["fast or highway", "easy, medium or hard", "an integer 1 to 14 (the longest horizon",
                    "idle, random (uniform over valid actions), or a run directory",
@@ -269,7 +270,7 @@ def test_train_says_already_complete(capsys, tiny_run):
     ("model.pt", "truncate", "truncated, or not a PyTorch weights file", "train the run again"),
     ("manifest.json", b'{"run_id": ', "not valid JSON", "delete the run directory"),
     ("manifest.json", b"[]", "not a JSON object", "delete the run directory"),
-    ("test.json", b"{", "not valid JSON", "repro eval RUN --force"),
+    ("test.json", b"{", "not valid JSON", "repro eval --force"),
 ])
 def test_a_damaged_run_file_is_one_line_naming_it_and_the_fix(capsys, tiny_run, tmp_path, name, content, problem,
                                                               fix):
@@ -341,11 +342,11 @@ def test_ctrl_c_elsewhere_is_130_and_one_line(capsys, tmp_path, monkeypatch):
     started = []
 
     class Interrupting(FakeTrainer):  # Ctrl-C during the second run
-        def run(self, spec, data_dir, record_episode=False):
+        def run(self, spec, data_dir, record_episode=False, power=False):
             started.append(spec)
             if len(started) == 2:
                 raise KeyboardInterrupt
-            return super().run(spec, data_dir, record_episode)
+            return super().run(spec, data_dir, record_episode, power)
 
     monkeypatch.setattr(sweep, "Trainer", Interrupting)
     code, _, err = run(capsys, "sweep", "fig9", "--budget", "smoke", "--jobs", "1", "--data-dir", tmp_path / "d")
@@ -397,11 +398,11 @@ from repro.experiments.fake_trainer import FakeTrainer
 
 
 class SlowTrainer(FakeTrainer):
-    def run(self, spec, data_dir, record_episode=False):
+    def run(self, spec, data_dir, record_episode=False, power=False):
         with open(self.calls, "a") as f:
             f.write(spec.name + "\\n")
         time.sleep(3600)
-        return super().run(spec, data_dir, record_episode)
+        return super().run(spec, data_dir, record_episode, power)
 
 
 if __name__ == "__main__":

@@ -28,7 +28,7 @@ def committed_run():
 
 # a supervised Hard run (Table II / III), an unsupervised Medium baseline (Table I / II) and a benchmark
 COMMITTED = ("ma2c-hard-local-wc200-tn8-store-proposed-s0-cur-24a9c775", "ma2c-medium-local-wc200-s0-2fc43ec6",
-             "mappo-hard-global-wc200-s0-aa95a761")
+             "mappo-hard-global-wc200-standard-s0-b2e7ef5b")
 
 
 def test_power_seeds_are_disjoint_from_the_papers_and_the_mpc_plays_200():

@@ -81,7 +81,7 @@ def test_cell_verdicts_widen_our_interval_by_sqrt2_plus_the_paper_rounding():
         mean, ci_low, ci_high, n_seeds, upper_bound_0_events = 0.1, 0.05, 0.15, 3, float("nan")
 
     # [0.1 - 1.414 x 0.05 - 0.005, 0.1 + 1.414 x 0.05 + 0.005] = [0.0243, 0.1757]
-    assert compare.cell_verdict("collision_rate", 0.0243, Row)[3] == "**outside**"
+    assert compare.cell_verdict("collision_rate", 0.0242, Row)[3] == "**outside**"
     assert compare.cell_verdict("collision_rate", 0.0250, Row)[3] == "consistent"
     assert compare.cell_verdict("collision_rate", 0.175, Row)[3] == "consistent"
     assert compare.cell_verdict("collision_rate", 0.18, Row)[3] == "**outside**"

@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 
 from repro import figures
+from repro.experiments import registry
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "paper_figures"
@@ -38,7 +39,7 @@ def test_committed_output_matches_the_cache(path, tmp_path):
         f"committed {path.name}: its runs in data/ are {status}"
     figures.build(aid, data_dir=DATA, out=tmp_path, allow_partial=status.startswith("partial"),
                   # committed curves are of finished runs: a sweep training in this checkout does not count
-                  **({"show": False} if aid.startswith("table") else {"running": False}))
+                  **({"show": False} if registry.get(aid).kind == "table" else {"running": False}))
     ours, theirs = pd.read_csv(tmp_path / path.name), pd.read_csv(path)
     assert list(ours.columns) == list(theirs.columns)
     assert len(ours) == len(theirs)

@@ -17,7 +17,8 @@ from repro.experiments.stats import trailing_mean
 
 RUN_ARTIFACTS = [a for a, art in registry.ARTIFACTS.items() if art.source == "runs"]
 # the scene figures replay a trained policy (model.pt), which a fake run has not: tests/figures/test_fig_scenes.py
-FAKE_BUILDABLE = [a for a in RUN_ARTIFACTS if registry.get(a).metric not in ("scene", "conflict")]
+# (and Fig. 6 its supervisor's margins); the claims ledger is a table of its own (tests/experiments/test_exp_claims.py)
+FAKE_BUILDABLE = [a for a in RUN_ARTIFACTS if registry.get(a).metric not in ("scene", "conflict", "margins", "claims")]
 
 
 @pytest.fixture(scope="module")
@@ -94,7 +95,8 @@ def test_every_artifact_builds_from_a_complete_cache(aid, cache, tmp_path):
             seeds = {(g.mode, g.label): len(g.specs) for g in art.groups}
             assert (df.n_seeds == [seeds[k] for k in zip(df["mode"], df.method, strict=True)]).all()
             tested = ~df.metric.str.startswith("decision_time")  # timing cells come from timing.json
-            assert (df.n_episodes[tested] == 30 * df.n_seeds[tested]).all()
+            per_seed = 500 if art.test_set == "power" else 30  # the high-power set's episodes, or the paper's
+            assert (df.n_episodes[tested] == per_seed * df.n_seeds[tested]).all()
         md = (tmp_path / f"{stem}.md").read_text()
         assert all(g.label in md for g in art.groups) and "missing" not in md.lower()
         assert "\\begin{tabular}" in (tmp_path / f"{stem}.tex").read_text()
