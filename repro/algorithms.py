@@ -36,6 +36,10 @@ ALGORITHMS: dict[str, Algorithm] = {a.name: a for a in (
     Algorithm("maacktr", "MAACKTR", "repro.algos.maacktr", "MAACKTRConfig", benchmark=True, variants=True,
               colour=5),
     Algorithm("mpc", "MPC", "repro.algos.mpc", "MPCConfig", eval_only=True),
+    # an independent library's MAPPO on our env (issue 30, docs/interop.md): trained with the interop extra,
+    # tested (and drawn) like any other run without it
+    Algorithm("benchmarl-mappo", "MAPPO (BenchMARL)", "repro.interop.benchmarl_mappo", "BenchMARLMAPPOConfig",
+              colour=4),
 )}
 TRAINED = tuple(n for n, a in ALGORITHMS.items() if not a.eval_only)
 BENCHMARKS = tuple(n for n, a in ALGORITHMS.items() if a.benchmark)

@@ -18,7 +18,14 @@ from typing import ClassVar
 
 from repro.algorithms import ALGORITHMS, EVAL_ONLY, TRAINED
 from repro.runs import LATER_FIELDS
-from repro.scenario import DENSITY_BY_LANES, LANE_COUNTS, MAX_CAV_BY_LANES, MODES, SUPERVISOR_MODES  # noqa: F401
+from repro.scenario import (  # noqa: F401
+    DENSITY_BY_LANES,
+    LANE_COUNTS,
+    MAX_CAV_BY_LANES,
+    MODES,
+    POLICY_STEPS,
+    SUPERVISOR_MODES,
+)
 
 REWARDS = ("local", "global")
 BACKENDS = ("fast", "highway")
@@ -302,6 +309,72 @@ class MAACKTRConfig(VariantConfig, A2CConfig):
         _check_nonnegative(self, "weight_decay", "vf_fisher_coef")
         _check(self.stats_every >= 1, f"stats_every must be >= 1, got {self.stats_every}")
         _check(self.eigen_every >= 1, f"eigen_every must be >= 1, got {self.eigen_every}")
+
+
+# --- an independent library's MAPPO (issue 30; repro.interop, docs/interop.md): BenchMARL's own defaults ---
+@dataclass
+class BenchMARLMAPPOConfig(BenchmarkConfig):
+    """MAPPO as BenchMARL 1.5.2 trains it (TorchRL 0.11.1), with BenchMARL's own default hyperparameters (its
+    ``conf/experiment/base_experiment.yaml``, ``conf/algorithm/mappo.yaml``, ``conf/model/layers/mlp.yaml``), not
+    ours: the cross-check of our MAPPO (supplement tableS5 / figS5).  The budget is counted the library's way, in
+    frames (one frame = one joint step of one env): ``episodes`` x 100 policy steps (20,000 episodes: 2,000,000
+    frames, the most steps our 20,000-episode runs can take; :meth:`max_frames`); ``eval_every`` counts training episodes as ours."""
+
+    ALGO: ClassVar[str] = "benchmarl-mappo"
+
+    algo: str = "benchmarl-mappo"
+    """Learning algorithm: benchmarl-mappo (BenchMARL's MAPPO on the merge task, repro.interop; needs the interop
+    extra)."""
+    lanes: int = 1
+    """Through lanes: 1 (the paper's main scenario) or 2 (paper §V-G)."""
+    lr: float = 5e-5
+    """BenchMARL: Adam learning rate, actor and critic (experiment.lr)."""
+    adam_eps: float = 1e-6
+    """BenchMARL: Adam epsilon (experiment.adam_eps)."""
+    gamma: float = 0.99
+    """BenchMARL: discount factor (experiment.gamma)."""
+    clip_grad_val: float = 5.0
+    """BenchMARL: gradient-norm clip (experiment.clip_grad_norm true, clip_grad_val)."""
+    frames_per_batch: int = 6000
+    """BenchMARL: frames collected per iteration (experiment.on_policy_collected_frames_per_batch)."""
+    n_envs: int = 10
+    """BenchMARL: envs stepped in series by the collector (experiment.on_policy_n_envs_per_worker)."""
+    minibatch_iters: int = 45
+    """BenchMARL: passes over the batch per iteration (experiment.on_policy_n_minibatch_iters)."""
+    minibatch_size: int = 400
+    """BenchMARL: frames per minibatch (experiment.on_policy_minibatch_size)."""
+    clip_epsilon: float = 0.2
+    """BenchMARL: PPO clip range (algorithm.clip_epsilon)."""
+    entropy_coef: float = 0.0
+    """BenchMARL: entropy bonus coefficient (algorithm.entropy_coef)."""
+    critic_coef: float = 1.0
+    """BenchMARL: value-loss coefficient, L2 loss (algorithm.critic_coef, loss_critic_type l2)."""
+    lmbda: float = 0.9
+    """BenchMARL: GAE lambda (algorithm.lmbda)."""
+    hidden: int = 256
+    """BenchMARL: width of the two Tanh hidden layers of the actor and of the critic (model mlp num_cells)."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        run_lanes(self)
+        for name in ("frames_per_batch", "n_envs", "minibatch_iters", "minibatch_size", "hidden"):
+            setattr(self, name, _as_int(name, getattr(self, name)))
+            _check(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
+        _coerce_floats(self, "lr", "adam_eps", "gamma", "clip_grad_val", "clip_epsilon", "entropy_coef",
+                       "critic_coef", "lmbda")
+        _check_positive(self, "lr", "adam_eps", "clip_grad_val")
+        _check_open_unit(self, "clip_epsilon")
+        _check_nonnegative(self, "entropy_coef", "critic_coef")
+        _check(0 < self.gamma <= 1, f"gamma must be in (0, 1], got {self.gamma}")
+        _check(0 <= self.lmbda <= 1, f"lmbda must be in [0, 1], got {self.lmbda}")
+        _check(self.frames_per_batch % self.n_envs == 0,
+               f"frames_per_batch ({self.frames_per_batch}) must be a multiple of n_envs ({self.n_envs})")
+
+    def max_frames(self) -> int:
+        """The training budget in the library's frames (BenchMARL's max_n_frames): ``episodes`` x 100 policy steps.
+        BenchMARL runs ceil(max_n_frames / frames_per_batch) iterations: 20,000 episodes are 334 batches of 6,000,
+        2,004,000 frames."""
+        return self.episodes * POLICY_STEPS
 
 
 # --- the MPC benchmark (DECISIONS.md §5): evaluation only, see repro.algos.mpc and docs/mpc.md -----------
