@@ -35,6 +35,8 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
                   help="Reproduction suite for Chen et al. (IEEE T-ITS 2023): MARL on-ramp merging.")
 bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks: simulator, supervisor, training speed.")
 app.add_typer(bench_app, name="bench")
+export_app = typer.Typer(no_args_is_help=True, help="Export cached runs for other tools (marl-eval).")
+app.add_typer(export_app, name="export")
 console = Console()
 err = Console(stderr=True)
 
@@ -268,6 +270,20 @@ def table(n: str = typer.Argument(..., help=f"Table: {_artifacts('table')} (or i
                             allow_partial=allow_partial, data_dir=data_dir)
     for p in written:
         _out(str(p))
+
+
+@export_app.command("marl-eval")
+def export_marl_eval(out: Path = typer.Argument(..., help="JSON file to write (marl-eval's raw-data layout)."),
+                     artifact: str = typer.Option(None, help="Only this artifact's runs (default: every cached run)."),
+                     data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
+                     progress: bool = typer.Option(True, help="Show a progress bar.")):
+    """Every complete cached run (or an artifact's) as marl-eval's JSON: environment -> task (density) ->
+    algorithm -> run (seed) -> in-training evaluations by environment step, and the final test as absolute
+    metrics (repro/experiments/export.py)."""
+    from repro.experiments.export import export_marl_eval as export
+
+    path, n = export(_out_path(out, "OUT", is_dir=False), paths.data_dir(data_dir), artifact, progress)
+    _out(f"{path}: {n} runs")
 
 
 @app.command()

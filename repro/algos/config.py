@@ -318,7 +318,8 @@ class BenchMARLMAPPOConfig(BenchmarkConfig):
     ``conf/experiment/base_experiment.yaml``, ``conf/algorithm/mappo.yaml``, ``conf/model/layers/mlp.yaml``), not
     ours: the cross-check of our MAPPO (supplement tableS5 / figS5).  The budget is counted the library's way, in
     frames (one frame = one joint step of one env): ``episodes`` x 100 policy steps (20,000 episodes: 2,000,000
-    frames, the most steps our 20,000-episode runs can take; :meth:`max_frames`); ``eval_every`` counts training episodes as ours."""
+    frames, the most steps our 20,000-episode runs can take; :meth:`max_frames`); ``eval_every`` counts training
+    episodes, as ours."""
 
     ALGO: ClassVar[str] = "benchmarl-mappo"
 

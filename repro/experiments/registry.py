@@ -164,6 +164,16 @@ def _variant_groups():
                             color=PALETTE[a], dashed=variant == "coded")
 
 
+def _interop_groups():
+    # Supplementary (issue 30, docs/interop.md): an independent library's MAPPO (BenchMARL's, its own defaults)
+    # beside our standard MAPPO, the paper's 3 seeds (the same runs as Table III's first three)
+    for m in MODES:
+        yield Group(m, BENCHMARK_LABELS["mappo"], seeds(benchmark, algo="mappo", mode=m), color=PALETTE["mappo"],
+                    dashed=True)
+        yield Group(m, BENCHMARK_LABELS["benchmarl-mappo"], seeds(benchmark, algo="benchmarl-mappo", mode=m),
+                    color=PALETTE["benchmarl-mappo"])
+
+
 def _declare() -> dict[str, Artifact]:
     fig8 = tuple(_fig8_groups())
     cur = tuple(_curriculum_groups())
@@ -223,6 +233,12 @@ def _declare() -> dict[str, Artifact]:
         Artifact("figS4", "figure", "bs + T_n=8 vs benchmarks over 10 seeds: IQM and probability of improvement",
                  "supplementary (§V-D aggregate statistics)", "runs", metric="aggregate", groups=bench,
                  reference="bs + T_n=8"),
+        Artifact("tableS5", "table", "Our MAPPO vs BenchMARL's MAPPO: IQM and probability of improvement",
+                 "supplementary (§V-D, an independent MAPPO)", "runs", metric="aggregate",
+                 groups=tuple(_interop_groups()), reference=BENCHMARK_LABELS["benchmarl-mappo"]),
+        Artifact("figS5", "figure", "Evaluation reward: our MAPPO vs BenchMARL's MAPPO",
+                 "supplementary (§V-D, an independent MAPPO)", "runs", metric="eval_return",
+                 groups=tuple(_interop_groups()), ylim=dict(PAPER_YLIM)),
     ]
     return {a.id: a for a in arts}
 
