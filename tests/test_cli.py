@@ -108,7 +108,7 @@ def test_version(capsys):
                  "an integer >= 1", "or all: fig1, fig5, fig7, fig3, fig8, table1, fig9"]),
     (["figure"], ["full or smoke", "'list'", "fig3, fig8, fig9, fig10"]),
     (["table"], ["full or smoke", "table1, table2, table3, tableS1, tableS2, tableS3, tableS4"]),
-    (["check"], ["(table1, table2, table3, tableS1, tableS2, tableS3, tableS4)", "an integer >= 1"]),
+    (["check"], ["(table1, table2, table3, tableS1, tableS2, tableS3, tableS4, tableS5)", "an integer >= 1"]),
     (["eval"], ["an integer >= 1 or 'none'"]),
     (["rollout"], ["fast or highway", "easy, medium or hard",
                    "idle, random (uniform over valid actions), or a run directory",

@@ -7,7 +7,8 @@ The layers, lowest first (a module may import its own layer and the layers below
 
 (``repro/runs.py`` is the run contract every layer that writes or reads a run directory uses;
 ``repro/envs.py`` puts an env and its supervisor together; ``repro/algorithms.py``, the algorithm table, is
-read by the algos' configs; ``repro/config.py`` turns config dataclasses into the CLI's options.)  And no
+read by the algos' configs; ``repro/interop/``, an algorithm of another library (BenchMARL), is in the algos'
+layer; ``repro/config.py`` turns config dataclasses into the CLI's options.)  And no
 modules import each other in a circle, within a layer too.
 """
 
@@ -26,7 +27,7 @@ LAYERS = {
     "repro.sim": 1,
     "repro.safety": 2,
     "repro.envs": 3,
-    "repro.algos": 4, "repro.algorithms": 4,
+    "repro.algos": 4, "repro.algorithms": 4, "repro.interop": 4,
     "repro.experiments": 5,
     "repro.figures": 6,
     "repro.cli": 7, "repro.config": 7,

@@ -8,7 +8,7 @@ The layout (marl-eval's README, "Data Structure for Raw Experiment data")::
                                             "absolute_metrics": {metric: [per test episode], ...}}}}}}
 
 Ours: environment :data:`ENVIRONMENT`; task the traffic density, ``_lanes2`` appended for two through lanes;
-algorithm the run's name without density and seed (e.g. ``ma2c-local-wc200-tn8-cur``, ``mappo-global-wc200-
+algorithm the run's name without density, lanes and seed (e.g. ``ma2c-local-wc200-tn8-cur``, ``mappo-global-wc200-
 standard``: every setting of the run that its name carries); run ``seed_<seed>`` (``_<config hash>`` appended
 when two cached runs would share the key).  A step is one in-training evaluation (evals.csv, its 3 episodes),
 ``step_count`` the environment steps (policy steps) trained until then (train.csv.gz); ``absolute_metrics`` are
@@ -40,13 +40,15 @@ def task_name(config: dict) -> str:
 
 
 def algorithm_name(record: RunRecord) -> str:
-    """The run's name (repro.runs.run_name) without its density and seed: the algorithm and its settings."""
+    """The run's name (repro.runs.run_name) without its density, through lanes and seed (the task's and the run's):
+    the algorithm and its settings."""
     cfg = record.config
     algo, name = cfg["algo"], record.manifest.get("name") or record.run_id.rsplit("-", 1)[0]
     tokens = name[len(algo) + 1:].split("-")
     if tokens and tokens[0] == cfg["mode"]:
         tokens = tokens[1:]
-    return "-".join([algo] + [t for t in tokens if t != f"s{cfg['seed']}"])
+    dropped = {f"s{cfg['seed']}", f"lanes{cfg.get('lanes', 1)}"}
+    return "-".join([algo] + [t for t in tokens if t not in dropped])
 
 
 def _metrics(frame) -> dict:

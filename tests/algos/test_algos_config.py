@@ -28,10 +28,15 @@ def test_every_field_has_a_one_line_docstring():
 
 
 def test_every_learning_config_extends_the_a2c_config():
+    """Our learning algorithms build on the A2C update; another library's (repro.interop) has its own, but is
+    a benchmark's run all the same (global reward, no supervisor)."""
+    from repro.algorithms import ALGORITHMS
     from repro.algos.config import A2CConfig, BenchmarkConfig
 
     for name in TRAINED:
-        assert issubclass(CONFIGS[name], A2CConfig) and issubclass(CONFIGS[name], BenchmarkConfig) == (name != "ma2c")
+        ours = ALGORITHMS[name].module.startswith("repro.algos.")
+        assert issubclass(CONFIGS[name], A2CConfig) == ours
+        assert issubclass(CONFIGS[name], BenchmarkConfig) == (name != "ma2c")
         assert CONFIGS[name]().reward == ("local" if name == "ma2c" else "global")  # the benchmarks' default
 
 
@@ -99,3 +104,21 @@ def test_bad_multi_lane_input(kwargs, words):
     with pytest.raises(ValueError) as e:
         TrainConfig(**kwargs)
     assert words in str(e.value) and "\n" not in str(e.value)
+
+
+def test_the_library_mappo_config_keeps_the_library_defaults_and_checks_its_fields():
+    """benchmarl-mappo (repro.interop): BenchMARL 1.5.2's defaults (compared with the library's own yaml files in
+    tests/interop), the budget in frames, one-line errors."""
+    from repro.algos.config import BenchMARLMAPPOConfig
+
+    cfg = BenchMARLMAPPOConfig(mode="hard")
+    assert (cfg.lr, cfg.adam_eps, cfg.clip_grad_val, cfg.lmbda, cfg.entropy_coef, cfg.hidden) == \
+        (5e-5, 1e-6, 5.0, 0.9, 0.0, 256)
+    assert (cfg.frames_per_batch, cfg.n_envs, cfg.minibatch_iters, cfg.minibatch_size) == (6000, 10, 45, 400)
+    assert cfg.reward == "global" and cfg.tn is None and cfg.max_frames() == 2_000_000
+    assert BenchMARLMAPPOConfig(episodes=30).max_frames() == 3000
+    for bad, message in [({"tn": 8}, "tn must be None"), ({"frames_per_batch": 1005}, "multiple of n_envs"),
+                         ({"lmbda": 1.5}, "lmbda"), ({"clip_epsilon": 0.0}, "clip_epsilon"), ({"lanes": 3}, "lanes"),
+                         ({"hidden": 0}, "hidden must be >= 1")]:
+        with pytest.raises(ValueError, match=message):
+            BenchMARLMAPPOConfig(**bad)

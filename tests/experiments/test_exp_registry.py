@@ -18,7 +18,8 @@ def runs_of(*artifact_ids):
 def test_every_paper_artifact_is_declared():
     assert set(registry.ARTIFACTS) == {"fig1", "fig3", "fig5", "fig7", "fig8", "table1", "fig9", "fig10", "fig11",
                                        "fig12", "table2", "fig13", "fig14", "table3", "fig15", "fig16", "figS1",
-                                       "tableS1", "tableS2", "tableS3", "tableS4", "figS4"}
+                                       "tableS1", "tableS2", "tableS3", "tableS4", "figS4",
+                                       "tableS5", "figS5"}
     assert registry.get("fig3").source == "analytic"
     assert registry.get("tables1") is registry.get("tableS1")  # ids are case-insensitive
     assert registry.get("fig16").source == "runs"
@@ -51,8 +52,9 @@ def test_run_counts_and_sharing():
     mpc = {s for s in runs_of("table3") if s.config.algo == "mpc"}
     assert runs_of("tableS4") == runs_of("figS4") == runs_of("table3") - mpc
     assert len(runs_of("tableS3") - runs_of("table3")) == 18  # the coded runs; the standard ones are Table III's
-    # + stored-action supplement, fig16, coded benchmarks
-    assert len(runs_of(*registry.ARTIFACTS)) == 18 + 12 + 3 + 72 + 114 + 9 + 18 + 18 + 72  # + Table II as coded
+    assert len(runs_of("tableS5") - runs_of("table3")) == 9  # BenchMARL's MAPPO; our MAPPO's are Table III's
+    # + stored-action supplement, fig16, coded benchmarks, Table II as coded, BenchMARL's MAPPO
+    assert len(runs_of(*registry.ARTIFACTS)) == 18 + 12 + 3 + 72 + 114 + 9 + 18 + 18 + 72 + 9
 
 
 def test_table2_as_coded_is_the_legacy_supervisor_at_every_horizon():
@@ -208,3 +210,20 @@ def test_a_spec_holds_its_config_by_value():
     assert a.with_budget("smoke").config.episodes == 400 and a.config.episodes == 20000  # a new spec, a new config
     with pytest.raises(ValueError, match="parent spec"):
         RunSpec(TrainConfig(init_from="data/runs/x"))
+
+
+def test_the_independent_mappo_cross_check_shares_our_mappo_runs():
+    """tableS5 / figS5 (issue 30): BenchMARL's MAPPO x 3 densities x the paper's 3 seeds beside the standard MAPPO
+    runs of Table III (the same run ids: nothing of ours is retrained), aggregated with BenchMARL's as reference."""
+    from repro.scenario import MODES
+
+    table, figure = registry.get("tableS5"), registry.get("figS5")
+    assert table.groups == figure.groups and table.metric == "aggregate" and figure.metric == "eval_return"
+    assert table.reference == "MAPPO (BenchMARL)" and table.algos == ("mappo", "benchmarl-mappo")
+    table3 = {s.run_id for s in registry.get("table3").specs()}
+    ours = [s for s in table.specs() if s.config.algo == "mappo"]
+    theirs = [s for s in table.specs() if s.config.algo == "benchmarl-mappo"]
+    assert len(ours) == len(theirs) == 9 and {s.run_id for s in ours} <= table3
+    assert {(s.config.mode, s.config.seed) for s in theirs} == {(m, seed) for m in MODES for seed in SEEDS}
+    assert all(s.config.reward == "global" and s.config.tn is None for s in theirs)
+    assert len(registry.runs_for("tableS5")) == 18
