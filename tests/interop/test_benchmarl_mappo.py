@@ -1,0 +1,78 @@
+"""``repro train --algo benchmarl-mappo`` (needs the interop extra: tox -e interop): a short BenchMARL training on
+Easy is a normal run directory, deterministic, tested by our protocol (the paper's 30 test episodes)."""
+
+import random
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from repro import runs
+from repro.algos import evaluate
+from repro.algos.config import BenchMARLMAPPOConfig
+from repro.cli import main
+
+pytestmark = pytest.mark.interop
+
+# the library's defaults but 1,000 frames a batch: 2 iterations of 45 x 3 minibatch steps
+SHORT = ["--algo", "benchmarl-mappo", "--mode", "easy", "--episodes", "20", "--frames-per-batch", "1000",
+         "--eval-every", "5"]
+FILES = (runs.EVALS_CSV, runs.TRAIN_CSV, runs.MODEL)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """The short run, trained through the CLI, and the global RNG states around the training."""
+    run_dir = tmp_path_factory.mktemp("interop") / "run"
+    random.seed(11)
+    np.random.seed(11)
+    torch.manual_seed(11)
+    before = (random.getstate(), np.random.get_state()[1].copy(), torch.random.get_rng_state())
+    assert main(["train", *SHORT, "--run-dir", str(run_dir)]) == 0
+    after = (random.getstate(), np.random.get_state()[1].copy(), torch.random.get_rng_state())
+    return run_dir, before, after
+
+
+def test_a_short_training_is_a_normal_run(trained):
+    run_dir, _, _ = trained
+    manifest = runs.read_manifest(run_dir)
+    assert manifest["status"] == "complete" and manifest["frames"] == 2000
+    assert manifest["versions"]["benchmarl"] == "1.5.2" and manifest["versions"]["torchrl"] == "0.11.1"
+    cfg = BenchMARLMAPPOConfig(mode="easy", episodes=20, frames_per_batch=1000, eval_every=5)
+    assert manifest["run_id"] == runs.run_id(cfg) and manifest["config_hash"] == runs.config_hash(cfg)
+    log = pd.read_csv(run_dir / runs.TRAIN_CSV)
+    assert list(log.columns) == list(runs.TRAIN_COLUMNS) and manifest["episodes_done"] == len(log)
+    assert log["episode"].tolist() == list(range(len(log))) and log["steps"].sum() <= 2000
+    assert log["loss"].notna().sum() == 2  # one update per batch, on its last finished episode
+    evals = pd.read_csv(run_dir / runs.EVALS_CSV)
+    points = sorted(set(evals["train_episode"]))
+    assert points == list(range(5, len(log) + 1, 5)) and (evals.groupby("train_episode").size() == 3).all()
+    assert evals[evals["train_episode"] == 5][["seed", "n_cav"]].values.tolist() == [[0, 1], [20, 2], [40, 3]]
+
+
+def test_the_run_is_tested_by_our_protocol(trained):
+    run_dir, _, _ = trained
+    summary = evaluate.test_run(run_dir, progress=False)
+    test = pd.read_csv(run_dir / runs.TEST_CSV)
+    assert summary["episodes"] == 30 and test["seed"].tolist() == list(evaluate.TEST_SEEDS)
+    assert runs.is_complete(run_dir)
+    assert summary["collision_rate"]["mean"] == pytest.approx(test["crashed"].mean())
+
+
+def test_the_same_seed_gives_the_same_files_and_the_caller_rngs_are_kept(trained, tmp_path):
+    run_dir, before, after = trained
+    assert before[0] == after[0] and np.array_equal(before[1], after[1]) and torch.equal(before[2], after[2])
+    again = tmp_path / "again"
+    assert main(["train", *SHORT, "--run-dir", str(again)]) == 0
+    for name in FILES:
+        assert (again / name).read_bytes() == (run_dir / name).read_bytes(), name
+
+
+def test_a_trained_run_is_skipped_and_the_policy_is_ours(trained, capsys):
+    run_dir, _, _ = trained
+    assert main(["train", *SHORT, "--run-dir", str(run_dir)]) == 0
+    assert "already complete" in capsys.readouterr().out
+    policy = evaluate.algo_module("benchmarl-mappo").load_policy(run_dir / runs.MODEL)
+    obs = np.zeros((3, 5, 5), np.float32)
+    assert policy.act(obs, np.ones((3, 5), bool), np.array([0.0, 0.5, 0.999])).shape == (3,)
