@@ -85,7 +85,8 @@ def test_every_artifact_builds_from_a_complete_cache(aid, cache, tmp_path):
     if art.metric == "aggregate":
         assert set(df.method) == {g.label for g in art.groups} and df.estimate.notna().all()
         iqm = df[df.statistic == "iqm"]
-        assert (iqm.n_runs == np.where(iqm["mode"] == "all", 30, 10)).all()  # 10 seeds x (1 or 3 densities)
+        (seeds_per_cell,) = {len(g.specs) for g in art.groups}  # tableS4: 10 seeds, tableS5: the paper's 3
+        assert (iqm.n_runs == np.where(iqm["mode"] == "all", 3, 1) * seeds_per_cell).all()  # x 1 or 3 densities
         assert set(df[df.statistic == "p_improvement"].method) == {g.label for g in art.groups} - {art.reference}
     if art.kind == "table":
         assert {p.suffix for p in built} == {".csv", ".md", ".tex"}
