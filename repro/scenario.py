@@ -10,6 +10,9 @@ importing the simulator.
 
 from __future__ import annotations
 
+# the scenario's name for other tools: BenchMARL's environment (repro.interop), marl-eval's (repro export)
+NAME = "repro_merge"
+
 # --- traffic --------------------------------------------------------------------------------------------
 MODES = ("easy", "medium", "hard")
 LANE_COUNTS = (1, 2)  # through lanes: 1 (the paper's main scenario) or 2 (§V-G)

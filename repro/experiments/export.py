@@ -27,8 +27,8 @@ import numpy as np
 
 from repro import runs
 from repro.runs import RunRecord, RunStatus
+from repro.scenario import NAME as ENVIRONMENT  # the on-ramp merge scenario of Chen et al. 2023
 
-ENVIRONMENT = "repro_merge"  # the on-ramp merge scenario of Chen et al. 2023
 METRICS = {"return": "return", "avg_speed": "avg_speed", "collision": "crashed", "merged": "merged"}  # -> column
 ABSOLUTE = "absolute_metrics"
 

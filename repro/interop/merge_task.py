@@ -5,11 +5,14 @@ BenchMARL's way to bring a custom task (its docs, "Creating a new task"; BenchMA
 env in TorchRL's ``PettingZooWrapper``; what the library needs besides our ParallelEnv is the adapter
 :class:`PaddedMergeEnv`:
 
-- variable agent counts, the TorchRL way: TorchRL's agent group is fixed, so the library sees every one of the
-  density's ``possible_agents``; the CAVs absent from an episode are padded (zero observation at reset, left
-  out of each step's outputs, their actions dropped) and ``use_mask=True`` marks them (``(group, "mask")``
-  false; TorchRL reports an absent agent done at every step).  ``done_on_any=False``: the episode ends when
-  every agent is done, i.e. when the merge episode ends (all CAVs end together);
+- variable agent counts: TorchRL's agent group is fixed, so the library sees every one of the density's
+  ``possible_agents``.  BenchMARL's losses take no agent mask, so the CAVs absent from an episode are padded
+  the "black death" way (as SMAC-style benchmarks treat dead agents): a zero observation, the team's
+  (global) reward, done when the episode ends, their actions dropped.  With the global reward every padded
+  slot then has the present CAVs' reward, value target and done, so the shared critic is not pulled toward
+  zero by empty slots; only the actor sees their zero observations.  ``use_mask=True`` still marks the
+  episode's CAVs (``(group, "mask")``, TorchRL's convention; no loss of BenchMARL reads it), and
+  ``done_on_any=False``: the episode ends when every agent is done (all CAVs end together);
 - no action masking (DECISIONS.md §5): the infos the library sees are empty, so TorchRL finds no
   ``action_mask``; the observation is the (N, 5) view flattened to N x 5 (BenchMARL's MLP takes feature
   vectors), the state ``MergeParallelEnv.state()`` flattened (MAPPO's centralised critic takes it);
@@ -32,15 +35,13 @@ from pettingzoo import ParallelEnv
 from torchrl.data import Composite
 from torchrl.envs import EnvBase, PettingZooWrapper
 
-from repro.scenario import POLICY_STEPS
-
-ENV_NAME = "repro"  # the task's environment name (BenchMARL's conf/task/<env> folder; marl-eval's environment)
+from repro.scenario import NAME, POLICY_STEPS
 
 
 class PaddedMergeEnv(ParallelEnv):
     """Our ParallelEnv ``env`` (a ``MergeParallelEnv``) with every possible agent present for TorchRL (see the
-    module doc); episode k resets with ``SeedSequence([*entropy, k])``, finished episodes' metrics go to
-    ``on_episode(row)``."""
+    module doc: ``agents`` are the episode's CAVs, every other output covers ``possible_agents``); episode k
+    resets with ``SeedSequence([*entropy, k])``, finished episodes' metrics go to ``on_episode(row)``."""
 
     metadata = {"name": "repro_merge_padded_v0", "is_parallelizable": True}
 
@@ -80,9 +81,13 @@ class PaddedMergeEnv(ParallelEnv):
         self._speed += float(np.mean([infos[a]["speed"] for a in self.agents]))
         if not self.env.agents:  # the episode ended for every CAV
             self._finish(infos)
-        agents, self.agents = self.agents, list(self.env.agents)
-        return ({a: obs[a].reshape(-1) for a in agents}, rewards, terminations, truncations,
-                {a: {} for a in agents})
+        present, self.agents = self.agents, list(self.env.agents)
+        zero = np.zeros(self._obs_space.shape, np.float32)
+        everyone = self.possible_agents
+        return ({a: obs[a].reshape(-1) if a in obs else zero for a in everyone},
+                {a: rewards.get(a, first["global_reward"]) for a in everyone},
+                dict.fromkeys(everyone, terminations[present[0]]), dict.fromkeys(everyone, truncations[present[0]]),
+                {a: {} for a in everyone})
 
     def _finish(self, infos: dict) -> None:
         if self.on_episode is None:
@@ -162,7 +167,7 @@ class MergeTask(TaskClass):
 
     @staticmethod
     def env_name() -> str:
-        return ENV_NAME
+        return NAME
 
 
 class ForwardingCallback(Callback):

@@ -43,8 +43,9 @@ def test_the_config_defaults_are_benchmarls_own():
 
 
 def test_agents_are_padded_and_masked_without_an_action_mask():
-    """Every possible CAV is in TorchRL's group; ``mask`` marks the episode's; no action_mask; an episode ends
-    for the env when it ends for every CAV; the actions of absent CAVs are dropped."""
+    """Every possible CAV is in TorchRL's group; ``mask`` marks the episode's; no action_mask; the absent CAVs
+    are padded (zero observation, the team's global reward, done with the episode: "black death"), their
+    actions dropped."""
     t = task("medium")
     t.get_env_fun(1, False, 0, "cpu")()  # BenchMARL's test env first: its episodes are not the training log
     make = t.get_env_fun(2, False, 0, "cpu")
@@ -63,8 +64,9 @@ def test_agents_are_padded_and_masked_without_an_action_mask():
         td["cav", "action"] = torch.randint(0, N_ACTIONS, (k,), generator=g)
         td = env.step(td)["next"]
         steps += 1
-        assert torch.all(td["cav", "done"][n:])  # an absent CAV is done at every step
-        assert bool(td["done"]) == bool(td["cav", "done"][:n].all())
+        assert torch.all(td["cav", "observation"][n:] == 0) and torch.all(td["cav", "mask"][n:] == 0)
+        assert torch.all(td["cav", "reward"] == td["cav", "reward"][0])  # the global reward, padded slots too
+        assert torch.all(td["cav", "done"] == td["done"])  # every slot ends with the episode
         if td["done"]:
             break
     assert len(t.episodes) == 1 and t.episodes[0]["steps"] == steps and t.episodes[0]["n_cav"] == n
