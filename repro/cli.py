@@ -108,7 +108,8 @@ TRAIN_HELP = {"lr": "Learning rate: RMSprop's (ma2c, maa2c), mappo's actor's (Ad
 @app.command()
 @union_options(CONFIGS, aliases={"w_c": ["--wc", "--w-c"], "tn": ["--tn"]}, helps=TRAIN_HELP,
                key_help="Learning algorithm: ma2c (the paper's baseline) or one of the paper's MARL benchmarks "
-                        "maa2c, mappo, maacktr (global reward, no masking, no supervisor).")
+                        "maa2c, mappo, maacktr (global reward, no masking, no supervisor), or benchmarl-mappo "
+                        "(BenchMARL's MAPPO on the merge task: the interop extra, docs/interop.md).")
 def train(cfg, run_dir: Path = typer.Option(None, "--run-dir", help="Run directory (default: runs/<run id> in "
                                                                     "the checkout).")):
     """Train MA2C (the paper's baseline, optionally with the safety supervisor) or a MARL benchmark (MAA2C,

@@ -37,11 +37,26 @@ from repro import runs
 from repro.algos.config import BenchMARLMAPPOConfig as TrainConfig
 from repro.algos.config import env_config
 from repro.algos.evaluate import STREAM_EVAL, eval_schedule, evaluate_policy, make_train_env, policy_generator
+from repro.errors import ReproUsageError
 from repro.interop.policy import BenchMARLPolicy, actor_network, load_policy
 
 __all__ = ["TrainConfig", "benchmarl_configs", "load_policy", "train"]
 
 LIBRARY_PACKAGES = ("benchmarl", "torchrl", "tensordict")
+
+
+class LibraryMissingError(ReproUsageError):
+    """The interop extra is not installed (a one-line error naming the fix)."""
+
+
+def require_library() -> None:
+    """Raise LibraryMissingError unless BenchMARL and TorchRL import."""
+    try:
+        import benchmarl  # noqa: F401
+        import torchrl  # noqa: F401
+    except ImportError as e:
+        raise LibraryMissingError(f"benchmarl-mappo needs the interop extra ({e.name} is not installed): "
+                                  'pip install -e ".[interop]"') from None
 
 
 def benchmarl_configs(cfg: TrainConfig, save_folder):
@@ -172,11 +187,12 @@ def _library_quiet():
 def train(cfg: TrainConfig, run_dir, progress: bool = True, stop_after: int | None = None) -> Path:
     """Train BenchMARL's MAPPO ``cfg`` into ``run_dir`` (a trained run is skipped; an unfinished one starts over).
     ``stop_after`` is not supported (no checkpoint to stop at)."""
+    if stop_after is not None:
+        raise ValueError("benchmarl-mappo has no checkpoint: stop_after does not apply")
+    require_library()
     from repro.algos.trainer import _TrainProgress
     from repro.interop.merge_task import global_rng_saved
 
-    if stop_after is not None:
-        raise ValueError("benchmarl-mappo has no checkpoint: stop_after does not apply")
     run_dir = Path(run_dir)
     runs.read_own_manifest(run_dir, cfg)
     if runs.is_trained(run_dir):

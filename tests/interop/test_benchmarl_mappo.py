@@ -1,5 +1,6 @@
-"""``repro train --algo benchmarl-mappo`` (needs the interop extra: tox -e interop): a short BenchMARL training on
-Easy is a normal run directory, deterministic, tested by our protocol (the paper's 30 test episodes)."""
+"""``repro train --algo benchmarl-mappo``: a short BenchMARL training on Easy is a normal run directory,
+deterministic, tested by our protocol (the paper's 30 test episodes): the ``interop`` tests need the extra (tox -e
+interop); without it the command is a one-line error."""
 
 import random
 
@@ -12,8 +13,6 @@ from repro import runs
 from repro.algos import evaluate
 from repro.algos.config import BenchMARLMAPPOConfig
 from repro.cli import main
-
-pytestmark = pytest.mark.interop
 
 # the library's defaults but 1,000 frames a batch: 2 iterations of 45 x 3 minibatch steps
 SHORT = ["--algo", "benchmarl-mappo", "--mode", "easy", "--episodes", "20", "--frames-per-batch", "1000",
@@ -34,6 +33,7 @@ def trained(tmp_path_factory):
     return run_dir, before, after
 
 
+@pytest.mark.interop
 def test_a_short_training_is_a_normal_run(trained):
     run_dir, _, _ = trained
     manifest = runs.read_manifest(run_dir)
@@ -51,6 +51,7 @@ def test_a_short_training_is_a_normal_run(trained):
     assert evals[evals["train_episode"] == 5][["seed", "n_cav"]].values.tolist() == [[0, 1], [20, 2], [40, 3]]
 
 
+@pytest.mark.interop
 def test_the_run_is_tested_by_our_protocol(trained):
     run_dir, _, _ = trained
     summary = evaluate.test_run(run_dir, progress=False)
@@ -60,6 +61,7 @@ def test_the_run_is_tested_by_our_protocol(trained):
     assert summary["collision_rate"]["mean"] == pytest.approx(test["crashed"].mean())
 
 
+@pytest.mark.interop
 def test_the_same_seed_gives_the_same_files_and_the_caller_rngs_are_kept(trained, tmp_path):
     run_dir, before, after = trained
     assert before[0] == after[0] and np.array_equal(before[1], after[1]) and torch.equal(before[2], after[2])
@@ -69,6 +71,7 @@ def test_the_same_seed_gives_the_same_files_and_the_caller_rngs_are_kept(trained
         assert (again / name).read_bytes() == (run_dir / name).read_bytes(), name
 
 
+@pytest.mark.interop
 def test_a_trained_run_is_skipped_and_the_policy_is_ours(trained, capsys):
     run_dir, _, _ = trained
     assert main(["train", *SHORT, "--run-dir", str(run_dir)]) == 0
@@ -76,3 +79,14 @@ def test_a_trained_run_is_skipped_and_the_policy_is_ours(trained, capsys):
     policy = evaluate.algo_module("benchmarl-mappo").load_policy(run_dir / runs.MODEL)
     obs = np.zeros((3, 5, 5), np.float32)
     assert policy.act(obs, np.ones((3, 5), bool), np.array([0.0, 0.5, 0.999])).shape == (3,)
+
+
+def test_without_the_extra_training_is_a_one_line_error(tmp_path, capsys, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "benchmarl", None)  # as if not installed (import raises ImportError)
+    code = main(["train", *SHORT, "--run-dir", str(tmp_path / "run")])
+    err = capsys.readouterr().err.strip().splitlines()
+    fix = 'the interop extra (benchmarl is not installed): pip install -e ".[interop]"'
+    assert code == 2 and len(err) == 1 and fix in err[0]
+    assert not (tmp_path / "run").exists()  # nothing written
