@@ -19,6 +19,7 @@ def test_each_entry_names_its_config_and_module(name):
 def test_the_registries_are_derived():
     assert list(config.CONFIGS) == list(algorithms.TRAINED) == ["ma2c", "maa2c", "mappo", "maacktr",
                                                                 "benchmarl-mappo"]
+    assert algorithms.TRAINED_HERE == ("ma2c", "maa2c", "mappo", "maacktr")  # the others: repro.interop
     assert algorithms.EVAL_ONLY == {"mpc"}
     assert registry.BENCHMARKS == ("maa2c", "maacktr", "mappo")  # Table III's row order
     assert registry.VARIANT_BENCHMARKS == ("mappo", "maacktr")

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import torch
 
-from repro.algorithms import ALGORITHMS, TRAINED
+from repro.algorithms import ALGORITHMS, TRAINED_HERE
 from repro.algos.config import CONFIGS, VARIANTS
 from repro.algos.evaluate import EpisodeBuffer
 
@@ -35,8 +35,8 @@ def hand_buffer(n_cav=2, steps=4, seed=0) -> EpisodeBuffer:
     return buf
 
 
-# --- one case per entry of the ALGORITHMS table that trains, and per variant ----------------------------------
-CASES = [(name, variant) for name in TRAINED for variant in (VARIANTS if ALGORITHMS[name].variants else (None,))]
+# --- one case per entry of the ALGORITHMS table our trainer trains, and per variant (another library's: tests/interop)
+CASES = [(name, variant) for name in TRAINED_HERE for variant in (VARIANTS if ALGORITHMS[name].variants else (None,))]
 CASE_IDS = [name if variant is None else f"{name}-{variant}" for name, variant in CASES]
 # standard MAPPO learns from batches of 10 episodes by default: 3 (and 2 epochs) give a short run several
 BATCHED = {("mappo", "standard"): {"batch_episodes": 3, "epochs": 2}}

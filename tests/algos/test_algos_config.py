@@ -34,7 +34,7 @@ def test_every_learning_config_extends_the_a2c_config():
     from repro.algos.config import A2CConfig, BenchmarkConfig
 
     for name in TRAINED:
-        ours = ALGORITHMS[name].module.startswith("repro.algos.")
+        ours = not ALGORITHMS[name].library
         assert issubclass(CONFIGS[name], A2CConfig) == ours
         assert issubclass(CONFIGS[name], BenchmarkConfig) == (name != "ma2c")
         assert CONFIGS[name]().reward == ("local" if name == "ma2c" else "global")  # the benchmarks' default
