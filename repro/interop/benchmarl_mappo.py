@@ -38,7 +38,7 @@ from repro.algos.config import BenchMARLMAPPOConfig as TrainConfig
 from repro.algos.config import env_config
 from repro.algos.evaluate import STREAM_EVAL, eval_schedule, evaluate_policy, make_train_env, policy_generator
 from repro.errors import ReproUsageError
-from repro.interop.policy import BenchMARLPolicy, actor_network, load_policy
+from repro.interop.policy import BenchMARLPolicy, load_policy
 
 __all__ = ["TrainConfig", "benchmarl_configs", "load_policy", "train"]
 
@@ -105,13 +105,6 @@ def actor_state(experiment) -> dict:
     return {".".join(k): v.detach().clone() for k, v in mlp.params.items(include_nested=True, leaves_only=True)}
 
 
-def current_policy(experiment, cfg: TrainConfig) -> BenchMARLPolicy:
-    state = actor_state(experiment)
-    actor = actor_network(state["0.weight"].shape[1], cfg.hidden)
-    actor.load_state_dict(state)
-    return BenchMARLPolicy(actor)
-
-
 class RunLog:
     """The run's rows as BenchMARL trains (through ``merge_task.ForwardingCallback``): turns the task's
     finished episodes into training rows, evaluates at every ``eval_every`` episodes and
@@ -124,8 +117,7 @@ class RunLog:
         self.eval_list: list[dict] = []
         self.eval_env = make_train_env(cfg)
         self.schedule = eval_schedule(cfg.mode, cfg.eval_episodes, cfg.lanes)
-        self.frames, self.steps, self.last_eval, self.t0 = 0, 0, None, time.perf_counter()
-        self.losses: list[float] = []
+        self.frames, self.last_eval, self.t0 = 0, None, time.perf_counter()
 
     def batch_collected(self, experiment, batch) -> None:
         self.frames += int(batch.numel())
@@ -134,13 +126,12 @@ class RunLog:
             row = {"episode": done, **self.task.episodes[done], "loss": math.nan, "entropy": math.nan}
             for c in runs.TRAIN_COLUMNS:
                 self.train_rows[c].append(row[c])
-            self.steps += row["steps"]
             if (done + 1) % self.cfg.eval_every == 0:
                 self.evaluate(experiment, done + 1)
         self.bar.update(self.frames, self.frames, time.perf_counter() - self.t0, self.last_eval)
 
     def evaluate(self, experiment, done: int) -> None:
-        policy = current_policy(experiment, self.cfg)
+        policy = BenchMARLPolicy.from_state_dict(actor_state(experiment))
         ev = evaluate_policy(self.eval_env, policy, policy_generator(self.cfg.seed, STREAM_EVAL, done), self.schedule)
         for i, r in enumerate(ev):
             r = {"train_episode": done, "eval_index": i, **r}
