@@ -38,6 +38,8 @@ bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks: simulator, super
 app.add_typer(bench_app, name="bench")
 cache_app = typer.Typer(no_args_is_help=True, help="The run cache: check it against the run contract.")
 app.add_typer(cache_app, name="cache")
+export_app = typer.Typer(no_args_is_help=True, help="Export cached runs for other tools (marl-eval).")
+app.add_typer(export_app, name="export")
 console = Console()
 err = Console(stderr=True)
 
@@ -137,7 +139,8 @@ TRAIN_HELP = {"lr": "Learning rate: RMSprop's (ma2c, maa2c), mappo's actor's (Ad
 @app.command()
 @union_options(CONFIGS, aliases={"w_c": ["--wc", "--w-c"], "tn": ["--tn"]}, helps=TRAIN_HELP,
                key_help="Learning algorithm: ma2c (the paper's baseline) or one of the paper's MARL benchmarks "
-                        "maa2c, mappo, maacktr (global reward, no masking, no supervisor).")
+                        "maa2c, mappo, maacktr (global reward, no masking, no supervisor), or benchmarl-mappo "
+                        "(BenchMARL's MAPPO on the merge task: the interop extra, docs/interop.md).")
 def train(cfg, run_dir: Path = typer.Option(None, "--run-dir", help="Run directory (default: runs/<run id> in "
                                                                     "the checkout).")):
     """Train MA2C (the paper's baseline, optionally with the safety supervisor) or a MARL benchmark (MAA2C,
@@ -318,6 +321,20 @@ def table(n: str = typer.Argument(..., help=f"Table: {_artifacts('table')} (or i
                             allow_partial=allow_partial, data_dir=data_dir)
     for p in written:
         _out(str(p))
+
+
+@export_app.command("marl-eval")
+def export_marl_eval(out: Path = typer.Argument(..., help="JSON file to write (marl-eval's raw-data layout)."),
+                     artifact: str = typer.Option(None, help="Only this artifact's runs (default: every cached run)."),
+                     data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
+                     progress: bool = typer.Option(True, help="Show a progress bar.")):
+    """Every complete cached run (or an artifact's) as marl-eval's JSON: environment -> task (density) ->
+    algorithm -> run (seed) -> in-training evaluations by environment step, and the final test as absolute
+    metrics (repro/experiments/export.py)."""
+    from repro.experiments.export import export_marl_eval as export
+
+    path, n = export(_out_path(out, "OUT", is_dir=False), paths.data_dir(data_dir), artifact, progress)
+    _out(f"{path}: {n} runs")
 
 
 @app.command()
