@@ -1,14 +1,20 @@
-"""The numbers docs/reproduction.md's Table III discussion quotes are the committed artifacts' numbers.
+"""The numbers and verdicts docs/reproduction.md's hand-written text quotes are the committed artifacts'.
 
-The discussion is written by hand; its three tables (Table III, the probabilities of improvement, the end of
+The Table III discussion is written by hand; its three tables (Table III, the probabilities of improvement, the end of
 Fig. 13) are re-read here from paper_figures/table3.csv, tableS4.csv and fig13.csv, rounded as printed, so a
-regenerated artifact with a stale discussion fails instead of leaving the verdict quoting old runs."""
+regenerated artifact with a stale discussion fails instead of leaving the verdict quoting old runs. Every other
+hand-written section (the summary and every discussion) is checked by the generic rules at the end of this file."""
 
 import csv
+import math
 import re
 from pathlib import Path
 
 import pytest
+
+from repro.experiments import claims as claims_ledger
+from repro.experiments.compare import DISCUSSION_MARKER, SUMMARY_END
+from repro.experiments.paper_numbers import NOTES, TABLE_CELLS
 
 ROOT = Path(__file__).resolve().parents[1]
 SECTION = "## Discussion: Table III and Fig. 13-14"
@@ -135,3 +141,183 @@ def test_end_of_training_cells_are_the_figure_csv(artifact):
                 assert key not in last, f"{artifact} has {key}; the discussion has no number"
                 continue
             assert cell == _f(last[key]["mean"], 1), (key, cell, last[key]["mean"])
+
+
+# --- every hand-written section: its numbers and its claim verdicts -------------------------------------------------
+#
+# The hand-written parts of docs/reproduction.md are the reproduction summary (the file's head, up to
+# compare.SUMMARY_END) and the discussions (from compare.DISCUSSION_MARKER on, one section per '## ' heading). Each
+# declares where its numbers come from in HTML comments, which the rendered page does not show:
+#
+#     <!-- sources: table2.csv, fig11.csv, data/supervisor_alone.csv -->
+#     <!-- constants: 0.005 (the §7 precision of "no collisions"); 0.2 (the control step, s) -->
+#
+# - Every decimal number of the section's prose (a number written with a decimal point, outside code spans, link
+#   targets and comments) equals, at its printed precision and up to its sign, a value of one of its sources, a
+#   number the paper prints (TABLE_CELLS, NOTES, the claims' quotes) or one of its declared constants. Integers
+#   (seeds, T_n, episode, run and seed counts, section and figure numbers) are exempt: write a measured rate or mean
+#   with its decimals.
+# - Values of a source: every numeric cell (';'-separated lists such as seed_means included); of a curve CSV
+#   (panel, series, epoch, mean, std) only the final smoothed point of each series, the statistic the text quotes;
+#   a per-seed CSV (a `seed` column) also gives its means over seeds, grouped by its other non-decimal columns.
+# - Every declared constant appears in the prose, with a reason; a source that does not exist fails.
+# - A claim's verdict is cited as `ID: verdict` or `ID (what it says): verdict` (ID a claim, C17, or a part of one,
+#   C6.14; the verdict as claims.csv spells it, optionally in bold): it must equal paper_figures/claims.csv's. A claim
+#   id followed by a verdict in any other form ("C17 holds") fails, so no citation escapes the check.
+
+
+VERDICT = "|".join(re.escape(v) for v in claims_ledger.VERDICTS)
+CLAIM_ID = r"[A-Z]\d+[a-z]?(?:\.\d+)?"
+CITED = re.compile(rf"\b(?P<id>{CLAIM_ID})(?: \([^()\n]*\))?: (?:\*\*)?(?P<verdict>{VERDICT})\b")
+LOOSE = re.compile(rf"\b(?P<id>{CLAIM_ID})\b[*\s:=,-]{{0,6}}(?:is |was )?(?P<verdict>{VERDICT})\b")
+DECIMAL = re.compile(r"(?<![\w.])\d+(?:\.\d+)+(?![\w])")
+COMMENT = re.compile(r"<!--(.*?)-->", re.S)
+DIRECTIVE = re.compile(r"^\s*(sources|constants):(.*)$", re.S)
+CONSTANT = re.compile(r"^\s*(?P<value>\d+\.\d+) \((?P<reason>[^()]+)\)\s*$")
+NOT_PROSE = re.compile(r"<!--.*?-->|`[^`\n]*`|\]\([^)\s]*\)", re.S)
+
+
+def hand_written_sections(text: str) -> dict[str, str]:
+    """The summary and each discussion section of the scorecard, by heading."""
+    assert SUMMARY_END in text and DISCUSSION_MARKER in text, "the scorecard lost a hand-written part's marker"
+    sections = {"summary": text[:text.index(SUMMARY_END)]}
+    for chunk in re.split(r"(?m)^(?=## )", text[text.index(DISCUSSION_MARKER) + len(DISCUSSION_MARKER):]):
+        if chunk.startswith("## "):
+            sections[chunk.splitlines()[0]] = chunk
+    return sections
+
+
+def directives(section: str) -> tuple[list[str], dict[str, str]]:
+    """(the declared sources, the declared constants -> their reasons) of a section's comments."""
+    sources, constants = [], {}
+    for body in COMMENT.findall(section):
+        m = DIRECTIVE.match(body)
+        if m and m[1] == "sources":
+            sources += [s.strip() for s in m[2].split(",") if s.strip()]
+        elif m:
+            for item in m[2].split(";"):
+                c = CONSTANT.match(item)
+                assert c, f"constant {item.strip()!r}: write it as 'value (reason)'"
+                constants[c["value"]] = c["reason"]
+    return sources, constants
+
+
+def _numbers(cell: str) -> list[float]:
+    out = []
+    for x in cell.split(";"):
+        try:
+            out.append(float(x))
+        except ValueError:
+            pass
+    return [v for v in out if math.isfinite(v)]
+
+
+def source_values(name: str) -> list[float]:
+    """The values a section may quote from one source file (rules above)."""
+    path = ROOT / (name if "/" in name else f"paper_figures/{name}")
+    assert path.is_file(), f"declared source {name} does not exist"
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if rows and {"panel", "series", "epoch", "mean"} <= set(rows[0]):
+        last = {}
+        for r in rows:
+            key = (r["panel"], r["series"])
+            if key not in last or int(r["epoch"]) > int(last[key]["epoch"]):
+                last[key] = r
+        rows = list(last.values())
+    values = [v for r in rows for cell in r.values() if cell for v in _numbers(cell)]
+    if rows and "seed" in rows[0]:
+        decimal = {c for c in rows[0] if any("." in (r[c] or "") and _numbers(r[c]) for r in rows)}
+        keys = [c for c in rows[0] if c not in decimal | {"seed", "run_id"}]
+        groups = {}
+        for r in rows:
+            groups.setdefault(tuple(r[c] for c in keys), []).append(r)
+        for members in groups.values():
+            for c in decimal:
+                vals = [_numbers(r[c])[0] for r in members if _numbers(r[c])]
+                values += [sum(vals) / len(vals)] if vals else []
+    return values
+
+
+def paper_values() -> list[float]:
+    quoted = [c.quote for c in claims_ledger.CLAIMS] + list(NOTES.values())
+    return list(TABLE_CELLS.values()) + [float(x) for q in quoted for x in DECIMAL.findall(q) if x.count(".") == 1]
+
+
+def prose(section: str) -> str:
+    return NOT_PROSE.sub(" ", section)
+
+
+def unsupported_numbers(section: str) -> list[str]:
+    """The decimal numbers of a section's prose that none of its sources, the paper or its constants give."""
+    sources, constants = directives(section)
+    pool = [abs(v) for name in sources for v in source_values(name)] + [abs(v) for v in paper_values()] \
+        + [float(c) for c in constants]
+    printed = {}
+    missing = []
+    for x in DECIMAL.findall(prose(section)):
+        if x.count(".") != 1:  # a version (rliable 1.2.0), not a measurement
+            continue
+        digits = len(x.split(".")[1])
+        if digits not in printed:
+            printed[digits] = {f"{v:.{digits}f}" for v in pool}
+        if x not in printed[digits]:
+            missing.append(x)
+    return missing
+
+
+def claim_verdicts() -> dict[str, str]:
+    """claims.csv's verdict of every claim (its 'whole' row, or its one part) and of every part (C6.14)."""
+    by_claim, out = {}, {}
+    for r in _csv("claims.csv"):
+        out[f"{r['claim']}.{r['part']}"] = r["verdict"]
+        by_claim.setdefault(r["claim"], {})[r["part"]] = r["verdict"]
+    for claim, parts in by_claim.items():
+        out[claim] = parts.get("whole", next(iter(parts.values())) if len(parts) == 1 else None)
+    return out
+
+
+def citation_errors(section: str, verdicts: dict[str, str]) -> list[str]:
+    text = prose(section)
+    errors = [f"{m['id']}: {m['verdict']} (claims.csv: {verdicts.get(m['id'], 'no such claim')})"
+              for m in CITED.finditer(text) if verdicts.get(m["id"]) != m["verdict"]]
+    strict = {m.start("id") for m in CITED.finditer(text)}
+    errors += [f"{m[0]!r}: cite as '{m['id']}: {m['verdict']}'" for m in LOOSE.finditer(text)
+               if m.start("id") not in strict]
+    return errors
+
+
+SECTIONS = hand_written_sections((ROOT / "docs" / "reproduction.md").read_text())
+
+
+def test_every_artifact_has_a_discussion():
+    headings = " ".join(SECTIONS)
+    for artifact in ("Table I", "Fig. 8", "Table II", "Fig. 11", "tableS1", "tableS2", "Table III", "Fig. 13",
+                     "Fig. 16", "tableS6"):
+        assert artifact in headings, f"no discussion section names {artifact}: {sorted(SECTIONS)}"
+
+
+@pytest.mark.parametrize("heading", sorted(SECTIONS))
+def test_every_number_of_the_section_is_a_committed_number(heading):
+    section = SECTIONS[heading]
+    sources, constants = directives(section)
+    assert sources, f"{heading}: no <!-- sources: ... --> comment"
+    unused = [c for c in constants if c not in DECIMAL.findall(prose(section))]
+    assert not unused, f"{heading}: declared constants it does not print: {unused}"
+    assert unsupported_numbers(section) == [], f"{heading}: numbers none of {sources} (nor the paper) give"
+
+
+@pytest.mark.parametrize("heading", sorted(SECTIONS))
+def test_every_cited_verdict_is_the_ledgers(heading):
+    assert citation_errors(SECTIONS[heading], claim_verdicts()) == []
+
+
+def test_the_checker_catches_a_changed_number_and_a_changed_verdict():
+    section = SECTIONS[next(h for h in SECTIONS if h.startswith(SECTION))]
+    assert unsupported_numbers(section + "\nA made-up speed of 123.456 m/s.") == ["123.456"]
+    verdicts = claim_verdicts()
+    claim, verdict = next((c, v) for c, v in verdicts.items() if v and "." not in c)
+    other = next(v for v in claims_ledger.VERDICTS if v != verdict)
+    assert citation_errors(f"({claim}: {other})", verdicts) != []
+    assert citation_errors(f"({claim}: {verdict})", verdicts) == []
+    assert citation_errors(f"{claim} {verdict}", verdicts) != []  # not in the strict form
