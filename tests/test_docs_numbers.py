@@ -278,7 +278,7 @@ def claim_verdicts() -> dict[str, str]:
 
 
 def citation_errors(section: str, verdicts: dict[str, str]) -> list[str]:
-    text = prose(section)
+    text = re.sub(r"\s+", " ", prose(section))  # a citation may wrap across lines
     errors = [f"{m['id']}: {m['verdict']} (claims.csv: {verdicts.get(m['id'], 'no such claim')})"
               for m in CITED.finditer(text) if verdicts.get(m["id"]) != m["verdict"]]
     strict = {m.start("id") for m in CITED.finditer(text)}
@@ -321,3 +321,4 @@ def test_the_checker_catches_a_changed_number_and_a_changed_verdict():
     assert citation_errors(f"({claim}: {other})", verdicts) != []
     assert citation_errors(f"({claim}: {verdict})", verdicts) == []
     assert citation_errors(f"{claim} {verdict}", verdicts) != []  # not in the strict form
+    assert citation_errors(f"({claim}:\n  {other})", verdicts) != []  # wrapped
