@@ -63,6 +63,7 @@ def test_regenerating_keeps_the_hand_written_discussion(tmp_path):
 def test_committed_scorecard_matches_the_cache():
     root = Path(__file__).resolve().parents[2]
     committed = (root / "docs" / "reproduction.md").read_text().split(compare.DISCUSSION_MARKER)[0]
+    committed = committed.split(compare.SUMMARY_END)[-1].lstrip("\n")  # the hand-written summary is not generated
     assert committed.rstrip("\n") == compare.scorecard(root / "data").rstrip("\n"), \
         "docs/reproduction.md is stale: run `repro compare`"
 
