@@ -160,6 +160,9 @@ def test_end_of_training_cells_are_the_figure_csv(artifact):
 # - Values of a source: every numeric cell (';'-separated lists such as seed_means included); of a curve CSV
 #   (panel, series, epoch, mean, std) only the final smoothed point of each series, the statistic the text quotes;
 #   a per-seed CSV (a `seed` column) also gives its means over seeds, grouped by its other non-decimal columns.
+# - An estimate with its interval, `x [lo, hi]`, must be one row's: the three numbers, signs included, in one row of
+#   a source (a table cell's mean and CI, a claim part's ours and CI, a tableS4 estimate and CI), so an interval
+#   cannot pass on numbers that exist somewhere else in the file.
 # - Every declared constant appears in the prose, with a reason; a source that does not exist fails.
 # - A claim's verdict is cited as `ID: verdict` or `ID (what it says): verdict` (ID a claim, C17, or a part of one,
 #   C6.14; the verdict as claims.csv spells it, optionally in bold): it must equal paper_figures/claims.csv's. A claim
@@ -174,6 +177,7 @@ DECIMAL = re.compile(r"(?<![\w.])\d+(?:\.\d+)+(?![\w])")
 COMMENT = re.compile(r"<!--(.*?)-->", re.S)
 DIRECTIVE = re.compile(r"^\s*(sources|constants):(.*)$", re.S)
 CONSTANT = re.compile(r"^\s*(?P<value>\d+\.\d+) \((?P<reason>[^()]+)\)\s*$")
+INTERVAL = re.compile(r"(?<![\w.])(-?\d+\.\d+) \[(-?\d+\.\d+), (-?\d+\.\d+)\]")
 NOT_PROSE = re.compile(r"<!--.*?-->|`[^`\n]*`|\]\([^)\s]*\)", re.S)
 
 
@@ -212,8 +216,8 @@ def _numbers(cell: str) -> list[float]:
     return [v for v in out if math.isfinite(v)]
 
 
-def source_values(name: str) -> list[float]:
-    """The values a section may quote from one source file (rules above)."""
+def source_rows(name: str) -> list[list[float]]:
+    """The rows of values a section may quote from one source file (rules above)."""
     path = ROOT / (name if "/" in name else f"paper_figures/{name}")
     assert path.is_file(), f"declared source {name} does not exist"
     with open(path, newline="") as f:
@@ -225,18 +229,17 @@ def source_values(name: str) -> list[float]:
             if key not in last or int(r["epoch"]) > int(last[key]["epoch"]):
                 last[key] = r
         rows = list(last.values())
-    values = [v for r in rows for cell in r.values() if cell for v in _numbers(cell)]
+    out = [[v for cell in r.values() if cell for v in _numbers(cell)] for r in rows]
     if rows and "seed" in rows[0]:
-        decimal = {c for c in rows[0] if any("." in (r[c] or "") and _numbers(r[c]) for r in rows)}
-        keys = [c for c in rows[0] if c not in decimal | {"seed", "run_id"}]
+        decimal = [c for c in rows[0] if any("." in (r[c] or "") and _numbers(r[c]) for r in rows)]
+        keys = [c for c in rows[0] if c not in set(decimal) | {"seed", "run_id"}]
         groups = {}
         for r in rows:
             groups.setdefault(tuple(r[c] for c in keys), []).append(r)
         for members in groups.values():
-            for c in decimal:
-                vals = [_numbers(r[c])[0] for r in members if _numbers(r[c])]
-                values += [sum(vals) / len(vals)] if vals else []
-    return values
+            means = [[_numbers(r[c])[0] for r in members if _numbers(r[c])] for c in decimal]
+            out.append([sum(v) / len(v) for v in means if v])
+    return out
 
 
 def paper_values() -> list[float]:
@@ -248,14 +251,20 @@ def prose(section: str) -> str:
     return NOT_PROSE.sub(" ", section)
 
 
+def _printed(x: str, v: float) -> bool:
+    return f"{v:.{len(x.split('.')[1])}f}" == x
+
+
 def unsupported_numbers(section: str) -> list[str]:
-    """The decimal numbers of a section's prose that none of its sources, the paper or its constants give."""
+    """The decimal numbers of a section's prose that none of its sources, the paper or its constants give; and every
+    estimate with its interval, 'x [lo, hi]', that no single row of a source gives whole (signs included)."""
     sources, constants = directives(section)
-    pool = [abs(v) for name in sources for v in source_values(name)] + [abs(v) for v in paper_values()] \
-        + [float(c) for c in constants]
+    rows = [row for name in sources for row in source_rows(name)]
+    pool = [abs(v) for row in rows for v in row] + [abs(v) for v in paper_values()] + [float(c) for c in constants]
+    text = re.sub(r"\s+", " ", prose(section))
     printed = {}
     missing = []
-    for x in DECIMAL.findall(prose(section)):
+    for x in DECIMAL.findall(text):
         if x.count(".") != 1:  # a version (rliable 1.2.0), not a measurement
             continue
         digits = len(x.split(".")[1])
@@ -263,6 +272,9 @@ def unsupported_numbers(section: str) -> list[str]:
             printed[digits] = {f"{v:.{digits}f}" for v in pool}
         if x not in printed[digits]:
             missing.append(x)
+    for m in INTERVAL.finditer(text):
+        if not any(all(any(_printed(x, v) for v in row) for x in m.groups()) for row in rows):
+            missing.append(m[0])
     return missing
 
 
@@ -315,6 +327,9 @@ def test_every_cited_verdict_is_the_ledgers(heading):
 def test_the_checker_catches_a_changed_number_and_a_changed_verdict():
     section = SECTIONS[next(h for h in SECTIONS if h.startswith(SECTION))]
     assert unsupported_numbers(section + "\nA made-up speed of 123.456 m/s.") == ["123.456"]
+    mpc, maa2c = source_rows("table3.csv")[1], source_rows("table3.csv")[3]  # Easy speeds: every number exists,
+    spliced = f"{mpc[0]:.2f} [{mpc[1]:.2f}, {maa2c[2]:.2f}]"  # but no row has this interval
+    assert unsupported_numbers(section + f"\nA spliced interval {spliced}.") == [spliced]
     verdicts = claim_verdicts()
     claim, verdict = next((c, v) for c, v in verdicts.items() if v and "." not in c)
     other = next(v for v in claims_ledger.VERDICTS if v != verdict)
