@@ -212,9 +212,7 @@ def test_rows(run_dir, seeds=None, progress: bool = False) -> list[dict]:
     ones of :data:`TEST_SEEDS`; an algorithm with its own episode loop, the MPC's ``play``, reseeds every
     episode and takes any of them)."""
     run_dir = Path(run_dir)
-    manifest = runs.read_manifest(run_dir)
-    mod = algo_module(manifest["config"]["algo"])
-    cfg = from_manifest(mod.TrainConfig, manifest["config"])
+    mod, cfg = _module_and_config(run_dir)
     seeds = TEST_SEEDS if seeds is None else tuple(int(s) for s in seeds)
     episodes = [(s, None) for s in seeds]
     if hasattr(mod, "play"):
@@ -222,14 +220,25 @@ def test_rows(run_dir, seeds=None, progress: bool = False) -> list[dict]:
     if seeds != TEST_SEEDS[: len(seeds)]:
         raise ValueError(f"a learned policy's test episodes share one generator stream: seeds must be the first "
                          f"of {TEST_SEEDS[:3]}..., got {seeds[:3]}...")
-    runs.check_model(run_dir)
-    policy = mod.load_policy(run_dir / runs.MODEL)
-    env = make_train_env(cfg)
+    policy, env = _policy_and_env(run_dir, mod, cfg)
     generator = policy_generator(cfg.seed, STREAM_TEST)
     with _progress(progress, f"test {run_dir.name}", len(episodes)) as advance:
         rows = evaluate_policy(env, policy, generator, episodes, on_episode=lambda row: advance())
     env.close()
     return rows
+
+
+def _module_and_config(run_dir: Path):
+    """(the algorithm's module, the run's config) from the run's manifest."""
+    manifest = runs.read_manifest(run_dir)
+    mod = algo_module(manifest["config"]["algo"])
+    return mod, from_manifest(mod.TrainConfig, manifest["config"])
+
+
+def _policy_and_env(run_dir: Path, mod, cfg):
+    """The run's trained policy (its model checked first) and its environment."""
+    runs.check_model(run_dir)
+    return mod.load_policy(run_dir / runs.MODEL), make_train_env(cfg)
 
 
 def power_rows(run_dir, seeds, progress: bool = False) -> list[dict]:
@@ -239,15 +248,11 @@ def power_rows(run_dir, seeds, progress: bool = False) -> list[dict]:
     (``policy_generator(run seed, STREAM_POWER, episode seed)``), so an episode is the same whichever
     episodes are played before it: the set resumes in chunks and a row re-derives alone."""
     run_dir = Path(run_dir)
-    manifest = runs.read_manifest(run_dir)
-    mod = algo_module(manifest["config"]["algo"])
-    cfg = from_manifest(mod.TrainConfig, manifest["config"])
+    mod, cfg = _module_and_config(run_dir)
     episodes = [(int(s), None) for s in seeds]
     if hasattr(mod, "play"):  # its own episode loop, reseeded every episode (the MPC)
         return mod.play(cfg, episodes, progress, f"power {run_dir.name}")
-    runs.check_model(run_dir)
-    policy = mod.load_policy(run_dir / runs.MODEL)
-    env = make_train_env(cfg)
+    policy, env = _policy_and_env(run_dir, mod, cfg)
     rows = []
     with _progress(progress, f"power {run_dir.name}", len(episodes)) as advance:
         for seed, n_cav in episodes:
