@@ -59,6 +59,7 @@ import os
 import platform
 import subprocess
 import tempfile
+import zlib
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
@@ -254,7 +255,11 @@ def atomic_write_csv(path, columns: dict, order, float_format: str | None = None
 
 def read_csv_text(path) -> str:
     """A run's CSV file as text, as :func:`atomic_write_csv` wrote it (gunzipped when ``path`` ends in .gz)."""
-    raw = Path(path).read_bytes()
+    return csv_bytes_text(path, Path(path).read_bytes())
+
+
+def csv_bytes_text(path, raw: bytes) -> str:
+    """The text of the CSV file ``path`` whose bytes are ``raw``."""
     return (gzip.decompress(raw) if str(path).endswith(".gz") else raw).decode()
 
 
@@ -591,22 +596,104 @@ def read_run_csv(run_dir, name: str, manifest: dict | None = None, columns=None)
     """The frame of a run's CSV file ``name`` (a :data:`RUN_FILES` entry), checked against its contract:
     readable, every declared column, parseable values, the declared row count; ``DamagedFileError`` naming the
     file, what is wrong and the fix otherwise.  ``columns``: only these (after the whole file is checked)."""
-    import pandas as pd
-
     run_dir, spec = Path(run_dir), RUN_FILES[name]
     path, fix = run_dir / name, spec.fix(run_dir)
     manifest = read_manifest(run_dir) if manifest is None else manifest
-    if not path.is_file():
-        raise DamagedFileError(path, "no such file", fix, state="missing")
     try:
-        text = read_csv_text(path)
+        raw = path.read_bytes()
+    except (FileNotFoundError, IsADirectoryError):
+        raw = None
+    except OSError as e:
+        raise DamagedFileError(path, f"unreadable: {first_line(e)}", fix) from None
+    if raw is None:
+        raise DamagedFileError(path, "no such file", fix, state="missing")
+    key = (str(path), len(raw), zlib.crc32(raw))  # the bytes themselves: an edit in place is a new key
+    frame = _CHECKED_FRAMES.get(key)
+    if frame is None:
+        frame = _checked_frame(path, raw, spec, fix)
+        _CHECKED_FRAMES.put(key, frame, len(raw) * (8 if name.endswith(".gz") else 1))
+    accepted = spec.rows(manifest, run_dir) if manifest is not None else None
+    if accepted is not None and len(frame) not in accepted:
+        raise _damaged(path, f"{len(frame)} rows, its run declares {accepted[0]}", fix)
+    return frame.copy() if columns is None else frame[list(columns)].copy()
+
+
+class _FrameMemo:
+    """The checked frames of the run files this process has read, by their path and bytes (length and CRC-32, so
+    a rewritten file is a new key), the least recently used dropped past
+    ``max_bytes``.  A command that reads a run's file twice (``repro compare``: a table, then the claims ledger)
+    parses and checks it once; readers get copies, so none can change another's."""
+
+    def __init__(self, max_bytes: int = 1 << 30):
+        import collections
+        import threading
+
+        self.max_bytes, self.bytes, self._frames = max_bytes, 0, collections.OrderedDict()
+        self._lock = threading.Lock()  # prefetch_run_files fills it from threads
+
+    def get(self, key):
+        with self._lock:
+            kept = self._frames.get(key)
+            if kept is None:
+                return None
+            self._frames.move_to_end(key)
+            return kept[0]
+
+    def put(self, key, frame, size: int) -> None:
+        """Keep ``frame`` under ``key``; ``size``: its bytes, about (the file's text length: a numeric frame holds
+        about as many bytes as its CSV text, and pandas' own count costs more than the read)."""
+        with self._lock:
+            if size > self.max_bytes or key in self._frames:
+                return
+            self._frames[key] = frame, size
+            self.bytes += size
+            while self.bytes > self.max_bytes:
+                _, (_, old_size) = self._frames.popitem(last=False)
+                self.bytes -= old_size
+
+    def clear(self) -> None:
+        with self._lock:
+            self._frames.clear()
+            self.bytes = 0
+
+
+_CHECKED_FRAMES = _FrameMemo()
+
+
+def prefetch_run_files(files, workers: int | None = None) -> None:
+    """Read and check the run files ``files`` ((RunRecord, file name) pairs) on ``workers`` threads (default: one
+    per core) into this process's memo, so the readers that follow find them parsed: gzip and pandas' parser
+    release the GIL for most of a training log.  A damaged or missing file is left for its reader to report."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    files = list({(rec.path, name): (rec, name) for rec, name in files if (rec.path / name).is_file()}.values())
+
+    def read(item):
+        rec, name = item
+        try:
+            read_run_csv(rec.path, name, rec.manifest)
+        except DamagedFileError:
+            pass
+
+    with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
+        list(pool.map(read, files))
+
+
+def _checked_frame(path: Path, raw: bytes, spec: RunFile, fix: str):
+    """The frame of one run file's bytes ``raw``: readable, with every declared column and parseable values (its
+    row count is the caller's check: it depends on the manifest)."""
+    import pandas as pd
+
+    name = spec.name
+    try:
+        text = csv_bytes_text(path, raw)
     except (OSError, EOFError, ValueError) as e:  # gzip's EOFError / BadGzipFile, zlib.error, not UTF-8
         raise DamagedFileError(path, f"truncated or not {'gzip' if name.endswith('.gz') else 'text'}: "
                                      f"{first_line(e)}", fix) from None
     except Exception as e:  # noqa: BLE001 - zlib.error is not a ValueError
         raise DamagedFileError(path, f"truncated or corrupt: {first_line(e)}", fix) from None
     try:
-        frame = pd.read_csv(io.StringIO(text))
+        frame = pd.read_csv(io.StringIO(text), low_memory=False)  # one pass: the same values, less time
     except (ValueError, pd.errors.EmptyDataError, pd.errors.ParserError) as e:
         raise DamagedFileError(path, f"not a CSV table: {first_line(e)}", fix) from None
     missing = [c for c in spec.columns if c not in frame.columns]
@@ -615,10 +702,7 @@ def read_run_csv(run_dir, name: str, manifest: dict | None = None, columns=None)
     for c in spec.columns:
         if (row := _first_bad_value(frame[c], c in spec.may_be_empty)) is not None:
             raise _damaged(path, f"column {c}: row {row} is not a number", fix)
-    accepted = spec.rows(manifest, run_dir) if manifest is not None else None
-    if accepted is not None and len(frame) not in accepted:
-        raise _damaged(path, f"{len(frame)} rows, its run declares {accepted[0]}", fix)
-    return frame if columns is None else frame[list(columns)]
+    return frame
 
 
 def _first_bad_value(col, may_be_empty: bool = False) -> int | None:

@@ -240,3 +240,22 @@ def test_a_run_directory_is_locked_while_training(tmp_path):
     with runs.training_lock(d):  # free again
         pass
     assert runs.read_manifest(d) is None  # the refused training wrote nothing
+
+
+def test_read_run_csv_rereads_a_file_rewritten_in_place(tmp_path):
+    """The per-process memo of checked frames keys on the bytes: a file edited in place (same inode, same size,
+    within the clock's tick) reads as its new content, and a damaged rewrite is caught, never served from memory."""
+    run = tmp_path / "run"
+    run.mkdir()
+    path = run / runs.TEST_CSV
+    header = ",".join(runs.TEST_COLUMNS)
+    row = ",".join("1" for _ in runs.TEST_COLUMNS)
+    path.write_text(f"{header}\n{row}\n")
+    first = runs.read_run_csv(run, runs.TEST_CSV, manifest={})
+    first.iloc[0, 0] = 99  # a reader's copy: changing it changes no other reader's frame
+    assert int(runs.read_run_csv(run, runs.TEST_CSV, manifest={}).iloc[0, 0]) == 1
+    path.write_text(f"{header}\n{row.replace('1', '2', 1)}\n")  # same length, same file
+    assert int(runs.read_run_csv(run, runs.TEST_CSV, manifest={}).iloc[0, 0]) == 2
+    path.write_text(f"{header}\n{row.replace('1', 'x', 1)}\n")
+    with pytest.raises(runs.DamagedFileError, match="not a number"):
+        runs.read_run_csv(run, runs.TEST_CSV, manifest={})

@@ -22,7 +22,6 @@ import torch
 
 from repro import algorithms, runs
 from repro.algos.config import EVAL_CAV_OFFSET_BY_LANES, env_config, from_manifest
-from repro.algos.stats import mean_ci
 from repro.protocol import (  # noqa: F401 - the protocol's facts, read here by their users
     EVAL_SEEDS,
     POWER_EPISODES_EVAL_ONLY,
@@ -36,6 +35,7 @@ from repro.protocol import (  # noqa: F401 - the protocol's facts, read here by 
     power_seeds,
 )
 from repro.scenario import N_ACTIONS, POLICY_STEPS, SCENE_FEATURES, obs_shape
+from repro.stats import mean_ci
 
 OBS_SHAPE = obs_shape(1)
 

@@ -32,10 +32,19 @@ from pathlib import Path
 from repro.experiments import registry
 from repro.experiments.registry import BENCHMARK_LABELS, BENCHMARKS, T_N
 from repro.scenario import MODES
+from repro.stats import (  # the verdict rules of DECISIONS.md §7
+    FAILS,
+    HOLDS,
+    INCONCLUSIVE,
+    NO_COLLISION_PRECISION,
+    NOT_RUN,
+    NOT_TESTABLE,
+    combine,
+    interval_verdict,
+    rate_verdict,
+)
 
-HOLDS, FAILS, INCONCLUSIVE, NOT_TESTABLE, NOT_RUN = "holds", "fails", "inconclusive", "not testable", "not run yet"
 VERDICTS = (HOLDS, FAILS, INCONCLUSIVE, NOT_TESTABLE, NOT_RUN)
-NO_COLLISION_PRECISION = 0.005  # "no collisions" = collision rate 0.00 at the paper's printed precision (§7)
 CURVE_STATISTICS = ("final", "auc", "mean")
 TEST_STATISTICS = {"collision_rate": "crashed", "avg_speed": "avg_speed", "return": "return"}
 TIMING_STATISTICS = ("decision_time_ms",)
@@ -258,22 +267,17 @@ class Sample:
     values: list = field(default_factory=list)
     n_runs: int = 0
     key: str = ""  # the runs and statistic: its bootstrap distribution's seed
-    _boot: object = None
 
     @property
     def n(self) -> int:
         return len(self.values)
 
     def boot(self, n_boot: int):
-        """The hierarchical bootstrap distribution of the pooled mean, drawn once per sample from a generator seeded
-        by its runs, so every claim using the same runs sees the same draws, independent of other samples'."""
-        import zlib
+        """The two-level bootstrap distribution of the pooled mean, seeded by its runs and statistic: every claim
+        and table cell on the same runs sees the same draws (:func:`repro.experiments.results.method_bootstrap`)."""
+        from repro.experiments.results import method_bootstrap
 
-        from repro.experiments.stats import hierarchical_bootstrap_means
-
-        if self._boot is None or len(self._boot) != n_boot:
-            self._boot = hierarchical_bootstrap_means(self.values, n_boot, seed=zlib.crc32(self.key.encode()))
-        return self._boot
+        return method_bootstrap(self.key, self.values, n_boot)
 
 
 class Data:
@@ -299,23 +303,45 @@ class Data:
                                          cache=self._cache)
         return self._found[key].records.get((mode, series), [])
 
+    def prefetch(self, claims) -> None:
+        """Read every run file the claims' parts will read, on all cores (:func:`repro.runs.prefetch_run_files`)."""
+        from repro.experiments.results import prefetch_curves
+        from repro.runs import POWER_CSV, prefetch_run_files
+
+        power, curves = [], {}
+        for c in claims:
+            if c.statistic in TIMING_STATISTICS:
+                continue
+            for p in c.parts:
+                for artifact, mode, series, _ in p.terms:
+                    recs = self.records(artifact, mode, series, c.statistic in CURVE_STATISTICS)
+                    if c.statistic in CURVE_STATISTICS:
+                        curves.setdefault(registry.get(artifact).metric, {}).update({r.run_id: r for r in recs})
+                    else:
+                        power += [(r, POWER_CSV) for r in recs]
+        for metric, recs in curves.items():
+            prefetch_curves(list(recs.values()), metric)
+        prefetch_run_files(power)
+
     def sample(self, artifact: str, mode: str, series: str, statistic: str) -> Sample:
         """One method's sample, shared by every artifact that declares the same runs (Table III's bs + T_n = 8 is
         tableS6's)."""
+        from repro.experiments.results import bootstrap_key
+
         curves = statistic in CURVE_STATISTICS
         recs = self.records(artifact, mode, series, curves)
         key = (tuple(r.run_id for r in recs), statistic, registry.get(artifact).metric if curves else "")
         if key not in self._samples:
             self._samples[key] = Sample(self._values(registry.get(artifact), recs, statistic), len(recs),
-                                        f"{statistic}:{','.join(key[0])}")
+                                        bootstrap_key(statistic, key[0]))
         return self._samples[key]
 
     def curve(self, rec, metric: str):
-        from repro.experiments.results import eval_curve, speed_curve
+        from repro.experiments.results import run_curve
 
         key = (rec.run_id, metric)
         if key not in self._curves:
-            self._curves[key] = (eval_curve if metric == "eval_return" else speed_curve)(rec)[1]
+            self._curves[key] = run_curve(rec, metric)[1]
         return self._curves[key]
 
     def _values(self, art, recs, statistic) -> list:
@@ -348,7 +374,7 @@ def curve_statistic(curves, statistic: str) -> list[float]:
     import numpy as np
 
     from repro.experiments.results import SMOOTH_WINDOW
-    from repro.experiments.stats import trailing_mean
+    from repro.stats import trailing_mean
 
     curves = [c for c in curves if len(c)]
     if not curves:
@@ -360,45 +386,9 @@ def curve_statistic(curves, statistic: str) -> list[float]:
 
 
 # --- scoring ------------------------------------------------------------------------------------------
-def interval_verdict(test: str, lo: float, hi: float, value: float, tol: float = 0.0) -> str:
-    """DECISIONS.md §7 for an interval [lo, hi]: ``greater`` / ``less`` than ``value``, or ``about`` value +- tol."""
-    if math.isnan(lo) or math.isnan(hi):
-        return INCONCLUSIVE
-    if test == "greater":
-        return HOLDS if lo > value else FAILS if hi < value else INCONCLUSIVE
-    if test == "less":
-        return HOLDS if hi < value else FAILS if lo > value else INCONCLUSIVE
-    if test == "about":
-        return HOLDS if value - tol <= lo and hi <= value + tol else \
-            FAILS if hi < value - tol or lo > value + tol else INCONCLUSIVE
-    raise ValueError(f"unknown interval test {test!r}")
-
-
-def rate_verdict(test: str, events: int, n: int) -> tuple[str, float, float]:
-    """(verdict, lo, hi) of ``no_collisions`` / ``collides`` from the exact Clopper-Pearson 95 % bounds."""
-    from repro.experiments.stats import clopper_pearson
-
-    lo, hi = clopper_pearson(events, n)
-    free = HOLDS if hi < NO_COLLISION_PRECISION else FAILS if lo > NO_COLLISION_PRECISION else INCONCLUSIVE
-    if test == "no_collisions":
-        return free, lo, hi
-    return {HOLDS: FAILS, FAILS: HOLDS}.get(free, INCONCLUSIVE), lo, hi
-
-
-def combine(verdicts) -> str:
-    """A claim over several cases: holds when every case holds, fails when any fails, else inconclusive (parts not
-    run yet make the whole not run yet unless another part already fails)."""
-    verdicts = list(verdicts)
-    if FAILS in verdicts:
-        return FAILS
-    if NOT_RUN in verdicts:
-        return NOT_RUN
-    return HOLDS if verdicts and all(v == HOLDS for v in verdicts) else INCONCLUSIVE
-
-
 def score_part(claim: Claim, part: Part, data: Data, n_boot: int = 10_000) -> dict:
     """One ledger row: the part's estimate, its 95 % interval and the verdict."""
-    from repro.experiments.stats import percentile_interval, welch_contrast_ci
+    from repro.stats import percentile_interval, welch_contrast_ci
 
     value = claim.value if part.value is None else part.value
     samples = [data.sample(a, m, s, claim.statistic) for a, m, s, _ in part.terms]
@@ -447,6 +437,7 @@ def ledger_frame(data_dir: Path, budget: str = "full", claims=CLAIMS, n_boot: in
     import pandas as pd
 
     data = Data(data_dir, budget)
+    data.prefetch(claims)
     rows = []
     for c in claims:
         base = {"claim": c.id, "section": c.section, "quote": c.quote, "test": c.test, "statistic": c.statistic}

@@ -31,18 +31,21 @@ METRIC = {"collision_rate": "collision rate", "avg_speed": "avg. speed (m/s)",
           "decision_time_ms": "decision time (ms)"}
 CONSISTENT, OUTSIDE, NOT_JUDGED, NOT_RUN = "consistent", "outside", "not judged (machine)", "not run yet"
 CELL_VERDICTS = (CONSISTENT, OUTSIDE, NOT_JUDGED, NOT_RUN)
-WIDEN = math.sqrt(2.0)
 
 
 def table_results(data_dir: Path, budget: str = "full") -> dict:
     """(table, mode, method, metric) -> (row of the generated table, seeds declared for the cell)."""
     from repro.experiments.results import declared_seeds, find_runs, table_frame
+    from repro.runs import POWER_CSV, TEST_CSV, prefetch_run_files
 
     out = {}
-    for tid in ("table1", "table2", "table3", "tableS2"):
-        art = registry.get(tid)
-        found = find_runs(art, budget, data_dir, allow_partial=True, need=RunStatus.COMPLETE)
-        df = table_frame(art, found)  # same bootstrap as the tables, so the CIs agree
+    tables = [registry.get(tid) for tid in ("table1", "table2", "table3", "tableS2")]
+    found = {art.id: find_runs(art, budget, data_dir, allow_partial=True, need=RunStatus.COMPLETE) for art in tables}
+    prefetch_run_files((r, POWER_CSV if art.test_set == "power" else TEST_CSV)
+                       for art in tables for recs in found[art.id].records.values() for r in recs)
+    for art in tables:
+        tid = art.id
+        df = table_frame(art, found[tid])  # the tables' own rows, so the CIs agree
         declared = declared_seeds(art)
         for row in df.itertuples(index=False):
             out[(tid, row.mode, row.method, row.metric)] = (row, declared[(row.mode, row.method)])
@@ -69,13 +72,10 @@ def _f(x, digits=2) -> str:
 
 
 def consistency_interval(row, rounding: float) -> tuple[float, float]:
-    """Our 95 % CI widened by sqrt(2) about our mean, plus ``rounding`` (DECISIONS.md §7); a cell without
-    collisions: [0, sqrt(2) u] with u its exact upper bound."""
-    upper = getattr(row, "upper_bound_0_events", math.nan)
-    if not math.isnan(upper):
-        return 0.0 - rounding, WIDEN * upper + rounding
-    return (row.mean - WIDEN * (row.mean - row.ci_low) - rounding,
-            row.mean + WIDEN * (row.ci_high - row.mean) + rounding)
+    """A table row's interval for the paper's value (:func:`repro.stats.consistency_interval`)."""
+    from repro.stats import consistency_interval as rule
+
+    return rule(row.mean, row.ci_low, row.ci_high, getattr(row, "upper_bound_0_events", math.nan), rounding)
 
 
 def rounding_of(key) -> float:

@@ -23,7 +23,7 @@ from repro.experiments import registry
 from repro.experiments.cache import Cache
 from repro.experiments.errors import MissingRunsError, NotBuildableError
 from repro.experiments.specs import RunSpec, default_data_dir, get_budget
-from repro.runs import RunRecord, RunStatus
+from repro.runs import EVALS_CSV, TRAIN_CSV, RunRecord, RunStatus
 
 SMOOTH_WINDOW = 10
 CURVE_COLUMNS = ["panel", "series", "epoch", "mean", "std", "n_seeds"]
@@ -112,11 +112,72 @@ def eval_curve(rec: RunRecord):
 
 def speed_curve(rec: RunRecord):
     """(epoch, mean training avg_speed per epoch of ``eval_every`` episodes) of one run."""
-    from repro.experiments.stats import epoch_means
+    from repro.stats import epoch_means
 
     tr = rec.train_log(["episode", "avg_speed"])
     return epoch_means(tr["episode"].to_numpy(), tr["avg_speed"].to_numpy(),
                        int(rec.config.get("eval_every") or 200))
+
+
+CURVES = {"eval_return": eval_curve, "train_speed": speed_curve}
+"""A curve artifact's metric -> its per-run curve."""
+CURVE_FILES = {"eval_return": EVALS_CSV, "train_speed": TRAIN_CSV}
+"""A curve artifact's metric -> the run file its curve is read from."""
+_RUN_CURVES: dict = {}  # (metric, file path, its length and CRC-32, eval_every) -> (epochs, values)
+
+
+def _curve_key(rec: RunRecord, metric: str):
+    import zlib
+
+    try:
+        raw = (rec.path / CURVE_FILES[metric]).read_bytes()
+    except OSError:
+        return None
+    return metric, str(rec.path / CURVE_FILES[metric]), len(raw), zlib.crc32(raw), rec.config.get("eval_every")
+
+
+def run_curve(rec: RunRecord, metric: str):
+    """(epoch, value) of one run's curve of ``metric`` (:data:`CURVES`), its file checked against the run contract;
+    drawn once per process for the same file bytes (:func:`prefetch_curves` draws many at once)."""
+    key = _curve_key(rec, metric)
+    if key is None or key not in _RUN_CURVES:
+        curve = CURVES[metric](rec)  # a missing or damaged file raises here, naming it
+        if key is not None:
+            _RUN_CURVES[key] = curve
+        return curve
+    return _RUN_CURVES[key]
+
+
+def _curve_in_worker(job):
+    """A worker process's :func:`run_curve` (None for a damaged file: the caller's own read reports it)."""
+    from repro.errors import DamagedFileError
+
+    run_id, path, manifest, metric = job
+    rec = RunRecord(run_id, Path(path), manifest)
+    try:
+        return _curve_key(rec, metric), CURVES[metric](rec)
+    except DamagedFileError:
+        return None
+
+
+def prefetch_curves(records, metric: str, workers: int | None = None) -> None:
+    """Compute the curves of many runs in worker processes, one per core, for :func:`run_curve` to find: reading
+    and checking a training log (gunzip, parse, every value) is most of a curve figure's or the claims ledger's
+    time, and only the small curve comes back."""
+    import multiprocessing
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    jobs = [(r.run_id, str(r.path), r.manifest, metric) for r in records
+            if (r.path / CURVE_FILES[metric]).is_file()]
+    workers = workers or os.cpu_count() or 1
+    if workers < 2 or len(jobs) < 4 * workers:
+        return  # not worth the workers: run_curve reads them in turn
+    # fork: the workers inherit the imported modules; they run only numpy / pandas code, no threads of ours
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
+        for done in pool.map(_curve_in_worker, jobs, chunksize=max(1, len(jobs) // (4 * workers))):
+            if done is not None and done[0] is not None:
+                _RUN_CURVES[done[0]] = done[1]
 
 
 def curve_frame(art: registry.Artifact, found: Found):
@@ -124,12 +185,12 @@ def curve_frame(art: registry.Artifact, found: Found):
     import numpy as np
     import pandas as pd
 
-    from repro.experiments.stats import smoothed_band
+    from repro.stats import smoothed_band
 
-    per_run = eval_curve if art.metric == "eval_return" else speed_curve
+    prefetch_curves([r for recs in found.records.values() for r in recs], art.metric)
     parts = []
     for g in art.groups:
-        curves = [per_run(r) for r in found.records.get((g.mode, g.label), [])]
+        curves = [run_curve(r, art.metric) for r in found.records.get((g.mode, g.label), [])]
         curves = [c for c in curves if len(c[1])]
         if not curves:
             continue
@@ -152,14 +213,14 @@ def table_metrics(art: registry.Artifact) -> tuple[str, ...]:
 
 def distinct_seed_tests(tests) -> list:
     """The test frames of the seeds that played distinct test episodes (first of each identical set)."""
-    import pandas as pd
-
-    from repro.experiments.stats import distinct_outcomes
     from repro.runs import TEST_COLUMNS
+    from repro.stats import distinct_outcomes
 
-    keys = [pd.util.hash_pandas_object(t[[c for c in TEST_COLUMNS if c in t.columns]], index=False)
-            .to_numpy().tobytes() for t in tests]
-    return [tests[i] for i in distinct_outcomes(keys)]
+    def outcome(t):  # a column's bytes when numeric (every test column is), else its text
+        return tuple(t[c].to_numpy().tobytes() if t[c].dtype.kind in "biuf" else tuple(t[c].astype(str))
+                     for c in TEST_COLUMNS if c in t.columns)
+
+    return [tests[i] for i in distinct_outcomes([outcome(t) for t in tests])]
 
 
 def table_frame(art: registry.Artifact, found: Found, n_boot: int = 10_000):
@@ -167,8 +228,8 @@ def table_frame(art: registry.Artifact, found: Found, n_boot: int = 10_000):
     import numpy as np
     import pandas as pd
 
-    from repro.experiments.stats import hierarchical_bootstrap_ci, zero_event_upper_bound
     from repro.runs import read_timing
+    from repro.stats import percentile_interval, pooled_mean, zero_event_upper_bound
 
     rows = []
     for g in art.groups:
@@ -198,11 +259,39 @@ def table_frame(art: registry.Artifact, found: Found, n_boot: int = 10_000):
                                                for t in tests),
                            n_episodes=int(sum(x.size for x in groups)))
                 if groups:
-                    row["mean"], row["ci_low"], row["ci_high"] = hierarchical_bootstrap_ci(groups, n_boot=n_boot)
+                    boot = method_bootstrap(bootstrap_key(metric, [r.run_id for r in recs]), groups, n_boot)
+                    row["mean"] = pooled_mean(groups)
+                    row["ci_low"], row["ci_high"] = percentile_interval(boot)
                     if metric in RATE_METRICS and row["mean"] == 0.0:
                         row["upper_bound_0_events"] = zero_event_upper_bound(row["n_episodes"])
             rows.append(row)
     return pd.DataFrame(rows, columns=TABLE_COLUMNS)
+
+
+def bootstrap_key(statistic: str, run_ids) -> str:
+    """The name of a method's bootstrap distribution: its statistic and its runs (the generator's seed is its
+    CRC-32), so a table cell and every claim on the same runs and statistic see the same draws."""
+    return f"{statistic}:{','.join(run_ids)}"
+
+
+_BOOTSTRAPS: dict = {}
+
+
+def method_bootstrap(key: str, groups, n_boot: int = 10_000):
+    """The two-level bootstrap distribution (DECISIONS.md §2, :func:`repro.stats.hierarchical_bootstrap_means`)
+    of one method's pooled mean over ``groups`` (its seeds' episode values), seeded by ``key``
+    (:func:`bootstrap_key`); drawn once per process for the same key and values."""
+    import zlib
+
+    import numpy as np
+
+    from repro.stats import hierarchical_bootstrap_means
+
+    arrays = [np.ascontiguousarray(g, dtype=float) for g in groups]
+    memo = (key, n_boot, tuple(a.size for a in arrays), zlib.crc32(b"".join(a.tobytes() for a in arrays)))
+    if memo not in _BOOTSTRAPS:
+        _BOOTSTRAPS[memo] = hierarchical_bootstrap_means(arrays, n_boot, seed=zlib.crc32(key.encode()))
+    return _BOOTSTRAPS[memo]
 
 
 def spec_of(art: registry.Artifact, mode: str, label: str) -> tuple[RunSpec, ...]:

@@ -4,7 +4,7 @@ A run's score on a metric is its mean over its 30 test episodes (collision rate,
 return).  Per density, and over all densities (stratified by density), every method gets the interquartile
 mean of its runs' scores with a 95 % stratified bootstrap CI, and the artifact's ``reference`` method (bs +
 T_n = 8) the probability of improvement over each other method, P(reference better than method), with its
-CI: "better" is a lower collision rate, a higher speed, a higher return (:mod:`repro.experiments.aggregate`).
+CI: "better" is a lower collision rate, a higher speed, a higher return (:mod:`repro.stats`).
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from repro.experiments import aggregate
+from repro import stats
 from repro.figures import tables
 from repro.figures.tables import MODE_TITLES
 
@@ -32,7 +32,7 @@ def run_scores(records, metric: str):
     return np.array([float(r.test_episodes()[COLUMN[metric]].astype(float).mean()) for r in records])
 
 
-def aggregate_frame(art, found, n_boot: int = aggregate.N_BOOT):
+def aggregate_frame(art, found, n_boot: int = stats.N_BOOT):
     """Long frame mode/method/metric/statistic/estimate/ci_low/ci_high/n_runs: an "iqm" row per (density or
     "all", metric, method), then a "p_improvement" row per other method (P(reference better than it))."""
     import pandas as pd
@@ -58,10 +58,10 @@ def _row(mode, method, metric, statistic, x, y, n_boot) -> dict:
     if any(s.size == 0 for s in x + (y or [])):
         est = lo = hi = math.nan
     elif statistic == IQM:
-        est, lo, hi = aggregate.stratified_bootstrap("iqm", x, n_boot=n_boot)
+        est, lo, hi = stats.stratified_bootstrap("iqm", x, n_boot=n_boot)
     else:
         sign = BETTER[metric]
-        est, lo, hi = aggregate.stratified_bootstrap("probability_of_improvement", [sign * s for s in x],
+        est, lo, hi = stats.stratified_bootstrap("probability_of_improvement", [sign * s for s in x],
                                                      [sign * s for s in y], n_boot=n_boot)
     return {"mode": mode, "method": method, "metric": metric, "statistic": statistic, "estimate": est,
             "ci_low": lo, "ci_high": hi, "n_runs": n_runs}
@@ -108,7 +108,7 @@ def markdown(art, df, missing=()) -> str:
              f"Interquartile mean over runs (up to {n} per density; a run's score = its mean over 30 test "
              "episodes) and the probability of improvement (a lower collision rate, a higher speed or return is "
              "better; ties count 1/2), [95 % stratified bootstrap CI] (runs resampled within each density, "
-             f"{aggregate.N_BOOT:,} resamples); rliable, Agarwal et al. 2021.", "",
+             f"{stats.N_BOOT:,} resamples); rliable, Agarwal et al. 2021.", "",
              "| Density | Metric | " + " | ".join(heads) + " |", "|---|---|" + "---|" * len(heads)]
     for mode, metric, cells in rows:
         lines.append(f"| {_title(mode)} | {NAMES[metric]} | " + " | ".join(_cell(c) for c in cells) + " |")

@@ -9,8 +9,8 @@ bootstrap draws from numpy's global generator (unseeded here: the comparison all
 import numpy as np
 import pytest
 
-from repro import paths
-from repro.experiments import aggregate, registry
+from repro import paths, stats
+from repro.experiments import registry
 from repro.experiments.results import find_runs
 from repro.figures.aggregate import BETTER, METRICS, run_scores
 from repro.runs import RunStatus
@@ -53,7 +53,7 @@ def scores():
 def test_iqm_and_its_ci_match_rliable(scores):
     table, methods, _ = scores
     for (metric, m), x in table.items():
-        ours = aggregate.stratified_bootstrap("iqm", list(x.T), n_boot=N_BOOT)
+        ours = stats.stratified_bootstrap("iqm", list(x.T), n_boot=N_BOOT)
         theirs = rmetrics.aggregate_iqm(x)
         assert ours[0] == pytest.approx(theirs, abs=1e-12), (metric, m)
         point, ci = rly.get_interval_estimates({m: x}, lambda s: np.array([rmetrics.aggregate_iqm(s)]), reps=N_BOOT)
@@ -70,7 +70,7 @@ def test_probability_of_improvement_and_its_ci_match_rliable(scores):
             if m == ref:
                 continue
             y = table[(metric, m)]
-            ours = aggregate.stratified_bootstrap("probability_of_improvement", list(x.T), list(y.T), n_boot=N_BOOT)
+            ours = stats.stratified_bootstrap("probability_of_improvement", list(x.T), list(y.T), n_boot=N_BOOT)
             assert ours[0] == pytest.approx(rmetrics.probability_of_improvement(x, y), abs=1e-12), (metric, m)
             pair = {f"{ref},{m}": (x, y)}
             point, ci = rly.get_interval_estimates(pair, rmetrics.probability_of_improvement, reps=N_BOOT)

@@ -1,14 +1,14 @@
 """The claims ledger: DECISIONS.md §7 verdicts from cached numbers (fake caches, hand-set power-set episodes)."""
 
-import numpy as np
 import pandas as pd
 import pytest
 
 from repro import runs
 from repro.experiments import claims, registry
 from repro.experiments.cache import Cache
-from repro.experiments.claims import FAILS, HOLDS, INCONCLUSIVE, NOT_RUN, NOT_TESTABLE, Claim, vs
+from repro.experiments.claims import Claim, vs
 from repro.experiments.fake_trainer import fake_cache
+from repro.stats import FAILS, HOLDS, INCONCLUSIVE, NOT_RUN, NOT_TESTABLE
 
 SPEED_CLAIM = Claim("X1", "§V-A", "speed decreases as w_c increases", "greater", "avg_speed",
                     (vs("table1", "medium", "w_c=100", "w_c=200"),))
@@ -83,20 +83,6 @@ def test_a_part_without_its_power_test_waits_and_the_whole_says_so(cache):
     assert v == NOT_RUN and "not cached yet" in frame["reason"].iloc[0]
 
 
-def test_interval_rules():
-    assert claims.interval_verdict("greater", 0.1, 0.5, 0.0) == HOLDS
-    assert claims.interval_verdict("greater", -0.5, -0.1, 0.0) == FAILS
-    assert claims.interval_verdict("greater", -0.1, 0.1, 0.0) == INCONCLUSIVE
-    assert claims.interval_verdict("less", -0.5, -0.1, 0.0) == HOLDS
-    # "about 22 m/s": the interval inside 21.5-22.5 holds, disjoint fails, overlapping is inconclusive
-    assert claims.interval_verdict("about", 21.6, 22.4, 22.0, 0.5) == HOLDS
-    assert claims.interval_verdict("about", 22.6, 23.0, 22.0, 0.5) == FAILS
-    assert claims.interval_verdict("about", 22.2, 22.8, 22.0, 0.5) == INCONCLUSIVE
-    assert claims.combine([HOLDS, HOLDS]) == HOLDS
-    assert claims.combine([HOLDS, INCONCLUSIVE]) == INCONCLUSIVE
-    assert claims.combine([INCONCLUSIVE, FAILS, NOT_RUN]) == FAILS
-
-
 def test_the_ledger_names_every_claim_and_reads_only_declared_artifacts():
     ids = [c.id for c in claims.CLAIMS]
     assert len(ids) == len(set(ids))
@@ -117,13 +103,3 @@ def test_an_uncached_ledger_is_all_not_run_yet_or_not_testable(tmp_path):
     frame = claims.ledger_frame(tmp_path, "smoke", n_boot=10)
     assert set(claims.claim_verdicts(frame).values()) == {NOT_RUN, NOT_TESTABLE}
     assert claims.summary_line(frame).startswith("claims: 0 hold, 0 fail, 0 inconclusive, ")
-
-
-def test_welch_contrast_matches_the_textbook_difference():
-    from repro.experiments.stats import welch_contrast_ci
-
-    a, b = np.array([1.0, 2.0, 3.0]), np.array([2.0, 4.0, 6.0, 8.0])
-    est, lo, hi = welch_contrast_ci([a, b], [1, -1])
-    # Welch by hand: se^2 = 1/3 + (20/3)/4 = 2, df = 4 / ((1/3)^2 / 2 + (5/3)^2 / 3) = 4.075, t_0.975(4.075) = 2.756
-    # (between the tables' 2.776 at 4 and 2.571 at 5 degrees of freedom)
-    assert est == -3.0 and hi - est == pytest.approx(2.756 * 2 ** 0.5, rel=2e-3) and est - lo == pytest.approx(hi - est)

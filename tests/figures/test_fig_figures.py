@@ -13,7 +13,7 @@ from repro.experiments import registry
 from repro.experiments.cache import Cache
 from repro.experiments.errors import MissingRunsError, NotBuildableError
 from repro.experiments.fake_trainer import fake_cache
-from repro.experiments.stats import trailing_mean
+from repro.stats import trailing_mean
 
 RUN_ARTIFACTS = [a for a, art in registry.ARTIFACTS.items() if art.source == "runs"]
 # the scene figures replay a trained policy (model.pt), which a fake run has not: tests/figures/test_fig_scenes.py
@@ -152,7 +152,7 @@ def test_table_numbers(cache, tmp_path):
 
 def test_aggregate_numbers(cache, tmp_path):
     """tableS4 (= figS4's csv): the IQM of the runs' test means and P(bs + T_n=8 better), from the cache."""
-    from repro.experiments import aggregate
+    from repro import stats
 
     figures.table("tableS4", budget="smoke", data_dir=cache, out=tmp_path, show=False)
     df = pd.read_csv(tmp_path / "tableS4.csv")
@@ -166,13 +166,13 @@ def test_aggregate_numbers(cache, tmp_path):
         return df[(df["mode"] == mode) & (df.method == method) & (df.metric == metric) & (df.statistic == stat)].iloc[0]
 
     r = row("hard", "MAPPO", "avg_speed", "iqm")
-    assert r.estimate == pytest.approx(aggregate.iqm([scores("hard", "MAPPO", "avg_speed")]), abs=1e-6)
+    assert r.estimate == pytest.approx(stats.iqm([scores("hard", "MAPPO", "avg_speed")]), abs=1e-6)
     assert r.ci_low <= r.estimate <= r.ci_high and r.n_runs == 10
     ours, theirs = scores("easy", "bs + T_n=8", "crashed"), scores("easy", "MAA2C", "crashed")
     p = row("easy", "MAA2C", "collision_rate", "p_improvement")
-    assert p.estimate == pytest.approx(aggregate.probability_of_improvement([-ours], [-theirs]), abs=1e-6)  # lower wins
+    assert p.estimate == pytest.approx(stats.probability_of_improvement([-ours], [-theirs]), abs=1e-6)  # lower wins
     pooled = [scores(m, "MAACKTR", "return") for m in ("easy", "medium", "hard")]
-    assert row("all", "MAACKTR", "return", "iqm").estimate == pytest.approx(aggregate.iqm(pooled), abs=1e-6)
+    assert row("all", "MAACKTR", "return", "iqm").estimate == pytest.approx(stats.iqm(pooled), abs=1e-6)
     md = (tmp_path / "tableS4.md").read_text()
     assert "| All (stratified) | test return |" in md and "P(bs + T_n=8 better than MAPPO)" in md
     built = figures.figure("figS4", budget="smoke", data_dir=cache, out=tmp_path / "fig")
