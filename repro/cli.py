@@ -24,7 +24,7 @@ from repro import __version__, paths
 from repro.algos.config import CONFIGS
 from repro.config import union_options
 from repro.experiments.registry import T_N
-from repro.scenario import TN_MAX
+from repro.scenario import SUBSTEPS, TN_MAX
 
 try:  # typer >= 0.24 vendors click
     from typer._click.exceptions import UsageError
@@ -464,7 +464,7 @@ def rollout(backend: str = typer.Option("highway", help="fast or highway."),
         with Progress(transient=True) as bar:
             task = bar.add_task(f"rendering {video.name}", total=None)
             path, subs = episode_video(env, make_act(), video, seed=seed, title=f"{mode}, seed {seed}, {title}",
-                                       on_frame=lambda: bar.update(task, advance=1, total=env.steps * 3))
+                                       on_frame=lambda: bar.update(task, advance=1, total=env.steps * SUBSTEPS))
         replaced = sum(int(s.replaced.sum()) for s in subs if s.substep == 1)
         console.print(f"{path} ({len(subs)} frames, one per sub-step; {env.steps} policy steps, "
                       f"{replaced} supervisor replacements)")

@@ -13,7 +13,7 @@ def _names(paths, root):
 
 def test_the_kernels_and_what_they_import_are_keyed():
     keyed = _names(repro.numba_sources(ROOT), ROOT)
-    assert {"sim/rules.py", "sim/dynamics.py", "sim/road.py", "sim/fast.py", "safety/supervisor.py",
+    assert {"sim/rules.py", "sim/dynamics.py", "sim/road.py", "sim/fast.py", "safety/kernel.py", "safety/prediction.py",
             "safety/legacy.py", "scenario.py", "algos/nets.py"} <= keyed
     for path in ROOT.rglob("*.py"):
         if any(line.startswith(("from numba", "import numba")) for line in path.read_text().splitlines()):

@@ -453,6 +453,7 @@ def margins(df, plt):
     """Left: the two cases on the road (now: filled bodies; the prediction: lines, and outlines at the sub-step
     of the minimum margin with the x-distances it takes the minimum over); right: the margin per sub-step."""
     from repro.figures.draw import draw_road
+    from repro.scenario import SUBSTEPS
     from repro.sim import rules
 
     colors = palette()
@@ -515,8 +516,8 @@ def margins(df, plt):
         ax.set_xlabel("x (m)", fontsize=12)
         setter_name = {-1: "the 60 m cap", -2: "the obstacle"}.get(setter, who.get(setter, str(setter)))
         ax.set_title(f"({'ab'[r]}) CAV {ego} {case_title[case]} ({names[action]})\nmargin: {rule[case]}\n"
-                     f"minimum over the {3 * tn} predicted sub-steps: $d_{{sm}}$ = {summary.margin:.2f} m at k = {k} "
-                     f"(t + {k / 15:.2f} s), set by {setter_name}", fontsize=11.5, loc="left")
+                     f"minimum over the {SUBSTEPS * tn} predicted sub-steps: $d_{{sm}}$ = {summary.margin:.2f} m "
+                     f"at k = {k} (t + {k / 15:.2f} s), set by {setter_name}", fontsize=11.5, loc="left")
         m = d[d.kind == "margin"].sort_values("substep")
         curves.plot(m.substep, m.margin, color=case_color[case], lw=2, marker="o", ms=3.5,
                     label=f"{case_title[case]} ({names[action]})")
@@ -526,7 +527,7 @@ def margins(df, plt):
                         color=case_color[case])
     curves.set_xlabel("predicted sub-step k (1/15 s)", fontsize=12)
     curves.set_ylabel("safety margin $d_{sm,k}$ (m)", fontsize=12)
-    curves.set_xticks(range(0, 3 * tn + 1, 3))
+    curves.set_xticks(range(0, SUBSTEPS * tn + 1, SUBSTEPS))
     lo, hi = curves.get_ylim()
     curves.set_ylim(lo - 0.08 * (hi - lo), hi)  # room for the lower minimum's label
     curves.tick_params(labelsize=11)

@@ -40,7 +40,7 @@ import numpy as np
 from numba import njit
 
 from repro.safety.calls import KernelSupervisor
-from repro.scenario import TN_MAX
+from repro.scenario import SUBSTEPS, TN_MAX
 from repro.sim import dynamics as dyn
 from repro.sim import road, rules
 
@@ -277,7 +277,7 @@ class Workspace:
 
     def __init__(self, n_max: int, cav_max: int, tn_max: int = TN_MAX):
         self.n_max, self.cav_max, self.tn_max = n_max, cav_max, tn_max
-        c, nsub = max(cav_max, 1), 3 * tn_max
+        c, nsub = max(cav_max, 1), SUBSTEPS * tn_max
         self.fs = np.zeros((dyn.NF, n_max))
         self.ks = np.zeros((dyn.NK, n_max), np.int64)
         self.traj = np.zeros((n_max, nsub, NP))
@@ -298,7 +298,7 @@ class Workspace:
 
 def run_kernel(state, proposed, tn: int, prio_u, gain, ws: Workspace) -> None:
     """Call :func:`legacy_kernel` on a :class:`~repro.sim.state.TrafficState` with a workspace (no checks)."""
-    legacy_kernel(state.f, state.k, state.n, state.n_cav, proposed, prio_u, gain, 3 * int(tn), ws.fs, ws.ks,
+    legacy_kernel(state.f, state.k, state.n, state.n_cav, proposed, prio_u, gain, SUBSTEPS * int(tn), ws.fs, ws.ks,
                   ws.traj, ws.tlen, ws.cf, ws.ck, ws.ctraj, ws.mask, ws.out_i, ws.out_f, ws.rep_i, ws.rep_f,
                   ws.slots)
 
@@ -362,7 +362,7 @@ def decide(state, proposed, tn: int, prio_u, gain, report: bool = False, workspa
     executed = ws.out_i[R_EXEC, :n_cav].copy()
     if not report:
         return executed, None
-    nsub = 3 * int(tn)
+    nsub = SUBSTEPS * int(tn)
     reps = []
     for c in range(n_cav):
         reps.append([Replacement(int(ws.rep_i[c, m, 0]) + 1, int(ws.rep_i[c, m, 1]), ws.rep_f[c, m].copy(), m == 0)
