@@ -554,7 +554,7 @@ def settings_frame():
     """Spawn points (world x, y of each point without noise), road segments and densities, per road."""
     import pandas as pd
 
-    from repro.sim import road, scene
+    from repro.sim import road, road_kernels, scene
 
     rows = []
     for lanes in road.THROUGH_LANES:
@@ -562,7 +562,7 @@ def settings_frame():
         for lane, points in scene.SPAWN_BY_LANES[lanes]:
             code = spec.lane_code(lane)
             for s in points:
-                x, y = road.lane_position(code, float(s), 0.0)
+                x, y = road_kernels.lane_position(code, float(s), 0.0)
                 rows.append({"kind": "spawn", "lanes": lanes, "lane": "-".join(map(str, lane)), "x": x, "y": y})
         start = 0.0
         for name, length in zip(SEGMENTS, road.ENDS, strict=True):

@@ -14,7 +14,7 @@ from numba import njit
 
 from repro.safety.prediction import _new_base, _same_meta_action, _taped_margin, rollout
 from repro.sim import dynamics as dyn
-from repro.sim import road, rules
+from repro.sim import road, road_kernels, rules
 
 # --- parameters (DECISIONS.md §4) -----------------------------------------------------------------
 P_MERGE = 0.5  # p_m on the merge section
@@ -115,7 +115,7 @@ def _unreachable(f0, n, ego, reach, net) -> bool:
     """Whether no vehicle and not the obstacle can come within a collision's distance of the ego (its
     distance to each exceeds the reaches + LENGTH)."""
     x, y = f0[dyn.X, ego], f0[dyn.Y, ego]
-    ox, oy = road.obstacle_of(net)
+    ox, oy = road_kernels.obstacle_of(net)
     if math.sqrt((ox - x) ** 2 + (oy - y) ** 2) <= reach[ego] + rules.LENGTH + REACH_EPS:
         return False
     for j in range(n):

@@ -42,7 +42,7 @@ from numba import njit
 from repro.safety.calls import KernelSupervisor
 from repro.scenario import SUBSTEPS, TN_MAX
 from repro.sim import dynamics as dyn
-from repro.sim import road, rules
+from repro.sim import road, road_kernels, rules
 
 # --- constants of the coded supervisor (reference-code.md §6) ------------------------------------------
 HEADWAY_WEIGHT = 0.5  # the priority's headway term 0.5 log(hd / (1.2 v)) (§6.3; §10 item 14: alpha_3 = 0.5)
@@ -181,7 +181,7 @@ def legacy_kernel(f0, k0, n, n_cav, proposed, prio_u, hdv_gain, nsub, fs, ks, tr
         out_i[R_NREP, c] = 0
     priorities(f0, k0, n, n_cav, prio_u, out_f[F_PRIO], out_f[F_HTERM], order)
     net = dyn.road_of(k0)
-    end_x = road.obstacle_of(net)[0]  # the merge section's end (420)
+    end_x = road_kernels.obstacle_of(net)[0]  # the merge section's end (420)
     for i in range(n_cav):
         c = order[i]
         first_change = True

@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 from repro.sim import dynamics as dyn
-from repro.sim import road, rules
+from repro.sim import road, road_kernels, rules
 
 MARGIN_CAP = rules.HEADWAY_CAP  # 60 m: the headway rule's cap, also the lane-change margin's
 
@@ -48,7 +48,7 @@ def safety_margin(f, k, n, ego, lane_change):
     else:
         m = rules.headway_distance(ego, x, f[dyn.Y], lane, n)
     if road.IS_MERGE[li]:
-        d = road.obstacle_of(road.LANE_NET[li])[0] - x[ego]
+        d = road_kernels.obstacle_of(road.LANE_NET[li])[0] - x[ego]
         if d < m:
             m = d
     return m
@@ -73,16 +73,16 @@ EPS = 1e-6
 @njit(cache=True)
 def _on_lane(lane, x, y):
     """Whether a point can pass the on-lane test (1 m margin) on ``lane``: its longitudinal range, and the
-    lateral test on ``road.lateral_lower_bound`` (no trigonometry; a superset on a sine lane)."""
-    s_v = road.longitudinal(lane, x, y)
+    lateral test on ``road_kernels.lateral_lower_bound`` (no trigonometry; a superset on a sine lane)."""
+    s_v = road_kernels.longitudinal(lane, x, y)
     return -road.VEHICLE_LENGTH - EPS <= s_v < road.LANE_LENGTH[lane] + road.VEHICLE_LENGTH + EPS and \
-        road.lateral_lower_bound(lane, x, y) <= road.LANE_WIDTH / 2 + 1.0 + EPS
+        road_kernels.lateral_lower_bound(lane, x, y) <= road.LANE_WIDTH / 2 + 1.0 + EPS
 
 
 @njit(cache=True)
 def _front_reach(lane, s_i, x, y):
     """Whether a vehicle at (x, y) can be a front-vehicle candidate on ``lane`` for an ego at s_i."""
-    return s_i - EPS <= road.longitudinal(lane, x, y) and _on_lane(lane, x, y)
+    return s_i - EPS <= road_kernels.longitudinal(lane, x, y) and _on_lane(lane, x, y)
 
 
 @njit(cache=True, inline="always")
@@ -99,13 +99,13 @@ def _may_differ(fs, ks, tf, tk, b, p, i, dlist, nd):
         return False
     lane, tl = ks[dyn.LANE, i], ks[dyn.TLANE, i]
     x, y = fs[dyn.X, i], fs[dyn.Y, i]
-    s_i = road.longitudinal(lane, x, y)
+    s_i = road_kernels.longitudinal(lane, x, y)
     for q in range(nd):
         d = dlist[q]
         if _front_reach(lane, s_i, fs[dyn.X, d], fs[dyn.Y, d]) or \
                 _front_reach(lane, s_i, tf[b, p, dyn.X, d], tf[b, p, dyn.Y, d]):
             return True
-    tl2 = road.next_lane(tl, x, y) if road.after_end(tl, x, y) else tl  # follow_road
+    tl2 = road_kernels.next_lane(tl, x, y) if road_kernels.after_end(tl, x, y) else tl  # follow_road
     if lane != tl2:
         for q in range(nd):
             d = dlist[q]
@@ -134,7 +134,7 @@ def _near_anything(fs, d, n, net):
     for j in range(n):
         if j != d and (fs[dyn.X, j] - xd) ** 2 + (fs[dyn.Y, j] - yd) ** 2 <= CLOSE2:
             return True
-    ox, oy = road.obstacle_of(net)
+    ox, oy = road_kernels.obstacle_of(net)
     return (ox - xd) ** 2 + (oy - yd) ** 2 <= CLOSE2
 
 
@@ -144,7 +144,7 @@ def _near_anything_taped(tf, b, p, d, n, net):
     for j in range(n):
         if j != d and (tf[b, p, dyn.X, j] - xd) ** 2 + (tf[b, p, dyn.Y, j] - yd) ** 2 <= CLOSE2:
             return True
-    ox, oy = road.obstacle_of(net)
+    ox, oy = road_kernels.obstacle_of(net)
     return (ox - xd) ** 2 + (oy - yd) ** 2 <= CLOSE2
 
 

@@ -1,6 +1,6 @@
 """The on-ramp merge scenario: road -> vehicles -> env, on two backends with the same dynamics.
 
-- ``road``: lane table and analytic lane geometry;
+- ``road``: the lane table (data: no numba), ``road_kernels``: the analytic lane geometry on it (numba);
 - ``rules``: collision test, headway, neighbour slots, reward, mask, observation (one definition each);
 - ``scene``: ``Scene`` / ``VehicleSpec`` and the seeded scene sampler;
 - ``state``: ``TrafficState``, the vehicles as arrays (what the supervisor predicts from);
@@ -9,11 +9,32 @@
 - ``fast``: the same dynamics on arrays, compiled with numba (default backend, batched API);
 - ``make_env`` (here): an env of either backend.  An env with the safety supervisor is composed one layer
   up, by :func:`repro.envs.make_env` (the scenario does not import the supervisor).
+
+Importing the package compiles nothing: the env (and with it the numba kernels) is imported when first used
+(``repro.sim.MergeEnv``, :func:`make_env`), so a reader of the road's geometry (``repro.sim.road``) or of a scene
+loads no numba.
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from repro.scenario import POLICY_STEPS
 from repro.sim import road
-from repro.sim.env import POLICY_STEPS, MergeEnv, RewardWeights, Supervisor
 from repro.sim.scene import MODES, Scene, VehicleSpec, sample_scene
+
+if TYPE_CHECKING:
+    from repro.sim.env import MergeEnv
+
+_FROM_ENV = ("MergeEnv", "RewardWeights", "Supervisor")
+
+
+def __getattr__(name: str):
+    if name in _FROM_ENV:
+        from repro.sim import env
+
+        return getattr(env, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def make_env(mode: str = "easy", backend: str = "fast", lanes: int = 1, **config) -> MergeEnv:

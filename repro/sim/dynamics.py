@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit
 
 from repro.scenario import DT, SUBSTEPS  # noqa: F401  (the clock, re-exported with the dynamics)
-from repro.sim import road, rules
+from repro.sim import road, road_kernels, rules
 
 X, Y, H, V, TSPEED, TIMER, STEER, ACC = range(8)
 NF = 8
@@ -82,7 +82,7 @@ def _clip(x, lo, hi):
 def _pos(f, j, lane):
     """Position of vehicle j, or of the obstacle of ``lane``'s road."""
     if j == OBSTACLE:
-        return road.obstacle_of(road.LANE_NET[lane])
+        return road_kernels.obstacle_of(road.LANE_NET[lane])
     return f[X, j], f[Y, j]
 
 
@@ -95,7 +95,7 @@ def _velocity(speed, heading):
 def _neighbours(f, n, ego, lane):
     """``neighbour_vehicles`` plus the longitudinal coordinates on ``lane`` of the ego and of the front
     vehicle (s_front - s_ego is then ``lane_distance_to`` when ``lane`` is the ego's lane)."""
-    s = road.longitudinal(lane, f[X, ego], f[Y, ego])
+    s = road_kernels.longitudinal(lane, f[X, ego], f[Y, ego])
     front, rear = NONE, NONE
     s_front, s_rear = 0.0, 0.0
     s_lo, s_hi = -road.VEHICLE_LENGTH, road.LANE_LENGTH[lane] + road.VEHICLE_LENGTH
@@ -106,13 +106,13 @@ def _neighbours(f, n, ego, lane):
         px, py = _pos(f, c, lane)
         # cheap rejections first (same outcome as on_lane: its longitudinal range, then a lower bound of
         # |lateral| that spares a sine lane's trigonometry)
-        s_v = road.longitudinal(lane, px, py)
+        s_v = road_kernels.longitudinal(lane, px, py)
         if not s_lo <= s_v < s_hi:
             continue
-        if road.lateral_lower_bound(lane, px, py) > road.LANE_WIDTH / 2 + 1.0:
+        if road_kernels.lateral_lower_bound(lane, px, py) > road.LANE_WIDTH / 2 + 1.0:
             continue
-        _, lat_v = road.local_coordinates(lane, px, py)
-        if not road.on_lane(lane, s_v, lat_v, 1.0):
+        _, lat_v = road_kernels.local_coordinates(lane, px, py)
+        if not road_kernels.on_lane(lane, s_v, lat_v, 1.0):
             continue
         if s <= s_v and (front == NONE or s_v <= s_front):
             s_front, front = s_v, c
@@ -157,7 +157,7 @@ def desired_gap(f, ego, front):
 def lane_distance_to(f, k, ego, other):
     lane = k[LANE, ego]
     ox, oy = _pos(f, other, lane)
-    return road.longitudinal(lane, ox, oy) - road.longitudinal(lane, f[X, ego], f[Y, ego])
+    return road_kernels.longitudinal(lane, ox, oy) - road_kernels.longitudinal(lane, f[X, ego], f[Y, ego])
 
 
 @njit(cache=True)
@@ -185,12 +185,12 @@ def idm_acceleration(f, k, ego, front):
 @njit(cache=True)
 def _steering(target_lane, x, y, v, h):
     """``steering_control`` on scalars."""
-    s, r = road.local_coordinates(target_lane, x, y)
-    future_heading = road.heading_at(target_lane, s + v * TAU_PURSUIT)
+    s, r = road_kernels.local_coordinates(target_lane, x, y)
+    future_heading = road_kernels.heading_at(target_lane, s + v * TAU_PURSUIT)
     lateral_speed_command = -KP_LATERAL * r
     heading_command = np.arcsin(_clip(lateral_speed_command / not_zero(v), -1.0, 1.0))
     heading_ref = future_heading + _clip(heading_command, -np.pi / 4, np.pi / 4)
-    heading_rate_command = KP_HEADING * road.wrap_to_pi(heading_ref - h)
+    heading_rate_command = KP_HEADING * road_kernels.wrap_to_pi(heading_ref - h)
     slip_angle = np.arcsin(_clip(rules.LENGTH / 2 / not_zero(v) * heading_rate_command, -1.0, 1.0))
     return _clip(slip_angle, -MAX_STEERING_ANGLE, MAX_STEERING_ANGLE)
 
@@ -205,8 +205,8 @@ def steering_control(f, i, target_lane):
 @njit(cache=True)
 def _followed_lane(target_lane, x, y):
     """The target lane after ``follow_road`` (scalars)."""
-    if road.after_end(target_lane, x, y):
-        return road.next_lane(target_lane, x, y)
+    if road_kernels.after_end(target_lane, x, y):
+        return road_kernels.next_lane(target_lane, x, y)
     return target_lane
 
 
@@ -225,7 +225,7 @@ def _meta_action(action, x, y, v, target_lane, speed_index, target_speed):
     tl = _followed_lane(target_lane, x, y)
     if action == rules.LANE_LEFT or action == rules.LANE_RIGHT:
         side = road.LANE_SIDE[tl, 0 if action == rules.LANE_LEFT else 1]
-        if side >= 0 and road.is_reachable_from(side, x, y):
+        if side >= 0 and road_kernels.is_reachable_from(side, x, y):
             tl = side
     return tl, speed_index, target_speed
 
@@ -278,7 +278,7 @@ def _change_lane_policy(f, k, n, i):
     f[TIMER, i] = 0.0
     for side in range(2):
         cand = road.LANE_SIDE[lane, side]
-        if cand < 0 or not road.is_reachable_from(cand, f[X, i], f[Y, i]):
+        if cand < 0 or not road_kernels.is_reachable_from(cand, f[X, i], f[Y, i]):
             continue
         if _mobil(f, k, n, i, cand):
             k[TLANE, i] = cand
@@ -360,7 +360,7 @@ def integrate_one(f, k, i, dt):
     if not k[CAV, i]:
         f[TIMER, i] += dt
     bicycle_one(f, k, i, dt)
-    k[LANE, i] = road.closest_lane(f[X, i], f[Y, i], f[H, i], road.LANE_NET[k[LANE, i]])
+    k[LANE, i] = road_kernels.closest_lane(f[X, i], f[Y, i], f[H, i], road.LANE_NET[k[LANE, i]])
 
 
 @njit(cache=True, inline="always")
@@ -472,11 +472,11 @@ def place(f, k, lane, s, speed, target_speed, is_cav):
     f[:, :] = 0.0
     k[:, :] = 0
     for i in range(n):
-        x, y = road.lane_position(lane[i], s[i], 0.0)
+        x, y = road_kernels.lane_position(lane[i], s[i], 0.0)
         f[X, i], f[Y, i] = x, y
-        f[H, i] = road.heading_at(lane[i], s[i])
+        f[H, i] = road_kernels.heading_at(lane[i], s[i])
         f[V, i] = speed[i]
-        k[LANE, i] = road.closest_lane(x, y, f[H, i], road.LANE_NET[lane[i]])
+        k[LANE, i] = road_kernels.closest_lane(x, y, f[H, i], road.LANE_NET[lane[i]])
         k[TLANE, i] = k[LANE, i]
         k[CAV, i] = is_cav[i]
         if is_cav[i]:

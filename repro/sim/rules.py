@@ -29,7 +29,7 @@ from repro.scenario import (  # noqa: F401  (the actions and observation shapes,
     OBS_VEHICLES_BY_LANES,
     SLOWER,
 )
-from repro.sim import road
+from repro.sim import road, road_kernels
 from repro.sim.road import (
     IS_MAIN,
     IS_MERGE,
@@ -127,7 +127,7 @@ def vehicles_collide(x, y, h, i, j):
 @njit(cache=True)
 def hits_obstacle(x, y, h, i, net=0):
     """Vehicle i against the obstacle of road ``net``."""
-    ox, oy = road.obstacle_of(net)
+    ox, oy = road_kernels.obstacle_of(net)
     return boxes_collide(x[i], y[i], h[i], LENGTH, WIDTH, ox, oy, 0.0, OBSTACLE_LENGTH, OBSTACLE_WIDTH)
 
 
@@ -166,7 +166,7 @@ def resolve_collisions(x, y, h, v, crashed, n, net=0):
 def _route_next(lane_i, x_i, y_i):
     """The lane after the ego's whose vehicles also count for its headway; none (-1) on the merge
     section."""
-    return road.next_lane(lane_i, x_i, y_i) if not IS_MERGE[lane_i] else -1
+    return road_kernels.next_lane(lane_i, x_i, y_i) if not IS_MERGE[lane_i] else -1
 
 
 @njit(cache=True)
@@ -361,9 +361,9 @@ def action_mask_row(x, y, lane, speed_index, out):
     out[:] = False
     out[IDLE] = True
     left, right = road.LANE_SIDE[lane, 0], road.LANE_SIDE[lane, 1]
-    if left >= 0 and road.is_reachable_from(left, x, y):
+    if left >= 0 and road_kernels.is_reachable_from(left, x, y):
         out[LANE_LEFT] = True
-    if right >= 0 and road.is_reachable_from(right, x, y):
+    if right >= 0 and road_kernels.is_reachable_from(right, x, y):
         out[LANE_RIGHT] = True
     if speed_index < SPEED_LEVELS.shape[0] - 1:
         out[FASTER] = True
@@ -416,14 +416,14 @@ def _observe_row(i, x, y, vx, vy, lane, n, out, cand, key):
     stored)."""
     out[:, :] = 0.0
     li = lane[i]
-    s_i = road.longitudinal(li, x[i], y[i])
+    s_i = road_kernels.longitudinal(li, x[i], y[i])
     vx_i, vy_i = vx[i], vy[i]
     m = 0
     for j in range(n):
         if j == i:
             continue
         if math.sqrt((x[j] - x[i]) ** 2 + (y[j] - y[i]) ** 2) < PERCEPTION_DISTANCE:
-            s_j = road.longitudinal(li, x[j], y[j])
+            s_j = road_kernels.longitudinal(li, x[j], y[j])
             k = abs(s_j - s_i)
             # stable insertion sort by |lane distance|
             p = m

@@ -11,7 +11,7 @@ import pytest
 from repro import runs
 from repro.algos import evaluate, mpc
 from repro.envs import make_env
-from repro.sim import Scene, road, rules
+from repro.sim import Scene, road, road_kernels, rules
 from repro.sim import dynamics as dyn
 from repro.sim.scene import cav, hdv
 
@@ -120,7 +120,7 @@ def test_road_geometry_of_the_mpc():
     path = ca.Function("p", [x], [mm.nominal_path_y(x, 1.0, 40.0)])
     bounds = ca.Function("b", [x], list(mm.road_bounds_y(x, 1.0, 1.0)))
     for s in (0.0, 30.0, 50.0, 99.0):  # the sine lane's centre line
-        _, yy = road.lane_position(road.KB0, s, 0.0)
+        _, yy = road_kernels.lane_position(road.KB0, s, 0.0)
         assert float(centre(220.0 + s)) == pytest.approx(yy, abs=1e-9)
     assert float(path(100.0)) == 10.5 and float(path(320.0)) == pytest.approx(4.0)
     assert float(path(340.0)) == pytest.approx(2.0) and float(path(360.0)) == 0.0

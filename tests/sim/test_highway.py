@@ -14,7 +14,7 @@ from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.controller import ControlledVehicle
 
 from repro.envs import make_env
-from repro.sim import Scene, road, rules
+from repro.sim import Scene, road, road_kernels, rules
 from repro.sim.gym_env import MergeGymEnv
 from repro.sim.highway import HighwayMergeEnv, MergeCAV, MergeHDV, render_state
 from repro.sim.rollout import COLUMNS, rollout
@@ -80,7 +80,7 @@ def test_closest_lane_matches_the_numba_geometry():
     rng = np.random.default_rng(0)
     for x, y, h in zip(rng.uniform(-10, 530, 400), rng.uniform(-3, 13, 400), rng.uniform(-0.3, 0.3, 400),
                        strict=True):
-        expected = road.LANES[road.closest_lane(x, y, h)].index
+        expected = road.LANES[road_kernels.closest_lane(x, y, h)].index
         assert env.network.get_closest_lane_index(np.array([x, y]), h) == expected
 
 

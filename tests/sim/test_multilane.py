@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from repro.envs import make_env
-from repro.sim import Scene, make_vec_env, road, rules
+from repro.sim import Scene, make_vec_env, road, road_kernels, rules
 from repro.sim.rules import FASTER, IDLE, LANE_LEFT, LANE_RIGHT, SLOWER
 from repro.sim.scene import (
     DENSITY_MULTI,
@@ -38,7 +38,7 @@ def test_two_lane_road_geometry():
             assert (spec.start, spec.end, spec.forbidden) == ((x0, y), (x1, y), False)
     assert (lanes[BC2].start, lanes[BC2].end, lanes[BC2].forbidden) == ((320.0, 8.0), (420.0, 8.0), True)
     assert lanes[JK].start == (0.0, 14.5) and lanes[JK].forbidden
-    x, y = road.lane_position(code(KB), 0.0, 0.0), road.lane_position(code(KB), 100.0, 0.0)
+    x, y = road_kernels.lane_position(code(KB), 0.0, 0.0), road_kernels.lane_position(code(KB), 100.0, 0.0)
     assert x == pytest.approx((220.0, 14.5)) and y == pytest.approx((320.0, 8.0))
     assert TWO.obstacle == (420.0, 8.0) and TWO.merge_lane == code(BC2)
     assert TWO.main_lanes == tuple(code(i) for i in (AB0, AB1, BC0, BC1, CD0, CD1))
@@ -75,12 +75,12 @@ def test_two_lane_neighbour_slot_lanes():
 
 def test_two_lane_successors_and_headway_lane():
     x, y = 318.0, 4.0
-    assert road.next_lane(code(AB1), x, y) == code(BC1)
-    assert road.next_lane(code(AB0), x, 0.0) == code(BC0)
-    assert road.next_lane(code(BC1), 418.0, 4.0) == code(CD1)
-    assert road.next_lane(code(BC2), 418.0, 8.0) == code(CD1)
+    assert road_kernels.next_lane(code(AB1), x, y) == code(BC1)
+    assert road_kernels.next_lane(code(AB0), x, 0.0) == code(BC0)
+    assert road_kernels.next_lane(code(BC1), 418.0, 4.0) == code(CD1)
+    assert road_kernels.next_lane(code(BC2), 418.0, 8.0) == code(CD1)
     assert rules._route_next(code(BC2), 418.0, 8.0) == -1  # the merge section looks at no next lane
-    assert road.closest_lane(100.0, 3.9, 0.0, TWO.net) == code(AB1)
+    assert road_kernels.closest_lane(100.0, 3.9, 0.0, TWO.net) == code(AB1)
 
 
 # --- spawning -------------------------------------------------------------------------------------------
