@@ -228,7 +228,8 @@ def test_check_passes_on_the_committed_cache(capsys, monkeypatch, tmp_path):
 
 def test_a_sweep_with_a_failed_run_exits_1(capsys, tmp_path, monkeypatch):
     from repro.experiments import sweep
-    from repro.experiments.fake_trainer import FakeTrainer
+
+    from helpers.fake_trainer import FakeTrainer
 
     monkeypatch.setattr(sweep, "Trainer", lambda: FakeTrainer(fail={"ma2c-hard-local-wc200-s0"}))
     code, _, err = run(capsys, "sweep", "fig9", "--budget", "smoke", "--jobs", "1", "--data-dir", tmp_path)
@@ -331,7 +332,8 @@ def test_ctrl_c_in_train_says_what_was_saved(capsys, tmp_path, monkeypatch):
 def test_ctrl_c_elsewhere_is_130_and_one_line(capsys, tmp_path, monkeypatch):
     from repro import figures
     from repro.experiments import sweep
-    from repro.experiments.fake_trainer import FakeTrainer
+
+    from helpers.fake_trainer import FakeTrainer
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
@@ -369,7 +371,8 @@ def _interrupt(proc, until, timeout=300.0):
 
 
 def _cli(*argv, **kw):
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
+    # tests/ on the path as pytest puts it there (pyproject): a script may import the test helpers
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")]), "OMP_NUM_THREADS": "1"}
     # SIGINT back to its default in the child: a shell starts background jobs (e.g. `pytest &`) with SIGINT
     # ignored, which the child would inherit, and Python installs its Ctrl-C handler only when it is not ignored
     return subprocess.Popen([sys.executable, *argv], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
@@ -395,7 +398,7 @@ SLOW_SWEEP = '''
 import sys, time
 from pathlib import Path
 from repro.experiments import sweep
-from repro.experiments.fake_trainer import FakeTrainer
+from helpers.fake_trainer import FakeTrainer
 
 
 class SlowTrainer(FakeTrainer):

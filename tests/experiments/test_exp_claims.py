@@ -8,7 +8,8 @@ from repro import runs
 from repro.experiments import claims, registry
 from repro.experiments.cache import Cache
 from repro.experiments.claims import FAILS, HOLDS, INCONCLUSIVE, NOT_RUN, NOT_TESTABLE, Claim, vs
-from repro.experiments.fake_trainer import fake_cache
+
+from helpers.fake_trainer import fake_cache
 
 SPEED_CLAIM = Claim("X1", "§V-A", "speed decreases as w_c increases", "greater", "avg_speed",
                     (vs("table1", "medium", "w_c=100", "w_c=200"),))

@@ -5,8 +5,9 @@ from pathlib import Path
 import pytest
 
 from repro.experiments import claims, compare, tolerances
-from repro.experiments.fake_trainer import fake_cache
 from repro.experiments.paper_numbers import TABLE_CELLS
+
+from helpers.fake_trainer import fake_cache
 
 
 @pytest.fixture(scope="module")

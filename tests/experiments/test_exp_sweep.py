@@ -11,9 +11,10 @@ from repro import algorithms, runs
 from repro.experiments import registry
 from repro.experiments.cache import INDEX_COLUMNS
 from repro.experiments.errors import NotBuildableError
-from repro.experiments.fake_trainer import FakeTrainer, fake_cache, write_fake_run
 from repro.experiments.specs import Budget
 from repro.experiments.sweep import _eta_s, limit_threads, plan, run_one, sweep
+
+from helpers.fake_trainer import FakeTrainer, fake_cache, write_fake_run
 
 TINY = Budget("tiny", episodes=10, eval_every=5)
 

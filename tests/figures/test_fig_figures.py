@@ -12,8 +12,9 @@ from repro import figures
 from repro.experiments import registry
 from repro.experiments.cache import Cache
 from repro.experiments.errors import MissingRunsError, NotBuildableError
-from repro.experiments.fake_trainer import fake_cache
 from repro.experiments.stats import trailing_mean
+
+from helpers.fake_trainer import fake_cache
 
 RUN_ARTIFACTS = [a for a, art in registry.ARTIFACTS.items() if art.source == "runs"]
 # the scene figures replay a trained policy (model.pt), which a fake run has not: tests/figures/test_fig_scenes.py
