@@ -80,11 +80,6 @@ def road_bounds_y(x, ramp, end_softness):
     return ramp * lo + (1 - ramp) * (-main_hi), ramp * hi + (1 - ramp) * main_hi
 
 
-def boundary_violation(y, lo, hi):
-    """Squared distance of y outside [lo, hi] (0 inside)."""
-    return ca.fmax(lo - y, 0.0) ** 2 + ca.fmax(y - hi, 0.0) ** 2
-
-
 # --- collision avoidance and speed -------------------------------------------------------------------
 def ellipse_distance(x, y, v, xo, yo, vo, tau_front, tau_rear, lateral_axis):
     """Squared elliptical distance e = (dx / a_x)^2 + (dy / a_y)^2 to another vehicle.  The longitudinal
@@ -106,11 +101,6 @@ def collision_residual(e):
     """exp(-e^2 / 2): the square root of :func:`collision_potential`, written so that its derivative stays
     finite where the potential underflows to 0."""
     return ca.exp(-(e ** 2) / 2)
-
-
-def speed_cost(v, v_des):
-    """Desired-speed term (Cao et al. 2015 Eq. 15): (v - v_des)^2."""
-    return (v - v_des) ** 2
 
 
 # --- the ego model -----------------------------------------------------------------------------------------

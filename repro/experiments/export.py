@@ -91,9 +91,8 @@ def artifact_records(artifact_id: str, data_dir) -> list[RunRecord]:
     from repro.experiments import registry
     from repro.experiments.cache import Cache
 
-    art = registry.get(artifact_id)
     cache = Cache(data_dir)
-    return [r for s in registry.artifact_specs(art) if (r := cache.complete(s)) is not None]
+    return [r for s in registry.runs_for(artifact_id) if (r := cache.complete(s)) is not None]
 
 
 def export_marl_eval(out, data_dir, artifact: str | None = None, progress: bool = False) -> tuple[Path, int]:

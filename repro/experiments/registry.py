@@ -323,11 +323,6 @@ def runs_for(artifact_ids, budget: str | Budget = "full") -> list[RunSpec]:
     return topological(s.with_budget(budget) for a in arts for s in a.specs())
 
 
-def artifact_specs(artifact: Artifact, budget: str | Budget = "full") -> list[RunSpec]:
-    """All runs of one artifact at a budget (no buildability check), parents included."""
-    return topological(s.with_budget(budget) for s in artifact.specs())
-
-
 def _spec_budget(spec: RunSpec) -> Budget:
     return Budget("spec", spec.config.episodes, spec.config.eval_every, spec.config.eval_episodes)
 

@@ -22,7 +22,7 @@ from pathlib import Path
 from repro.experiments import registry
 from repro.experiments.cache import Cache
 from repro.experiments.errors import MissingRunsError, NotBuildableError
-from repro.experiments.specs import RunSpec, default_data_dir, get_budget
+from repro.experiments.specs import default_data_dir, get_budget
 from repro.runs import RunRecord, RunStatus
 
 SMOOTH_WINDOW = 10
@@ -203,13 +203,6 @@ def table_frame(art: registry.Artifact, found: Found, n_boot: int = 10_000):
                         row["upper_bound_0_events"] = zero_event_upper_bound(row["n_episodes"])
             rows.append(row)
     return pd.DataFrame(rows, columns=TABLE_COLUMNS)
-
-
-def spec_of(art: registry.Artifact, mode: str, label: str) -> tuple[RunSpec, ...]:
-    for g in art.groups:
-        if (g.mode, g.label) == (mode, label):
-            return g.specs
-    raise KeyError((art.id, mode, label))
 
 
 # --- one table cell as text (tables, scorecard) -------------------------------------------------------
