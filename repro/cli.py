@@ -521,6 +521,38 @@ def cache_verify(run: list[str] = typer.Argument(None, help="Run ids or run dire
     _out(f"{len(dirs)} runs verified: no damaged file")
 
 
+def _size(size: int) -> str:
+    """Bytes as MB, or kB below one MB."""
+    return f"{size / 1e6:.2f} MB" if size >= 1e6 else f"{size / 1e3:.1f} kB"
+
+
+@cache_app.command("orphans")
+def cache_orphans(delete: bool = typer.Option(False, "--delete", help="Delete them (asks nothing; a run a live "
+                                                                      "process is training in is kept)."),
+                  data_dir: Path = typer.Option(None, help=DATA_DIR_HELP)):
+    """List the run directories no artifact declares (the registry's grids, curriculum parents included), with
+    the bytes of their files, largest first; nothing is deleted without --delete."""
+    from repro.experiments import cache, registry
+
+    root = paths.cached_data_dir(data_dir)
+    found = cache.orphans(root, (s.run_id for s in registry.declared_runs()))
+    if not delete:
+        for o in found:
+            busy = "" if o.training_pid is None else f"  (pid {o.training_pid} is training in it)"
+            _out(f"{_size(o.size):>9}  {o.path.name}{busy}")
+        total = sum(o.size for o in found)
+        _out(f"{len(found)} run directories of {root / 'runs'} declared by no artifact, {_size(total)}"
+             + (": `repro cache orphans --delete` deletes them" if found else ""))
+        return
+    deleted = cache.delete_orphans(root, found)
+    for o in deleted:
+        _out(f"deleted {o.path} ({_size(o.size)})")
+    for o in found:
+        if o not in deleted:
+            _out(f"kept {o.path}: pid {o.training_pid} is training in it")
+    _out(f"{len(deleted)} run directories deleted, {_size(sum(o.size for o in deleted))}")
+
+
 @bench_app.command("sim")
 def bench_sim(mode: str = typer.Option("hard", help="easy, medium or hard."),
               episodes: int = typer.Option(3, min=1, help="Seeded episodes for the highway backend."),

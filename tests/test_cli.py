@@ -450,3 +450,26 @@ def test_rollout_video_works_with_the_scripted_policies(capsys, tmp_path, policy
     assert code == 0, err
     steps = int(stdout.split(" policy steps")[0].rsplit(" ", 1)[1])
     assert gif.stat().st_size > 0 and steps == int(out.read_text().splitlines()[-1].split(",")[0])
+
+
+def test_cache_orphans_lists_and_deletes_only_with_delete(capsys, tmp_path):
+    from repro.experiments import registry
+
+    from helpers.fake_trainer import fake_cache
+
+    fake_cache(tmp_path, ["fig1"], budget="full")
+    fake_cache(tmp_path, ["fig1"], budget="smoke")
+    smoke = {s.run_id for s in registry.topological(s.with_budget("smoke") for s in registry.get("fig1").specs())}
+    before = sorted(d.name for d in (tmp_path / "runs").iterdir())
+    code, out, _ = run(capsys, "cache", "orphans", "--data-dir", tmp_path)
+    lines = out.strip().splitlines()
+    assert code == 0 and {line.split()[-1] for line in lines[:-1]} == smoke
+    assert lines[-1].startswith(f"{len(smoke)} run directories of {tmp_path / 'runs'} declared by no artifact, ")
+    assert sorted(d.name for d in (tmp_path / "runs").iterdir()) == before  # listing deletes nothing
+    code, out, _ = run(capsys, "cache", "orphans", "--delete", "--data-dir", tmp_path)
+    lines = out.strip().splitlines()
+    assert code == 0 and {line.split()[1] for line in lines[:-1]} == {str(tmp_path / "runs" / r) for r in smoke}
+    assert lines[-1].startswith(f"{len(smoke)} run directories deleted, ")
+    assert sorted(d.name for d in (tmp_path / "runs").iterdir()) == sorted(set(before) - smoke)
+    code, out, _ = run(capsys, "cache", "orphans", "--data-dir", tmp_path)
+    assert code == 0 and out.strip() == f"0 run directories of {tmp_path / 'runs'} declared by no artifact, 0.0 kB"

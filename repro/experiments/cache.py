@@ -1,5 +1,5 @@
 """Read-only view of the run cache ``<data_dir>/runs/<run_id>/`` (torch-free, used by figures and tables), and
-``INDEX.csv``: one row per cached run.
+``INDEX.csv``: one row per cached run; the run directories no artifact declares (:func:`orphans`).
 
 A ``RunSpec`` is found by its run id; each run is read as a ``repro.runs.RunRecord`` (its status is the run
 contract's ``RunStatus``).
@@ -7,6 +7,7 @@ contract's ``RunStatus``).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 
@@ -98,6 +99,43 @@ def verify(dirs, on_run=None) -> dict[str, list[DamagedFileError]]:
         if on_run is not None:
             on_run()
     return out
+
+
+@dataclass(frozen=True)
+class Orphan:
+    """A run directory no artifact declares: its path, the bytes of its files, the pid training in it (or None)."""
+
+    path: Path
+    size: int
+    training_pid: int | None
+
+
+def _size(directory: Path) -> int:
+    """Bytes of the files under ``directory`` (symbolic links not followed)."""
+    return sum(p.lstat().st_size for p in directory.rglob("*") if not p.is_dir() or p.is_symlink())
+
+
+def orphans(data_dir: Path | str, declared_ids) -> list[Orphan]:
+    """The run directories of the cache whose name is none of ``declared_ids``
+    (:func:`repro.experiments.registry.declared_runs`' run ids), largest first (ties by name)."""
+    declared = frozenset(declared_ids)
+    found = [Orphan(d, _size(d), runs.lock_holder(d)) for d in run_dirs(data_dir) if d.name not in declared]
+    return sorted(found, key=lambda o: (-o.size, o.path.name))
+
+
+def delete_orphans(data_dir: Path | str, found: list[Orphan]) -> list[Orphan]:
+    """Delete the run directories ``found`` except those a live process is training in; the deleted ones.
+    INDEX.csv is rewritten when there was one (it lists the cached runs)."""
+    import shutil
+
+    deleted = []
+    for o in found:
+        if o.training_pid is None:
+            shutil.rmtree(o.path)
+            deleted.append(o)
+    if deleted and (Path(data_dir) / INDEX).exists():
+        write_index(data_dir)
+    return deleted
 
 
 def index_rows(data_dir: Path | str) -> list[dict]:

@@ -323,6 +323,12 @@ def runs_for(artifact_ids, budget: str | Budget = "full") -> list[RunSpec]:
     return topological(s.with_budget(budget) for a in arts for s in a.specs())
 
 
+def declared_runs() -> list[RunSpec]:
+    """Every run an artifact declares, buildable yet or not (curriculum parents included, parents first), at the
+    full budget it is declared at: the runs the cache is for (``repro cache orphans`` lists the others)."""
+    return topological(s for a in ARTIFACTS.values() for s in a.specs())
+
+
 def _spec_budget(spec: RunSpec) -> Budget:
     return Budget("spec", spec.config.episodes, spec.config.eval_every, spec.config.eval_episodes)
 
