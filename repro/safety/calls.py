@@ -19,7 +19,7 @@ class KernelSupervisor(ABC):
     A mode provides ``mode``, ``workspace_cls`` (its kernel's scratch and outputs), ``draw`` (its random
     draws for one call: ``draw(rng, n_cav, n, n_max)``, in its documented order and count), :meth:`_run` and
     :meth:`_report`.  The workspace is kept here between calls, reallocated when a scene outgrows it; it is
-    sized for the largest scenario and T_n <= 14 at least, so one compilation serves every call."""
+    sized for the largest scenario and T_n <= TN_MAX at least, so one compilation serves every call."""
 
     mode: str
     workspace_cls: type
