@@ -228,7 +228,8 @@ def test_check_passes_on_the_committed_cache(capsys, monkeypatch, tmp_path):
 
 def test_a_sweep_with_a_failed_run_exits_1(capsys, tmp_path, monkeypatch):
     from repro.experiments import sweep
-    from repro.experiments.fake_trainer import FakeTrainer
+
+    from helpers.fake_trainer import FakeTrainer
 
     monkeypatch.setattr(sweep, "Trainer", lambda: FakeTrainer(fail={"ma2c-hard-local-wc200-s0"}))
     code, _, err = run(capsys, "sweep", "fig9", "--budget", "smoke", "--jobs", "1", "--data-dir", tmp_path)
@@ -331,7 +332,8 @@ def test_ctrl_c_in_train_says_what_was_saved(capsys, tmp_path, monkeypatch):
 def test_ctrl_c_elsewhere_is_130_and_one_line(capsys, tmp_path, monkeypatch):
     from repro import figures
     from repro.experiments import sweep
-    from repro.experiments.fake_trainer import FakeTrainer
+
+    from helpers.fake_trainer import FakeTrainer
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
@@ -369,7 +371,8 @@ def _interrupt(proc, until, timeout=300.0):
 
 
 def _cli(*argv, **kw):
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
+    # tests/ on the path as pytest puts it there (pyproject): a script may import the test helpers
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")]), "OMP_NUM_THREADS": "1"}
     # SIGINT back to its default in the child: a shell starts background jobs (e.g. `pytest &`) with SIGINT
     # ignored, which the child would inherit, and Python installs its Ctrl-C handler only when it is not ignored
     return subprocess.Popen([sys.executable, *argv], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
@@ -395,7 +398,7 @@ SLOW_SWEEP = '''
 import sys, time
 from pathlib import Path
 from repro.experiments import sweep
-from repro.experiments.fake_trainer import FakeTrainer
+from helpers.fake_trainer import FakeTrainer
 
 
 class SlowTrainer(FakeTrainer):
@@ -447,3 +450,26 @@ def test_rollout_video_works_with_the_scripted_policies(capsys, tmp_path, policy
     assert code == 0, err
     steps = int(stdout.split(" policy steps")[0].rsplit(" ", 1)[1])
     assert gif.stat().st_size > 0 and steps == int(out.read_text().splitlines()[-1].split(",")[0])
+
+
+def test_cache_orphans_lists_and_deletes_only_with_delete(capsys, tmp_path):
+    from repro.experiments import registry
+
+    from helpers.fake_trainer import fake_cache
+
+    fake_cache(tmp_path, ["fig1"], budget="full")
+    fake_cache(tmp_path, ["fig1"], budget="smoke")
+    smoke = {s.run_id for s in registry.topological(s.with_budget("smoke") for s in registry.get("fig1").specs())}
+    before = sorted(d.name for d in (tmp_path / "runs").iterdir())
+    code, out, _ = run(capsys, "cache", "orphans", "--data-dir", tmp_path)
+    lines = out.strip().splitlines()
+    assert code == 0 and {line.split()[-1] for line in lines[:-1]} == smoke
+    assert lines[-1].startswith(f"{len(smoke)} run directories of {tmp_path / 'runs'} declared by no artifact, ")
+    assert sorted(d.name for d in (tmp_path / "runs").iterdir()) == before  # listing deletes nothing
+    code, out, _ = run(capsys, "cache", "orphans", "--delete", "--data-dir", tmp_path)
+    lines = out.strip().splitlines()
+    assert code == 0 and {line.split()[1] for line in lines[:-1]} == {str(tmp_path / "runs" / r) for r in smoke}
+    assert lines[-1].startswith(f"{len(smoke)} run directories deleted, ")
+    assert sorted(d.name for d in (tmp_path / "runs").iterdir()) == sorted(set(before) - smoke)
+    code, out, _ = run(capsys, "cache", "orphans", "--data-dir", tmp_path)
+    assert code == 0 and out.strip() == f"0 run directories of {tmp_path / 'runs'} declared by no artifact, 0.0 kB"

@@ -3,7 +3,8 @@ repro/, at module level and inside functions alike.
 
 The layers, lowest first (a module may import its own layer and the layers below it, never one above):
 
-    scenario / paths / errors / runs / stats  ->  sim  ->  safety  ->  envs  ->  algos  ->  experiments  ->  figures  ->  cli
+    scenario / paths / errors / runs / stats  ->  sim  ->  safety  ->  envs  ->  algos  ->  experiments  ->  figures
+    ->  cli
 
 (``repro/runs.py`` is the run contract every layer that writes or reads a run directory uses;
 ``repro/stats.py`` (with its compiled kernel ``repro/bootstrap_kernel.py``) the statistics every layer uses;

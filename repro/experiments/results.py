@@ -22,7 +22,7 @@ from pathlib import Path
 from repro.experiments import registry
 from repro.experiments.cache import Cache
 from repro.experiments.errors import MissingRunsError, NotBuildableError
-from repro.experiments.specs import RunSpec, default_data_dir, get_budget
+from repro.experiments.specs import default_data_dir, get_budget
 from repro.runs import EVALS_CSV, TRAIN_CSV, RunRecord, RunStatus
 
 SMOOTH_WINDOW = 10
@@ -292,13 +292,6 @@ def method_bootstrap(key: str, groups, n_boot: int = 10_000):
     if memo not in _BOOTSTRAPS:
         _BOOTSTRAPS[memo] = hierarchical_bootstrap_means(arrays, n_boot, seed=zlib.crc32(key.encode()))
     return _BOOTSTRAPS[memo]
-
-
-def spec_of(art: registry.Artifact, mode: str, label: str) -> tuple[RunSpec, ...]:
-    for g in art.groups:
-        if (g.mode, g.label) == (mode, label):
-            return g.specs
-    raise KeyError((art.id, mode, label))
 
 
 # --- one table cell as text (tables, scorecard) -------------------------------------------------------

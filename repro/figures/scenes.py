@@ -453,6 +453,7 @@ def margins(df, plt):
     """Left: the two cases on the road (now: filled bodies; the prediction: lines, and outlines at the sub-step
     of the minimum margin with the x-distances it takes the minimum over); right: the margin per sub-step."""
     from repro.figures.draw import draw_road
+    from repro.scenario import SUBSTEPS
     from repro.sim import rules
 
     colors = palette()
@@ -515,8 +516,8 @@ def margins(df, plt):
         ax.set_xlabel("x (m)", fontsize=12)
         setter_name = {-1: "the 60 m cap", -2: "the obstacle"}.get(setter, who.get(setter, str(setter)))
         ax.set_title(f"({'ab'[r]}) CAV {ego} {case_title[case]} ({names[action]})\nmargin: {rule[case]}\n"
-                     f"minimum over the {3 * tn} predicted sub-steps: $d_{{sm}}$ = {summary.margin:.2f} m at k = {k} "
-                     f"(t + {k / 15:.2f} s), set by {setter_name}", fontsize=11.5, loc="left")
+                     f"minimum over the {SUBSTEPS * tn} predicted sub-steps: $d_{{sm}}$ = {summary.margin:.2f} m "
+                     f"at k = {k} (t + {k / 15:.2f} s), set by {setter_name}", fontsize=11.5, loc="left")
         m = d[d.kind == "margin"].sort_values("substep")
         curves.plot(m.substep, m.margin, color=case_color[case], lw=2, marker="o", ms=3.5,
                     label=f"{case_title[case]} ({names[action]})")
@@ -526,7 +527,7 @@ def margins(df, plt):
                         color=case_color[case])
     curves.set_xlabel("predicted sub-step k (1/15 s)", fontsize=12)
     curves.set_ylabel("safety margin $d_{sm,k}$ (m)", fontsize=12)
-    curves.set_xticks(range(0, 3 * tn + 1, 3))
+    curves.set_xticks(range(0, SUBSTEPS * tn + 1, SUBSTEPS))
     lo, hi = curves.get_ylim()
     curves.set_ylim(lo - 0.08 * (hi - lo), hi)  # room for the lower minimum's label
     curves.tick_params(labelsize=11)
@@ -553,7 +554,7 @@ def settings_frame():
     """Spawn points (world x, y of each point without noise), road segments and densities, per road."""
     import pandas as pd
 
-    from repro.sim import road, scene
+    from repro.sim import road, road_kernels, scene
 
     rows = []
     for lanes in road.THROUGH_LANES:
@@ -561,7 +562,7 @@ def settings_frame():
         for lane, points in scene.SPAWN_BY_LANES[lanes]:
             code = spec.lane_code(lane)
             for s in points:
-                x, y = road.lane_position(code, float(s), 0.0)
+                x, y = road_kernels.lane_position(code, float(s), 0.0)
                 rows.append({"kind": "spawn", "lanes": lanes, "lane": "-".join(map(str, lane)), "x": x, "y": y})
         start = 0.0
         for name, length in zip(SEGMENTS, road.ENDS, strict=True):

@@ -40,9 +40,9 @@ import numpy as np
 from numba import njit
 
 from repro.safety.calls import KernelSupervisor
-from repro.scenario import TN_MAX
+from repro.scenario import SUBSTEPS, TN_MAX
 from repro.sim import dynamics as dyn
-from repro.sim import road, rules
+from repro.sim import road, road_kernels, rules
 
 # --- constants of the coded supervisor (reference-code.md §6) ------------------------------------------
 HEADWAY_WEIGHT = 0.5  # the priority's headway term 0.5 log(hd / (1.2 v)) (§6.3; §10 item 14: alpha_3 = 0.5)
@@ -181,7 +181,7 @@ def legacy_kernel(f0, k0, n, n_cav, proposed, prio_u, hdv_gain, nsub, fs, ks, tr
         out_i[R_NREP, c] = 0
     priorities(f0, k0, n, n_cav, prio_u, out_f[F_PRIO], out_f[F_HTERM], order)
     net = dyn.road_of(k0)
-    end_x = road.obstacle_of(net)[0]  # the merge section's end (420)
+    end_x = road_kernels.obstacle_of(net)[0]  # the merge section's end (420)
     for i in range(n_cav):
         c = order[i]
         first_change = True
@@ -277,7 +277,7 @@ class Workspace:
 
     def __init__(self, n_max: int, cav_max: int, tn_max: int = TN_MAX):
         self.n_max, self.cav_max, self.tn_max = n_max, cav_max, tn_max
-        c, nsub = max(cav_max, 1), 3 * tn_max
+        c, nsub = max(cav_max, 1), SUBSTEPS * tn_max
         self.fs = np.zeros((dyn.NF, n_max))
         self.ks = np.zeros((dyn.NK, n_max), np.int64)
         self.traj = np.zeros((n_max, nsub, NP))
@@ -298,7 +298,7 @@ class Workspace:
 
 def run_kernel(state, proposed, tn: int, prio_u, gain, ws: Workspace) -> None:
     """Call :func:`legacy_kernel` on a :class:`~repro.sim.state.TrafficState` with a workspace (no checks)."""
-    legacy_kernel(state.f, state.k, state.n, state.n_cav, proposed, prio_u, gain, 3 * int(tn), ws.fs, ws.ks,
+    legacy_kernel(state.f, state.k, state.n, state.n_cav, proposed, prio_u, gain, SUBSTEPS * int(tn), ws.fs, ws.ks,
                   ws.traj, ws.tlen, ws.cf, ws.ck, ws.ctraj, ws.mask, ws.out_i, ws.out_f, ws.rep_i, ws.rep_f,
                   ws.slots)
 
@@ -362,7 +362,7 @@ def decide(state, proposed, tn: int, prio_u, gain, report: bool = False, workspa
     executed = ws.out_i[R_EXEC, :n_cav].copy()
     if not report:
         return executed, None
-    nsub = 3 * int(tn)
+    nsub = SUBSTEPS * int(tn)
     reps = []
     for c in range(n_cav):
         reps.append([Replacement(int(ws.rep_i[c, m, 0]) + 1, int(ws.rep_i[c, m, 1]), ws.rep_f[c, m].copy(), m == 0)
