@@ -599,6 +599,16 @@ def read_run_csv(run_dir, name: str, manifest: dict | None = None, columns=None)
     run_dir, spec = Path(run_dir), RUN_FILES[name]
     path, fix = run_dir / name, spec.fix(run_dir)
     manifest = read_manifest(run_dir) if manifest is None else manifest
+    _, frame, _ = _memo_checked(path, spec, fix)
+    accepted = spec.rows(manifest, run_dir) if manifest is not None else None
+    if accepted is not None and len(frame) not in accepted:
+        raise _damaged(path, f"{len(frame)} rows, its run declares {accepted[0]}", fix)
+    return frame.copy() if columns is None else frame[list(columns)].copy()
+
+
+def _memo_checked(path: Path, spec: RunFile, fix: str):
+    """(memo key, checked frame, its size) of the file ``path``, parsed and checked once per process for the same
+    bytes."""
     try:
         raw = path.read_bytes()
     except (FileNotFoundError, IsADirectoryError):
@@ -608,14 +618,12 @@ def read_run_csv(run_dir, name: str, manifest: dict | None = None, columns=None)
     if raw is None:
         raise DamagedFileError(path, "no such file", fix, state="missing")
     key = (str(path), len(raw), zlib.crc32(raw))  # the bytes themselves: an edit in place is a new key
+    size = len(raw) * (8 if spec.name.endswith(".gz") else 1)
     frame = _CHECKED_FRAMES.get(key)
     if frame is None:
         frame = _checked_frame(path, raw, spec, fix)
-        _CHECKED_FRAMES.put(key, frame, len(raw) * (8 if name.endswith(".gz") else 1))
-    accepted = spec.rows(manifest, run_dir) if manifest is not None else None
-    if accepted is not None and len(frame) not in accepted:
-        raise _damaged(path, f"{len(frame)} rows, its run declares {accepted[0]}", fix)
-    return frame.copy() if columns is None else frame[list(columns)].copy()
+        _CHECKED_FRAMES.put(key, frame, size)
+    return key, frame, size
 
 
 class _FrameMemo:
@@ -661,22 +669,33 @@ _CHECKED_FRAMES = _FrameMemo()
 
 
 def prefetch_run_files(files, workers: int | None = None) -> None:
-    """Read and check the run files ``files`` ((RunRecord, file name) pairs) on ``workers`` threads (default: one
-    per core) into this process's memo, so the readers that follow find them parsed: gzip and pandas' parser
-    release the GIL for most of a training log.  A damaged or missing file is left for its reader to report."""
-    from concurrent.futures import ThreadPoolExecutor
+    """Read and check the run files ``files`` ((RunRecord, file name) pairs) in ``workers`` processes (default: one
+    per core) into this process's memo, so the readers that follow find them parsed: parsing a CSV holds the GIL,
+    so threads would not overlap it.  A damaged or missing file is left for its reader to report."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
 
-    files = list({(rec.path, name): (rec, name) for rec, name in files if (rec.path / name).is_file()}.values())
+    jobs = list({(str(rec.path), name): (str(rec.path), name) for rec, name in files
+                 if (rec.path / name).is_file()}.values())
+    workers = workers or os.cpu_count() or 1
+    if workers < 2 or len(jobs) < 8 * workers:
+        return  # not worth the workers: the readers read them in turn
+    # fork: the workers inherit the imported modules and run only pandas code
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
+        for done in pool.map(_read_in_worker, jobs, chunksize=max(1, len(jobs) // (4 * workers))):
+            if done is not None:
+                _CHECKED_FRAMES.put(*done)
 
-    def read(item):
-        rec, name = item
-        try:
-            read_run_csv(rec.path, name, rec.manifest)
-        except DamagedFileError:
-            pass
 
-    with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
-        list(pool.map(read, files))
+def _read_in_worker(job):
+    """A worker's read and check of one run file: (memo key, checked frame, size), or None for a damaged file (its
+    row count is its reader's check)."""
+    run_dir, name = job
+    spec = RUN_FILES[name]
+    try:
+        return _memo_checked(Path(run_dir) / name, spec, spec.fix(Path(run_dir)))
+    except DamagedFileError:
+        return None
 
 
 def _checked_frame(path: Path, raw: bytes, spec: RunFile, fix: str):

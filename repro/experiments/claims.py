@@ -288,6 +288,7 @@ class Data:
         self._found: dict = {}
         self._samples: dict = {}
         self._curves: dict = {}  # (run id, artifact metric) -> the run's raw curve (each training log read once)
+        self._power: dict = {}  # run ids -> their distinct power-set episodes
         self._cache = None  # the data directory's index, read once
 
     def records(self, artifact: str, mode: str, series: str, curves: bool):
@@ -352,13 +353,22 @@ class Data:
 
             vals = [(read_timing(r.path).get("decision_time") or {}).get("supervisor_ms_median") for r in recs]
             return [v for v in vals if v is not None]
-        from repro.experiments.results import distinct_seed_tests
-
-        frames = [r.power_episodes() for r in recs]
-        if any(f is None for f in frames):
+        frames = self.power_tests(recs)
+        if frames is None:
             return []  # a power test not run yet: the part waits for it
         col = TEST_STATISTICS[statistic]
-        return [f[col].to_numpy(dtype=float) for f in distinct_seed_tests(frames)]
+        return [f[col].to_numpy(dtype=float) for f in frames]
+
+    def power_tests(self, recs):
+        """The power-set episodes of the runs ``recs`` that played distinct episodes, read once for every statistic
+        (None when a run has no power test yet)."""
+        from repro.experiments.results import distinct_seed_tests
+
+        key = tuple(r.run_id for r in recs)
+        if key not in self._power:
+            frames = [r.power_episodes() for r in recs]
+            self._power[key] = None if any(f is None for f in frames) else distinct_seed_tests(frames)
+        return self._power[key]
 
 
 @cache
