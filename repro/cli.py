@@ -323,6 +323,39 @@ def table(n: str = typer.Argument(..., help=f"Table: {_artifacts('table')} (or i
         _out(str(p))
 
 
+@app.command()
+def leaderboard(mode: str = typer.Option("hard", help="Traffic density: easy, medium or hard."),
+                test_set: str = typer.Option("paper", "--test-set", help="paper (the 30 test episodes every "
+                                             "repro eval plays) or power (the high-power set, DECISIONS.md §2)."),
+                out: Path = typer.Option(None, help="Also write the leaderboard as CSV to this file."),
+                data_dir: Path = typer.Option(None, help=DATA_DIR_HELP)):
+    """Every algorithm with complete cached runs of a density, one row each, beside bs + T_n = 8: collision rate,
+    speed and return with 95 % CIs, IQM test return and P(improvement) (repro/experiments/leaderboard.py). A
+    plugin's runs appear as soon as they are tested."""
+    from rich.console import Console
+
+    from repro import paths as repro_paths
+    from repro.errors import ReproUsageError
+    from repro.experiments import leaderboard as board
+    from repro.experiments import registry
+    from repro.figures import leaderboard as view
+    from repro.scenario import MODES
+
+    if mode not in MODES:
+        raise ReproUsageError(f"Invalid value for '--mode': {mode!r}; choose one of {', '.join(MODES)}")
+    if test_set not in board.TEST_SETS:
+        raise ReproUsageError(f"Invalid value for '--test-set': {test_set!r}; choose one of "
+                              f"{', '.join(board.TEST_SETS)}")
+    out = _out_path(out, "--out", is_dir=False)
+    df = board.leaderboard_frame(repro_paths.cached_data_dir(data_dir), mode, test_set=test_set)
+    Console().print(view.rich_table(registry.get("leaderboard", "table"), df))
+    if out is not None:
+        from repro.runs import atomic_write_text
+
+        atomic_write_text(out, df.to_csv(index=False, lineterminator="\n"))
+        _out(str(out))
+
+
 @export_app.command("marl-eval")
 def export_marl_eval(out: Path = typer.Argument(..., help="JSON file to write (marl-eval's raw-data layout)."),
                      artifact: str = typer.Option(None, help="Only this artifact's runs (default: every cached run)."),

@@ -473,3 +473,19 @@ def test_cache_orphans_lists_and_deletes_only_with_delete(capsys, tmp_path):
     assert sorted(d.name for d in (tmp_path / "runs").iterdir()) == sorted(set(before) - smoke)
     code, out, _ = run(capsys, "cache", "orphans", "--data-dir", tmp_path)
     assert code == 0 and out.strip() == f"0 run directories of {tmp_path / 'runs'} declared by no artifact, 0.0 kB"
+
+
+def test_leaderboard_lists_the_methods_and_writes_its_csv(tmp_path, capsys):
+    from helpers.fake_trainer import fake_cache
+
+    fake_cache(tmp_path, ["leaderboard"], budget="full")
+    out = tmp_path / "board.csv"
+    code, text, _ = run(capsys, "leaderboard", "--mode", "hard", "--data-dir", str(tmp_path), "--out", str(out))
+    assert code == 0 and "bs +" in text and "MAPPO" in text
+    import pandas as pd
+
+    assert pd.read_csv(out).method.iloc[0] == "bs + T_n=8"
+    code, _, err = run(capsys, "leaderboard", "--mode", "jam", "--data-dir", str(tmp_path))
+    one_line_error(code, err, "'--mode'")
+    code, _, err = run(capsys, "leaderboard", "--test-set", "all", "--data-dir", str(tmp_path))
+    one_line_error(code, err, "'--test-set'")

@@ -261,6 +261,11 @@ def _declare() -> dict[str, Artifact]:
         Artifact("figS5", "figure", "Evaluation reward: our MAPPO vs BenchMARL's MAPPO",
                  "supplementary (§V-D, an independent MAPPO)", "runs", metric="eval_return",
                  groups=tuple(_interop_groups()), ylim=dict(PAPER_YLIM)),
+        # every algorithm with complete runs (plugins too) beside the paper's methods (repro.experiments.leaderboard)
+        Artifact("leaderboard", "table", "Leaderboard (Hard): every algorithm with complete runs beside bs + T_n=8",
+                 "supplementary (Table III's methods and any other algorithm of the cache)", "runs",
+                 metric="leaderboard", groups=tuple(g for g in bench if g.mode == "hard"), panels=("hard",),
+                 reference="bs + T_n=8", power=True, test_set="power"),
         Artifact("tableS6", "table", "The supervisor's effect over 10 seeds: bs vs bs + T_n=8 (high-power test set)",
                  "supplementary (§V-C central claim, DECISIONS.md §2)", "runs", metric="test",
                  groups=tuple(_supervisor_effect_groups()), power=True, test_set="power"),

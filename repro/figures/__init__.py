@@ -153,7 +153,12 @@ def table(n, budget: str = "full", out: Path | None = None, allow_partial: bool 
             Console().print(claims.summary_line(df))
         return Built(paths)
     found = find_runs(art, budget, data_dir, allow_partial, need=RunStatus.COMPLETE)
-    if art.metric == "aggregate":  # IQM and probability of improvement over runs (rliable)
+    if art.metric == "leaderboard":  # the declared methods and every other algorithm of the cache
+        from repro.experiments.leaderboard import leaderboard_frame
+        from repro.figures import leaderboard as writer
+
+        df = leaderboard_frame(data_dir, art.panels[0], budget, art.test_set, artifact=art.id)
+    elif art.metric == "aggregate":  # IQM and probability of improvement over runs (rliable)
         from repro.figures import aggregate as writer
 
         df = writer.aggregate_frame(art, found)

@@ -19,7 +19,7 @@ def test_every_paper_artifact_is_declared():
     assert set(registry.ARTIFACTS) == {"fig1", "fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "table1", "fig9",
                                        "fig10", "fig11", "fig12", "table2", "fig13", "fig14", "table3", "fig15",
                                        "fig16", "figS1", "tableS1", "tableS2", "tableS3", "tableS4", "figS4",
-                                       "tableS5", "figS5", "tableS6", "claims"}
+                                       "tableS5", "figS5", "tableS6", "claims", "leaderboard"}
     assert registry.get("fig3").source == "analytic"
     assert registry.get("tables1") is registry.get("tableS1")  # ids are case-insensitive
     assert registry.get("fig16").source == "runs"
