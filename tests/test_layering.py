@@ -27,7 +27,7 @@ PACKAGE = ROOT / "repro"
 # module name prefix -> layer; a module is in the layer of its longest matching prefix
 LAYERS = {
     "repro": 0, "repro.scenario": 0, "repro.paths": 0, "repro.errors": 0, "repro.runs": 0,
-    "repro.stats": 0, "repro.bootstrap_kernel": 0,
+    "repro.stats": 0, "repro.bootstrap_kernel": 0, "repro.metrics": 0,
     "repro.sim": 1,
     "repro.safety": 2,
     "repro.envs": 3,

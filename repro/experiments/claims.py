@@ -31,6 +31,7 @@ from pathlib import Path
 
 from repro.experiments import registry
 from repro.experiments.registry import BENCHMARK_LABELS, BENCHMARKS, T_N
+from repro.metrics import TEST_METRICS
 from repro.scenario import MODES
 from repro.stats import (  # the verdict rules of DECISIONS.md §7
     FAILS,
@@ -46,7 +47,7 @@ from repro.stats import (  # the verdict rules of DECISIONS.md §7
 
 VERDICTS = (HOLDS, FAILS, INCONCLUSIVE, NOT_TESTABLE, NOT_RUN)
 CURVE_STATISTICS = ("final", "auc", "mean")
-TEST_STATISTICS = {"collision_rate": "crashed", "avg_speed": "avg_speed", "return": "return"}
+TEST_STATISTICS = TEST_METRICS  # a test statistic -> its test-episode column (repro.metrics)
 TIMING_STATISTICS = ("decision_time_ms",)
 COLUMNS = ["claim", "part", "section", "quote", "test", "statistic", "artifact", "density", "case", "ours", "ci_low",
            "ci_high", "target", "n_seeds", "n_episodes", "test_set", "verdict", "reason"]

@@ -23,12 +23,12 @@ from pathlib import Path
 from repro.experiments import registry
 from repro.experiments.paper_numbers import NOTES, PRINTED_DECIMALS, TABLE_CELLS
 from repro.experiments.specs import SEEDS, default_data_dir
+from repro.metrics import LABELS
 from repro.runs import RunStatus
 
 DISCUSSION_MARKER = "<!-- Discussion: written by hand; `repro compare` regenerates only what is above. -->"
 SUMMARY_END = "<!-- End of the hand-written summary; `repro compare` regenerates what follows up to the discussion. -->"
-METRIC = {"collision_rate": "collision rate", "avg_speed": "avg. speed (m/s)",
-          "decision_time_ms": "decision time (ms)"}
+METRIC = LABELS  # metric -> its label (repro.metrics)
 CONSISTENT, OUTSIDE, NOT_JUDGED, NOT_RUN = "consistent", "outside", "not judged (machine)", "not run yet"
 CELL_VERDICTS = (CONSISTENT, OUTSIDE, NOT_JUDGED, NOT_RUN)
 

@@ -16,6 +16,7 @@ import math
 from pathlib import Path
 
 from repro.experiments import registry
+from repro.metrics import METRICS
 from repro.runs import POWER_CSV, TEST_CSV, RunStatus
 
 COLUMNS = ["mode", "method", "algo", "variant", "tn", "supervisor_mode", "test_set", "n_seeds", "n_episodes",
@@ -23,8 +24,8 @@ COLUMNS = ["mode", "method", "algo", "variant", "tn", "supervisor_mode", "test_s
            "return", "return_ci_low", "return_ci_high", "iqm_return", "iqm_ci_low", "iqm_ci_high",
            "p_improvement", "p_improvement_ci_low", "p_improvement_ci_high"]
 TEST_SETS = {"paper": TEST_CSV, "power": POWER_CSV}
-_METRICS = (("collision", "crashed", "collision_rate"), ("speed", "avg_speed", "avg_speed"),
-            ("return", "return", "return"))
+_METRICS = tuple((short, METRICS[name].column, name)  # (column prefix, test-episode column, metric)
+                 for short, name in (("collision", "collision_rate"), ("speed", "avg_speed"), ("return", "return")))
 _IGNORED = ("seed", "init_from")  # a method's runs differ in these (the curriculum parent is per seed)
 
 

@@ -23,6 +23,7 @@ from repro.experiments import registry
 from repro.experiments.cache import Cache
 from repro.experiments.errors import MissingRunsError, NotBuildableError
 from repro.experiments.specs import default_data_dir, get_budget
+from repro.metrics import RATE_METRICS, TEST_METRICS, TIMING_METRICS  # the one metric table
 from repro.runs import EVALS_CSV, TRAIN_CSV, RunRecord, RunStatus
 
 SMOOTH_WINDOW = 10
@@ -30,10 +31,6 @@ CURVE_COLUMNS = ["panel", "series", "epoch", "mean", "std", "n_seeds"]
 TABLE_COLUMNS = ["mode", "method", "metric", "mean", "ci_low", "ci_high", "upper_bound_0_events", "n_seeds",
                  "n_distinct_seed_outcomes", "n_episodes", "seed_means"]
 # metric -> test.csv column
-TEST_METRICS = {"collision_rate": "crashed", "avg_speed": "avg_speed"}
-RATE_METRICS = ("collision_rate",)
-# metric -> the decision_time entry of timing.json it reports (median over the runs of a cell)
-TIMING_METRICS = {"decision_time_ms": "supervisor_ms_median", "decision_time_per_sim_step": "ratio"}
 SEED_MEAN_FORMAT = "%.6f"
 
 

@@ -12,14 +12,14 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from repro import stats
+from repro import metrics, stats
 from repro.figures import tables
 from repro.figures.tables import MODE_TITLES
 
 METRICS = ("collision_rate", "avg_speed", "return")
-COLUMN = {"collision_rate": "crashed", "avg_speed": "avg_speed", "return": "return"}  # test.csv column
-BETTER = {"collision_rate": -1.0, "avg_speed": 1.0, "return": 1.0}  # sign that makes "higher" better
-NAMES = {"collision_rate": "collision rate", "avg_speed": "avg. speed (m/s)", "return": "test return"}
+COLUMN = {m: metrics.METRICS[m].column for m in METRICS}  # test.csv column
+BETTER = {m: float(metrics.METRICS[m].better) for m in METRICS}  # sign that makes "higher" better
+NAMES = {m: metrics.METRICS[m].label for m in METRICS}
 ALL = "all"  # the row pooling every density (stratified by density)
 FRAME_COLUMNS = ["mode", "method", "metric", "statistic", "estimate", "ci_low", "ci_high", "n_runs"]
 IQM, POI = "iqm", "p_improvement"

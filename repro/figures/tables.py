@@ -7,9 +7,9 @@ from pathlib import Path
 
 from repro import runs
 from repro.experiments.results import LEGEND, _fmt, cell_text, declared_seeds, legend, table_metrics  # noqa: F401
+from repro.metrics import LABELS
 
-METRIC_NAMES = {"collision_rate": "collision rate", "avg_speed": "avg. speed (m/s)",
-                "decision_time_ms": "decision time (ms)", "decision_time_per_sim_step": "decision / sim step"}
+METRIC_NAMES = LABELS  # metric -> its label (repro.metrics)
 MODE_TITLES = {"easy": "Easy", "medium": "Medium", "hard": "Hard"}
 CSV_FLOAT = "%.6f"
 

@@ -92,6 +92,11 @@ def test_every_artifact_builds_from_a_complete_cache(aid, cache, tmp_path):
         assert set(df[df.statistic == "p_improvement"].method) == {g.label for g in art.groups} - {art.reference}
     if art.kind == "table":
         assert {p.suffix for p in built} == {".csv", ".md", ".tex"}
+        if art.metric == "leaderboard":  # the declared methods, then the cache's other algorithms
+            declared = df.set_index("method").loc[[g.label for g in art.groups]]
+            assert (declared.n_seeds == [len(g.specs) for g in art.groups]).all()
+            assert (declared.n_episodes == declared.n_seeds * (500 if art.test_set == "power" else 30)).all()
+            return
         assert set(df.method) == {g.label for g in art.groups}
         if art.metric != "aggregate":
             seeds = {(g.mode, g.label): len(g.specs) for g in art.groups}
