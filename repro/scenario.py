@@ -66,6 +66,18 @@ def obs_shape(lanes: int = 1) -> tuple[int, int]:
     return OBS_VEHICLES_BY_LANES[lanes], OBS_FEATURES
 
 
+# --- pictures ---------------------------------------------------------------------------------------------
+# The vehicles' colours in every picture (the figures, the episode videos, the notebooks), as the paper's Fig. 1
+# has them: CAVs blue, HDVs green (seaborn's "deep" blue and green, repro.figures.style.DEEP[0] and [2]).
+CAV_COLOR = "#4c72b0"
+HDV_COLOR = "#55a868"
+
+
+def rgb255(color: str) -> tuple[int, int, int]:
+    """A ``#rrggbb`` colour as 0-255 integers (what highway-env's viewer draws with)."""
+    return tuple(int(color[i:i + 2], 16) for i in (1, 3, 5))
+
+
 # --- the road (m) -----------------------------------------------------------------------------------------
 LANE_WIDTH = 4.0
 ENDS = (220.0, 100.0, 100.0, 100.0)  # before, converging, merge, after

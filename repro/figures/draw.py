@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from repro.experiments import registry
 from repro.figures.style import MODE_TITLES, palette
-from repro.scenario import RAMP_Y, ROAD_END
+from repro.scenario import CAV_COLOR, HDV_COLOR, RAMP_Y, ROAD_END
 
 YLABEL = {"eval_return": "Evaluation reward", "train_speed": "Average speed (m/s)"}
 
@@ -113,7 +113,7 @@ def policy(df, plt):
         s = df[df.step == step]
         draw_road(ax)
         for row in s.itertuples():
-            c = colors[0] if row.is_cav else colors[2]
+            c = CAV_COLOR if row.is_cav else HDV_COLOR
             ax.add_patch(plt.Rectangle((row.x - 2.5, row.y - 1.0), 5.0, 2.0, color=c))
             if row.is_cav:
                 ax.annotate(str(int(row.vehicle) + 1), (row.x, row.y), ha="center", va="center", fontsize=9,

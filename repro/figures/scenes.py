@@ -30,6 +30,7 @@ import numpy as np
 from repro.experiments import registry
 from repro.figures.style import palette
 from repro.runs import RunStatus
+from repro.scenario import CAV_COLOR, HDV_COLOR
 
 SCENE_METRICS = ("scene", "conflict", "margins", "scenario_settings")
 VIEW = (270.0, 470.0)  # the merge area of the authors' videos (600 px at 3 px/m around x = 370)
@@ -133,14 +134,13 @@ def scene(df, plt):
     """The whole road (top) and the merge area x = 270-470 m (bottom), both in true proportions."""
     from repro.figures.draw import ROAD_END, draw_road
 
-    colors = palette()
     fig, (top, zoom) = plt.subplots(2, 1, figsize=(16, 4.4), height_ratios=[1, 2.4])
     for ax, x_range in ((top, (0.0, ROAD_END)), (zoom, VIEW)):
         draw_road(ax, lines=True)
         _merge_marks(ax, label=ax is zoom)
         for r in df.itertuples():
             cav = r.kind == "cav"
-            _vehicle(ax, plt, r.x, r.y, r.heading, colors[0] if cav else colors[2])
+            _vehicle(ax, plt, r.x, r.y, r.heading, CAV_COLOR if cav else HDV_COLOR)
             if cav and ax is zoom and x_range[0] <= r.x <= x_range[1]:
                 ax.text(r.x, r.y - 1.4, f"CAV {int(r.vehicle)}", ha="center", va="bottom", fontsize=10)
         _road_axes(ax, x_range, pad=4.0)
@@ -151,7 +151,7 @@ def scene(df, plt):
     top.text(2, 13.0, "ramp", fontsize=10, va="top")
     zoom.annotate("", (VIEW[0] + 25, -4.0), (VIEW[0] + 3, -4.0), arrowprops=dict(arrowstyle="->", color="0.3"))
     zoom.set_xlabel("x (m)", fontsize=13)
-    handles = [plt.Rectangle((0, 0), 1, 1, color=colors[0]), plt.Rectangle((0, 0), 1, 1, color=colors[2])]
+    handles = [plt.Rectangle((0, 0), 1, 1, color=CAV_COLOR), plt.Rectangle((0, 0), 1, 1, color=HDV_COLOR)]
     n_cav, n_hdv = int((df.kind == "cav").sum()), int((df.kind == "hdv").sum())
     top.legend(handles, [f"CAV ({n_cav})", f"HDV ({n_hdv})"], loc="lower right", fontsize=11, ncol=2,
                frameon=False, bbox_to_anchor=(1.0, 1.0))
@@ -275,12 +275,12 @@ def conflict(df, plt):
     scene_rows = df[df.kind == "scene"]
     for r in scene_rows.itertuples():
         focus = r.vehicle in (ego, other)
-        _vehicle(ax, plt, r.x, r.y, r.heading, colors[0] if r.is_cav else colors[2], alpha=1.0 if focus else 0.35)
+        _vehicle(ax, plt, r.x, r.y, r.heading, CAV_COLOR if r.is_cav else HDV_COLOR, alpha=1.0 if focus else 0.35)
     label = {ego: f"CAV {ego} (ego)", other: f"{'CAV' if scene_rows.is_cav.iloc[other] else 'HDV'} {other}"}
     for r in scene_rows[scene_rows.vehicle.isin([ego, other])].itertuples():
         ax.text(r.x, r.y - 1.7, label[r.vehicle], ha="center", va="bottom", fontsize=11)
     styles = {("proposal", ego): (colors[3], "--", f"ego, proposal {names[int(meta.proposed)]}"),
-              ("proposal", other): (colors[2] if not scene_rows.is_cav.iloc[other] else colors[0], "--",
+              ("proposal", other): (HDV_COLOR if not scene_rows.is_cav.iloc[other] else CAV_COLOR, "--",
                                     f"{label[other]}, predicted"),
               ("replacement", ego): (colors[4], "-", f"ego, replacement {names[int(meta.executed)]}")}
     xs = []
@@ -462,7 +462,7 @@ def margins(df, plt):
     scene_rows = df[df.kind == "scene"].set_index("vehicle")
     who = {v: f"{'CAV' if r.is_cav else 'HDV'} {v}" for v, r in scene_rows.iterrows()}
     who[ego] += " (ego)"
-    kind_color = {1: colors[0], 0: colors[2]}
+    kind_color = {1: CAV_COLOR, 0: HDV_COLOR}
     case_color = {"lane_change": colors[3], "straight": colors[4]}
     case_title = {"lane_change": "turns left", "straight": "keeps straight"}
     rule = {"lane_change": "x-distance to the nearest front / rear vehicle on its and the other lane",

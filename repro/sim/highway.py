@@ -31,7 +31,7 @@ from highway_env.vehicle.controller import ControlledVehicle, MDPVehicle
 from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import Obstacle
 
-from repro.scenario import DT, SUBSTEPS
+from repro.scenario import CAV_COLOR, DT, HDV_COLOR, SUBSTEPS, rgb255
 from repro.sim import dynamics as dyn
 from repro.sim import road as geo
 from repro.sim import rules
@@ -406,8 +406,9 @@ _RENDER_NETWORK: dict[int, MergeRoadNetwork] = {}
 
 def render_state(viewer: MergeViewer | None, states: list[dict], lanes: int = 1) -> tuple[MergeViewer, np.ndarray]:
     """Draw vehicle states (``MergeEnv.vehicle_states()`` dicts, any backend) on the road with ``lanes``
-    through lanes with highway-env's viewer; returns the viewer to reuse and the frame.  A state's optional
-    ``"color"`` (RGB tuple) overrides the viewer's colour for that vehicle."""
+    through lanes with highway-env's viewer; returns the viewer to reuse and the frame.  CAVs and HDVs in the
+    pictures' colours (``repro.scenario.CAV_COLOR``, ``HDV_COLOR``), crashed vehicles in the viewer's red; a
+    state's optional ``"color"`` (RGB tuple) overrides either for that vehicle."""
     if viewer is None:
         viewer = MergeViewer()
     if lanes not in _RENDER_NETWORK:
@@ -420,6 +421,8 @@ def render_state(viewer: MergeViewer | None, states: list[dict], lanes: int = 1)
         v.crashed = bool(st["crashed"])
         if st.get("color"):
             v.color = tuple(st["color"])
+        elif not v.crashed:  # the viewer's own colours (CAVs green, HDVs blue) are the other way round
+            v.color = rgb255(CAV_COLOR if st["kind"] == "cav" else HDV_COLOR)
         road.vehicles.append(v)
     return viewer, viewer.frame(road)
 

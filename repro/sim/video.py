@@ -6,9 +6,10 @@ replayed on the copy sub-step by sub-step with the simulator's own dynamics
 (:func:`repro.sim.dynamics.substep`, the supervisor's prediction code path without noise); the last
 replayed sub-step must equal the environment's state after the step bit for bit, or the recording stops
 with an error.  The frames are then drawn by highway-env's ``EnvViewer`` (offscreen, no display needed)
-on a view of the whole road, 3 px/m like the authors' videos, with a caption per frame.  CAVs are green,
-HDVs blue, crashed vehicles red; a CAV whose proposed action the safety supervisor replaced is orange
-for the 3 sub-steps of that policy step and named in the caption.
+on a view of the whole road, 3 px/m like the authors' videos, with a caption per frame.  CAVs are blue,
+HDVs green (the pictures' colours, ``repro.scenario.CAV_COLOR`` / ``HDV_COLOR``), crashed vehicles red; a CAV
+whose proposed action the safety supervisor replaced is orange for the 3 sub-steps of that policy step and
+named in the caption.
 
 ``record_episode(env, act, seed)`` -> sub-steps; ``render_frames(substeps, lanes)`` -> RGB arrays;
 ``write_video(frames, path)`` -> a GIF (imageio + Pillow) or an MP4 (needs imageio-ffmpeg).

@@ -90,6 +90,24 @@ def test_fig1_is_a_state_of_the_first_test_episode(tmp_path):
     assert in_view >= 3  # the busiest moment of the merge area
 
 
+def test_fig1_colours_the_vehicles_as_the_videos_do():
+    """CAVs and HDVs in repro.scenario's colours, the ones the episode videos draw with (tests/sim/test_video.py)."""
+    from matplotlib.colors import to_rgba
+    from matplotlib.patches import Rectangle
+
+    from repro.figures.style import paper_style
+    from repro.scenario import CAV_COLOR, HDV_COLOR
+
+    df = scenes.scene_frame(cached_run("fig1"))
+    with paper_style() as plt:
+        fig = scenes.scene(df, plt)
+        zoom = fig.axes[1]
+        bodies = [p for p in zoom.patches if isinstance(p, Rectangle) and p.get_width() == scenes.CAR_LENGTH]
+        drawn = [p.get_facecolor() for p in bodies]
+        plt.close(fig)
+    assert drawn == [to_rgba(CAV_COLOR if k == "cav" else HDV_COLOR) for k in df.kind]
+
+
 def test_fig5_is_a_real_supervisor_decision(tmp_path):
     run, df = drawn("fig5", scenes.CONFLICT_COLUMNS, tmp_path)
     meta = df.iloc[0]

@@ -5,12 +5,14 @@ import pytest
 from PIL import Image
 
 from repro.envs import make_env
+from repro.scenario import CAV_COLOR, HDV_COLOR, rgb255
 from repro.sim import rules, video
 from repro.sim.env import POLICY_STEPS, SUBSTEPS
 from repro.sim.rollout import actor
 from repro.sim.scene import Scene, cav, hdv
 
-GREEN, BLUE = (50, 200, 0), (100, 200, 255)  # highway-env's CAV (MDPVehicle) and HDV (IDMVehicle) colours
+# the pictures' colours (the figures' too), not highway-env's own (CAVs green, HDVs blue: the other way round)
+CAV_RGB, HDV_RGB = rgb255(CAV_COLOR), rgb255(HDV_COLOR)
 
 
 def test_replay_covers_every_substep_of_an_episode():
@@ -67,7 +69,7 @@ def test_replaced_cavs_are_orange_and_named_in_the_caption():
     assert frame.shape == (config["screen_height"] + video.CAPTION_PX, 1632, 3)
     assert frame.shape[0] % 16 == 0 and frame.shape[1] % 16 == 0  # what H.264 encoders want
     px = [video._to_pixels(config, centre, x, 0.0) for x in (100.0, 200.0, 300.0)]
-    assert [tuple(frame[py, p]) for p, py in px] == [video.REPLACED_COLOR, GREEN, BLUE]
+    assert [tuple(frame[py, p]) for p, py in px] == [video.REPLACED_COLOR, CAV_RGB, HDV_RGB]
     assert video.caption(sub, 8)[1] == "supervisor T_n = 8: CAV 0 FASTER -> SLOWER"
     assert video.caption(_substep([1, 1], [1, 1]), 8)[1] == "supervisor T_n = 8: no replacement"
     assert video.caption(_substep([1, 1], [1, 1], (False, True)), None)[1] == "no safety supervisor   CRASHED: CAV 1"
