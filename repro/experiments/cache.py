@@ -38,29 +38,20 @@ class Cache:
                     out[d.name] = r
         return out
 
-    @cached_property
-    def damaged(self) -> dict[str, DamagedFileError]:
-        """Directory name -> the error of every run directory whose manifest.json is there but unreadable."""
-        out = {}
-        if self.runs_dir.is_dir():
-            for d in sorted(self.runs_dir.iterdir()):
-                if d.name not in self.records and (d / runs.MANIFEST).exists():
-                    try:
-                        runs.read_manifest(d)
-                    except DamagedFileError as e:
-                        out[d.name] = e
-        return out
-
     def find(self, spec: RunSpec) -> RunRecord | None:
-        """The cached run of the spec (by its exact run id), or None."""
-        return self.records.get(spec.run_id)
+        """The cached run of the spec (by its exact run id), or None.  Reads that run's directory only (a figure
+        of one run need not read the manifests of the whole cache), or the listing once it was read."""
+        if "records" in self.__dict__:
+            return self.records.get(spec.run_id)
+        d = self.runs_dir / spec.run_id
+        return RunRecord.read(d) if d.is_dir() else None
 
     def find_intact(self, spec: RunSpec) -> RunRecord | None:
         """:meth:`find`, raising the ``DamagedFileError`` of a run whose manifest is unreadable (a reader must
         not call it missing)."""
-        if spec.run_id in self.damaged:
-            raise self.damaged[spec.run_id]
         r = self.find(spec)
+        if r is None and (self.runs_dir / spec.run_id / runs.MANIFEST).exists():
+            runs.read_manifest(self.runs_dir / spec.run_id)  # unreadable: its DamagedFileError
         if r is not None and r.manifest.get("status") == RunStatus.COMPLETE and r.status is RunStatus.RUNNING:
             raise DamagedFileError(r.path / runs.MODEL, "no such file, its manifest says the training is complete",
                                    runs.retrain_fix(r.path), state="missing")
