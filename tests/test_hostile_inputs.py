@@ -20,6 +20,7 @@ from repro.experiments import registry
 DATA = Path(__file__).resolve().parents[1] / "data"
 FIG9 = registry.get("fig9").specs()[0].run_id  # reads evals.csv (fig10 of the same runs: train.csv.gz)
 TABLE1 = registry.get("table1").specs()[0].run_id  # reads test.csv
+DRAWN = registry.get("fig2").specs()[0].run_id  # Fig. 2 labels from its manifest; Fig. 6 replays its test episode
 SMALL = DATA / "runs" / "ma2c-medium-local-wc200-s2000-42d62c9d"  # a Table I run, for eval and rollout
 UNWRITABLE = Path("/sys/kernel")  # a directory even root cannot write into (sysfs)
 
@@ -65,7 +66,7 @@ def cache(tmp_path):
     how)`` replaces one run by a copy whose file is damaged and returns the file's path."""
     data = tmp_path / "data"
     (data / "runs").mkdir(parents=True)
-    ids = {s.run_id for a in ("fig9", "table1") for s in registry.get(a).specs()} | {SMALL.name}
+    ids = {s.run_id for a in ("fig9", "table1") for s in registry.get(a).specs()} | {SMALL.name, DRAWN}
     for rid in ids:
         os.symlink(DATA / "runs" / rid, data / "runs" / rid)
     shutil.copy(DATA / "tolerances.toml", data / "tolerances.toml")
@@ -140,6 +141,9 @@ READERS = [  # (command, run, file, damage, what the line says)
     (["table", "1"], TABLE1, "test.csv", "empty", "not a CSV table"),
     (["table", "1"], TABLE1, "manifest.json", "garbage", "not valid JSON"),
     (["table", "1"], TABLE1, "test.json", "garbage", "not valid JSON"),
+    (["figure", "2"], DRAWN, "manifest.json", "garbage", "not valid JSON"),
+    (["figure", "6"], DRAWN, "test.csv", "half_rows", "rows, its run declares 30"),
+    (["figure", "6"], DRAWN, "test.csv", "no_column", "no column seed"),
     (["compare"], TABLE1, "test.csv", "half_rows", "rows, its run declares 30"),
     (["compare"], TABLE1, "test.csv", "no_column", "no column seed"),
     (["compare"], TABLE1, "test.csv", "garbage", ""),
