@@ -391,10 +391,20 @@ class MergeViewer:
         self._viewer.observer_vehicle = _FixedCamera(self.CENTRE)
 
     def frame(self, road: Road) -> np.ndarray:
-        """RGB image (H x W x 3, uint8) of ``road``: CAVs green, HDVs blue, crashed vehicles red."""
+        """RGB image (H x W x 3, uint8) of ``road``: CAVs and HDVs in the pictures' colours
+        (``repro.scenario.CAV_COLOR``, ``HDV_COLOR``; the viewer's own are the other way round), crashed vehicles
+        red; a vehicle's own ``color`` over either.  The vehicles are left as they were."""
+        own = [(v, getattr(v, "color", None)) for v in road.vehicles]
+        for v, color in own:
+            if color is None and not v.crashed:  # HDVs are IDM vehicles (the viewer's test too)
+                v.color = rgb255(HDV_COLOR if isinstance(v, IDMVehicle) else CAV_COLOR)
         self._host.road = road
         self._host.vehicle = road.vehicles[0] if road.vehicles else None
-        self._viewer.display()
+        try:
+            self._viewer.display()
+        finally:
+            for v, color in own:
+                v.color = color
         return self._viewer.get_image()
 
     def close(self) -> None:
@@ -406,9 +416,8 @@ _RENDER_NETWORK: dict[int, MergeRoadNetwork] = {}
 
 def render_state(viewer: MergeViewer | None, states: list[dict], lanes: int = 1) -> tuple[MergeViewer, np.ndarray]:
     """Draw vehicle states (``MergeEnv.vehicle_states()`` dicts, any backend) on the road with ``lanes``
-    through lanes with highway-env's viewer; returns the viewer to reuse and the frame.  CAVs and HDVs in the
-    pictures' colours (``repro.scenario.CAV_COLOR``, ``HDV_COLOR``), crashed vehicles in the viewer's red; a
-    state's optional ``"color"`` (RGB tuple) overrides either for that vehicle."""
+    through lanes with highway-env's viewer (:meth:`MergeViewer.frame`); returns the viewer to reuse and the
+    frame.  A state's optional ``"color"`` (RGB tuple) overrides the viewer's colour for that vehicle."""
     if viewer is None:
         viewer = MergeViewer()
     if lanes not in _RENDER_NETWORK:
@@ -421,8 +430,6 @@ def render_state(viewer: MergeViewer | None, states: list[dict], lanes: int = 1)
         v.crashed = bool(st["crashed"])
         if st.get("color"):
             v.color = tuple(st["color"])
-        elif not v.crashed:  # the viewer's own colours (CAVs green, HDVs blue) are the other way round
-            v.color = rgb255(CAV_COLOR if st["kind"] == "cav" else HDV_COLOR)
         road.vehicles.append(v)
     return viewer, viewer.frame(road)
 

@@ -14,6 +14,7 @@ from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.controller import ControlledVehicle
 
 from repro.envs import make_env
+from repro.scenario import CAV_COLOR, HDV_COLOR, rgb255
 from repro.sim import Scene, road, rules
 from repro.sim.gym_env import MergeGymEnv
 from repro.sim.highway import HighwayMergeEnv, MergeCAV, MergeHDV, render_state
@@ -318,8 +319,9 @@ def test_render_rgb_frame():
     env = start(cav(BC0, 50, 25), hdv(BC1, 30, 25))
     frame = env.render()
     assert frame.shape == (120, 600, 3) and frame.dtype == np.uint8
-    assert frame[45, 300].tolist() == [50, 200, 0]  # the CAV at (370, 0), centre of the view, is green
-    assert frame[57, 240].tolist() == [100, 200, 255]  # the HDV at (350, 4) is blue
+    # the CAV at (370, 0), centre of the view, and the HDV at (350, 4) in the pictures' colours (fig01's too)
+    assert tuple(frame[45, 300]) == rgb255(CAV_COLOR) and tuple(frame[57, 240]) == rgb255(HDV_COLOR)
+    assert getattr(env.vehicles[0], "color", None) is None  # the live vehicles keep their own (none)
     # any backend's vehicle states draw the same picture
     assert (render_state(None, env.vehicle_states())[1] == frame).all()
     env.close()
