@@ -11,6 +11,7 @@ with warnings.catch_warnings():  # pettingzoo.test imports its deprecated enviro
     from pettingzoo.test import parallel_api_test
 
 from repro.envs import make_env, parallel_env
+from repro.scenario import CAV_COLOR, rgb255
 from repro.sim import rules
 from repro.sim.pettingzoo_env import MergeParallelEnv
 from repro.sim.road import BC0, BC1, LANES
@@ -139,6 +140,6 @@ def test_render_is_the_merge_envs_frame():
     pz.reset(options={"scene": scene})
     frame = pz.render()
     assert frame.shape == (120, 600, 3) and frame.dtype == np.uint8
-    assert frame[45, 300].tolist() == [50, 200, 0]  # the CAV at (370, 0), centre of the view, is green
+    assert tuple(frame[45, 300]) == rgb255(CAV_COLOR)  # the CAV at (370, 0), centre of the view, in the CAVs' colour
     assert parallel_env("easy", render_mode=None).render() is None
     pz.close()
