@@ -145,8 +145,7 @@ def train(cfg, run_dir: Path = typer.Option(None, "--run-dir", help="Run directo
                                                                     "the checkout).")):
     """Train MA2C (the paper's baseline, optionally with the safety supervisor) or a MARL benchmark (MAA2C,
     MAPPO, MAACKTR); resumes an interrupted run from its last checkpoint (every --eval-every episodes)."""
-    from repro import runs
-    from repro.algos.evaluate import algo_module
+    from repro import algorithms, runs
 
     if cfg.w_c < 0:
         raise InputError(f"--wc must be >= 0 (the collision penalty weight), got {cfg.w_c:g}")
@@ -155,7 +154,7 @@ def train(cfg, run_dir: Path = typer.Option(None, "--run-dir", help="Run directo
         _out(f"already complete: {run_dir} ({cfg.episodes} episodes); nothing to train")
         return
     with _on_interrupt(lambda: _train_saved(run_dir, cfg)):
-        out = algo_module(cfg.algo).train(cfg, run_dir, progress=True)
+        out = algorithms.get(cfg.algo).train_entry()(cfg, run_dir, progress=True)
     _out(f"trained: {out}")
 
 
@@ -449,18 +448,18 @@ def rollout(backend: str = typer.Option("highway", help="fast or highway."),
 
     if video is not None and video.suffix.lower() not in (".gif", ".mp4"):
         raise InputError(f"--video must name a .gif or .mp4 file, got {video.name!r}")
-    make_act, config, title = _rollout_policy(policy, seed, lanes, tn)
+    make_act, task, title = _rollout_policy(policy, mode, backend, seed, lanes, tn)
     if out is None and video is None:
         out = Path("rollout.csv")
     out, video = _out_path(out, "--out", is_dir=False), _out_path(video, "--video", is_dir=False)
     if out is not None:
-        console.print(str(run_rollout(make_env(mode, backend=backend, **config), seed, make_act(), out)))
+        console.print(str(run_rollout(make_env(task), seed, make_act(), out)))
     if video is not None:
         from rich.progress import Progress
 
         from repro.sim.video import episode_video
 
-        env = make_env(mode, backend=backend, **config)
+        env = make_env(task)
         with Progress(transient=True) as bar:
             task = bar.add_task(f"rendering {video.name}", total=None)
             path, subs = episode_video(env, make_act(), video, seed=seed, title=f"{mode}, seed {seed}, {title}",
@@ -470,13 +469,16 @@ def rollout(backend: str = typer.Option("highway", help="fast or highway."),
                       f"{replaced} supervisor replacements)")
 
 
-def _rollout_policy(policy: str, seed: int, lanes: int | None, horizon):
-    """(fresh-actor factory, make_env config, label) of ``repro rollout --policy``."""
+def _rollout_policy(policy: str, mode: str, backend: str, seed: int, lanes: int | None, horizon):
+    """(fresh-actor factory, task, label) of ``repro rollout --policy``: the policy run's own task in traffic
+    ``mode`` on ``backend``, with the horizon asked for."""
     from repro.sim.rollout import POLICIES, actor
+    from repro.task import Task
 
     if policy in POLICIES:  # a fresh actor each time: the CSV and the video play the same episode
-        config = {"lanes": 1 if lanes is None else lanes, "tn": None if horizon == "run" else horizon}
-        return (lambda: actor(policy, seed)), config, f"{policy} policy"
+        task = Task(mode=mode, backend=backend, lanes=1 if lanes is None else lanes,
+                    tn=None if horizon == "run" else horizon)
+        return (lambda: actor(policy, seed)), task, f"{policy} policy"
     if not Path(policy).is_dir():
         raise InputError(f"unknown policy {policy!r}; choose idle, random or a run directory")
     from repro.experiments.replay import load_run, rollout_actor
@@ -484,12 +486,8 @@ def _rollout_policy(policy: str, seed: int, lanes: int | None, horizon):
     run = load_run(policy)
     if lanes is not None and lanes != run.lanes:
         raise InputError(f"--lanes {lanes}: the policy of {run.path.name} acts on {run.lanes} through lane(s)")
-    from repro.algos.config import env_config
-
-    config = env_config(run.cfg)
-    if horizon != "run":
-        config["tn"] = horizon
-    return (lambda: rollout_actor(run, seed)), config, f"policy {run.path.name}"
+    task = run.task.replace(mode=mode, backend=backend, **({} if horizon == "run" else {"tn": horizon}))
+    return (lambda: rollout_actor(run, seed)), task, f"policy {run.path.name}"
 
 
 @cache_app.command("verify")
@@ -542,8 +540,8 @@ def bench_supervisor(modes: str = typer.Option("easy,medium,hard", help="Comma-s
                      as_json: bool = typer.Option(False, "--json", help="Print JSON lists.")):
     """Supervisor decision time (mean, p99) per mode x T_n, and the collision rate it leaves to a random
     masked policy (off, T_n = 3, T_n = 8)."""
-    from repro.safety.bench import bench_supervisor as run
-    from repro.safety.bench import print_supervisor
+    from repro.algos.supervisor_bench import bench_supervisor as run
+    from repro.algos.supervisor_bench import print_supervisor
 
     result = run(_csv(modes, str), tns, states, episodes)
     _print_json(result) if as_json else print_supervisor(result, console)

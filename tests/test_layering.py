@@ -3,9 +3,10 @@ repro/, at module level and inside functions alike.
 
 The layers, lowest first (a module may import its own layer and the layers below it, never one above):
 
-    scenario / paths / errors / runs  ->  sim  ->  safety  ->  envs  ->  algos  ->  experiments  ->  figures  ->  cli
+    scenario / paths / errors / runs / task  ->  sim  ->  safety  ->  envs  ->  algos  ->  experiments  ->  figures  ->  cli
 
-(``repro/runs.py`` is the run contract every layer that writes or reads a run directory uses;
+(``repro/runs.py`` is the run contract every layer that writes or reads a run directory uses; ``repro/task.py``
+what a run trains and tests on;
 ``repro/envs.py`` puts an env and its supervisor together; ``repro/algorithms.py``, the algorithm table, is
 read by the algos' configs, ``repro/protocol.py`` (the evaluation protocol's seeds and streams) beside it;
 ``repro/interop/``, an algorithm of another library (BenchMARL), is in the algos' layer; ``repro/config.py``
@@ -24,7 +25,7 @@ PACKAGE = ROOT / "repro"
 
 # module name prefix -> layer; a module is in the layer of its longest matching prefix
 LAYERS = {
-    "repro": 0, "repro.scenario": 0, "repro.paths": 0, "repro.errors": 0, "repro.runs": 0,
+    "repro": 0, "repro.scenario": 0, "repro.paths": 0, "repro.errors": 0, "repro.runs": 0, "repro.task": 0,
     "repro.sim": 1,
     "repro.safety": 2,
     "repro.envs": 3,

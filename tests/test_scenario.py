@@ -24,10 +24,11 @@ def test_densities_give_the_vehicle_counts():
 
 
 def test_every_layer_reads_the_same_objects():
+    from repro import task
     from repro.algos import config, evaluate
     from repro.sim import dynamics, env, road, rules, scene
 
-    assert config.MODES is scene.MODES is env.MODES is scenario.MODES
+    assert task.MODES is scene.MODES is env.MODES is scenario.MODES
     assert config.MAX_CAV_BY_LANES is scene.MAX_CAV_BY_LANES is scenario.MAX_CAV_BY_LANES
     assert dynamics.DT is env.DT is scenario.DT
     assert evaluate.N_ACTIONS == rules.N_ACTIONS == scenario.N_ACTIONS

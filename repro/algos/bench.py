@@ -22,19 +22,20 @@ import tempfile
 import time
 from pathlib import Path
 
+from repro.algos.config import TrainConfig
+
 FULL_RUN_EPISODES = 20_000
 
 
 def bench_train(modes, tns, episodes: int = 500, seed: int = 0, backend: str = "fast",
-                algo: str = "ma2c") -> list[dict]:
+                algo: str = TrainConfig.ALGO) -> list[dict]:
     """One row per (mode, tn): episodes_per_s, steps_per_s, projected_full_run_min (20,000 episodes) and
     the ratios to the unsupervised row of the same mode (see the module doc).
     ``algo``: ma2c or a benchmark (maa2c, mappo, maacktr: ``tns`` must be [None])."""
-    from repro import runs
-    from repro.algos.config import config_class
-    from repro.algos.evaluate import algo_module
+    from repro import algorithms, runs
 
-    cls, train = config_class(algo), algo_module(algo).train
+    row = algorithms.get(algo)
+    cls, train = row.config_class(), row.train_entry()
     out = []
     for mode in modes:
         for tn in tns:
@@ -105,7 +106,8 @@ def print_train(rows: list[dict], console) -> None:
         return "-" if v is None else f"{v:.2f}"
 
     for r in rows:
-        table.add_row(r.get("algo", "ma2c"), r["mode"], "-" if r["tn"] is None else str(r["tn"]), str(r["episodes"]),
+        table.add_row(r.get("algo", TrainConfig.ALGO), r["mode"], "-" if r["tn"] is None else str(r["tn"]),
+                      str(r["episodes"]),
                       f"{r['episodes_per_s']:.1f}", f"{r['steps_per_s']:,.0f}",
                       f"{r['mean_episode_steps']:.0f}",
                       f"{r['projected_full_run_min']:.1f}", f"{r['projected_full_run_min_100']:.1f}",

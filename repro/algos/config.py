@@ -11,41 +11,31 @@ naming the field.
 
 from __future__ import annotations
 
-import math
-import numbers
+import dataclasses
 from dataclasses import dataclass
 from typing import ClassVar
 
-from repro.algorithms import ALGORITHMS, EVAL_ONLY, TRAINED
+from repro import algorithms
+from repro.protocol import EVAL_CAV_OFFSET_BY_LANES  # noqa: F401 - read here by its older users
 from repro.runs import LATER_FIELDS
-from repro.scenario import (  # noqa: F401
-    DENSITY_BY_LANES,
-    LANE_COUNTS,
-    MAX_CAV_BY_LANES,
-    MODES,
-    POLICY_STEPS,
-    SUPERVISOR_MODES,
-    TN_MAX,
-)
+from repro.scenario import MAX_CAV_BY_LANES, POLICY_STEPS
+from repro.task import Task, task_of
+from repro.task import as_float as _as_float
+from repro.task import as_int as _as_int
+from repro.task import check as _check
 
-REWARDS = ("local", "global")
-BACKENDS = ("fast", "highway")
 STORED_ACTIONS = ("executed", "proposed")
 VARIANTS = ("standard", "coded")  # of MAPPO and MAACKTR (DECISIONS.md §5, revised)
 # The fields only standard MAPPO has (Yu et al. 2022), with their defaults; None in a coded config.
 MAPPO_STANDARD_ONLY = {"gae_lambda": 0.95, "epochs": 15, "batch_episodes": 10, "value_clip": 0.2,
                        "entropy_coef": 0.01, "value_coef": 1.0, "adam_eps": 1e-5, "huber_delta": 10.0}
-LANES = LANE_COUNTS  # through lanes of the scenarios built
-# Evaluation episode i runs i + offset CAVs, the offset being the density's lowest CAV count.
-EVAL_CAV_OFFSET_BY_LANES = {lanes: {m: d[m][0][0] for m in MODES} for lanes, d in DENSITY_BY_LANES.items()}
 
 
 @dataclass
 class RunConfig:
     """The fields every algorithm's config has: the RunSpec key fields and the curriculum parent."""
 
-    ALGO: ClassVar[str] = ""  # the ``algo`` this class configures
-    SUPERVISED: ClassVar[bool] = True  # may the run use the safety supervisor (tn)?
+    ALGO: ClassVar[str] = ""  # the ``algo`` this class configures (its row of the table, repro.algorithms)
 
     algo: str = ""
     """Learning algorithm."""
@@ -75,8 +65,13 @@ class RunConfig:
         return frozenset()
 
     def __post_init__(self):
-        _check_run_fields(self, (self.ALGO,), supervisor=self.SUPERVISED,
-                          eval_only=self.ALGO in EVAL_ONLY)
+        _check_run_fields(self)
+
+    @property
+    def task(self) -> Task:
+        """What the run trains and tests on (mode, lanes, reward weights, backend, supervisor): its fields of
+        :class:`repro.task.Task`, the rest the task's defaults."""
+        return task_of(self)
 
 
 @dataclass
@@ -146,11 +141,6 @@ class TrainConfig(A2CConfig, RMSpropConfig):
         super().__post_init__()
         _check(self.stored_action in STORED_ACTIONS,
                f"unknown stored_action {self.stored_action!r}; choose 'executed' or 'proposed'")
-        _check(self.supervisor_mode in SUPERVISOR_MODES,
-               f"unknown supervisor_mode {self.supervisor_mode!r}; choose 'paper' or 'legacy'")
-        if self.w_l is not None:
-            self.w_l = _as_float("w_l", self.w_l)
-            _check(self.w_l >= 0, f"w_l must be >= 0, got {self.w_l}")
 
 
 # --- the paper's MARL benchmarks (DECISIONS.md §5; reference-code.md §7.3-7.4): global reward by default,
@@ -159,8 +149,6 @@ class TrainConfig(A2CConfig, RMSpropConfig):
 class BenchmarkConfig(RunConfig):
     """A MARL benchmark's run: the global reward by default, no safety supervisor.  A benchmark's config lists
     it first among its bases, so these defaults override RunConfig's."""
-
-    SUPERVISED: ClassVar[bool] = False
 
     reward: str = "global"
     """Training reward: global (mean over CAVs, the paper's benchmark setting) or local (regional)."""
@@ -358,7 +346,6 @@ class BenchMARLMAPPOConfig(BenchmarkConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        run_lanes(self)
         for name in ("frames_per_batch", "n_envs", "minibatch_iters", "minibatch_size", "hidden"):
             setattr(self, name, _as_int(name, getattr(self, name)))
             _check(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
@@ -386,7 +373,6 @@ HESSIANS = ("gauss-newton", "limited-memory", "exact")
 @dataclass
 class MPCConfig(RunConfig):
     ALGO: ClassVar[str] = "mpc"
-    SUPERVISED: ClassVar[bool] = False
 
     algo: str = "mpc"
     """Algorithm: mpc (the paper's nonlinear MPC benchmark; evaluation only, nothing is trained)."""
@@ -454,6 +440,7 @@ class MPCConfig(RunConfig):
 
     def __post_init__(self):
         super().__post_init__()
+        _check(self.backend == "fast", f"backend must be 'fast' (continuous commands), got {self.backend!r}")
         for name in ("horizon", "max_iter"):
             setattr(self, name, _as_int(name, getattr(self, name)))
         _coerce_floats(self, "v_des", "w_speed", "w_path", "w_heading", "w_boundary", "w_collision", "w_acc",
@@ -470,14 +457,15 @@ class MPCConfig(RunConfig):
         _check(0 <= self.prediction_noise < 1, f"prediction_noise must be in [0, 1), got {self.prediction_noise}")
 
 
-# the trained algorithms' configs, from the one table (repro.algorithms)
-CONFIGS = {name: globals()[ALGORITHMS[name].config] for name in TRAINED}
+def __getattr__(name: str):
+    if name == "CONFIGS":  # the trained algorithms' configs, from the one table (a plugin's included)
+        return {algo: algorithms.get(algo).config_class() for algo in algorithms.TRAINED}
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def config_class(algo: str):
     """The config class of ``algo``, evaluation-only ones included (ValueError naming the choices otherwise)."""
-    _check(algo in ALGORITHMS, f"unknown algo {algo!r}; choose one of {', '.join(ALGORITHMS)}")
-    return globals()[ALGORITHMS[algo].config]
+    return algorithms.get(algo).config_class()
 
 
 def from_manifest(cls, config: dict):
@@ -490,57 +478,34 @@ def from_manifest(cls, config: dict):
     return cls(**({k: v for k, v in LATER_FIELDS.items() if k in names} | config))
 
 
-def env_config(cfg) -> dict:
-    """The :func:`repro.envs.make_env` keyword arguments of a run's environment (besides mode and backend): the
-    one mapping from a config to its env, used by training, evaluation, the test and the replays."""
-    return {"lanes": run_lanes(cfg), "reward": cfg.reward, "w_c": cfg.w_c, "tn": cfg.tn,
-            "supervisor_mode": getattr(cfg, "supervisor_mode", "paper"),
-            # None: the scenario's default (0 with one through lane: the reward has no r_l)
-            "w_l": getattr(cfg, "w_l", None)}
-
-
 # --- validation shared by the configs --------------------------------------------------------------------
-def _check_run_fields(cfg, algos, supervisor: bool = False, eval_only: bool = False) -> None:
-    """Coerce and check the fields every config has (the RunSpec key fields and init_from)."""
+def _check_run_fields(cfg) -> None:
+    """Coerce and check the fields every config has (the RunSpec key fields and init_from): the task's by
+    :class:`repro.task.Task`, the algorithm's by its row of the table (supervisor allowed, learns)."""
     for name in ("seed", "episodes", "eval_every", "eval_episodes"):
         setattr(cfg, name, _as_int(name, getattr(cfg, name)))
-    cfg.w_c = _as_float("w_c", cfg.w_c)
-    if cfg.tn is not None:
-        cfg.tn = _as_int("tn", cfg.tn)
     if cfg.init_from is not None:
         cfg.init_from = str(cfg.init_from)
-    _check(cfg.algo in algos, f"unknown algo {cfg.algo!r}; choose one of {', '.join(algos)}")
-    _check(cfg.mode in MODES, f"unknown mode {cfg.mode!r}; choose one of {', '.join(MODES)}")
-    _check(cfg.reward in REWARDS, f"unknown reward {cfg.reward!r}; choose 'local' or 'global'")
-    _check(cfg.backend in BACKENDS, f"unknown backend {cfg.backend!r}; choose 'fast' or 'highway'")
-    if supervisor:
-        _check(cfg.tn is None or 1 <= cfg.tn <= TN_MAX,
-               f"tn (supervisor horizon) must be 1 to {TN_MAX} policy steps, got {cfg.tn}")
-    else:
-        _check(cfg.tn is None, f"tn must be None for {cfg.algo}: the benchmarks run without the supervisor, "
-                               f"got {cfg.tn}")
+    _check(cfg.algo == cfg.ALGO, f"unknown algo {cfg.algo!r}; choose one of {cfg.ALGO}")
+    task = cfg.task  # validates the task's fields; their coerced values are kept
+    for name, value in dataclasses.asdict(task).items():
+        if hasattr(cfg, name):
+            setattr(cfg, name, value)
+    row = algorithms.get(cfg.algo)
+    if not row.supervised:
+        _check(not task.supervised, f"tn must be None for {cfg.algo}: the benchmarks run without the supervisor, "
+                                    f"got {cfg.tn}")
     _check(cfg.seed >= 0, f"seed must be >= 0, got {cfg.seed}")
-    if eval_only:
+    if row.learns:
+        _check(cfg.episodes >= 1, f"episodes must be >= 1, got {cfg.episodes}")
+    else:
         _check(cfg.episodes == 0, f"episodes must be 0: {cfg.algo} is evaluation only, got {cfg.episodes}")
         _check(cfg.init_from is None, f"init_from must be None: {cfg.algo} has nothing to initialise")
-        _check(cfg.backend == "fast", f"backend must be 'fast' (continuous commands), got {cfg.backend!r}")
-    else:
-        _check(cfg.episodes >= 1, f"episodes must be >= 1, got {cfg.episodes}")
     _check(cfg.eval_every >= 1, f"eval_every must be >= 1, got {cfg.eval_every}")
-    lanes = run_lanes(cfg)
-    n_eval = MAX_CAV_BY_LANES[lanes][cfg.mode] - EVAL_CAV_OFFSET_BY_LANES[lanes][cfg.mode] + 1
+    n_eval = MAX_CAV_BY_LANES[task.lanes][cfg.mode] - EVAL_CAV_OFFSET_BY_LANES[task.lanes][cfg.mode] + 1
     _check(1 <= cfg.eval_episodes <= n_eval,
            f"eval_episodes must be in 1..{n_eval} for {cfg.mode}, got {cfg.eval_episodes}")
     _check(cfg.init_from is None or cfg.init_from.strip() != "", "init_from must be a run directory")
-
-
-def run_lanes(cfg) -> int:
-    """The config's through lanes (1 for a config without the field), coerced and checked in place."""
-    if not hasattr(cfg, "lanes"):
-        return 1
-    cfg.lanes = _as_int("lanes", cfg.lanes)
-    _check(cfg.lanes in LANES, f"lanes must be {' or '.join(map(str, LANES))} (through lanes), got {cfg.lanes}")
-    return cfg.lanes
 
 
 def _used(cfg, names) -> list[str]:
@@ -572,30 +537,3 @@ def _check_open_unit(cfg, *names: str) -> None:
 def _check_returns(cfg) -> None:
     _check(0 < cfg.gamma <= 1, f"gamma must be in (0, 1], got {cfg.gamma}")
     _check(cfg.reward_scale > 0, f"reward_scale must be > 0, got {cfg.reward_scale}")
-
-
-def _check(ok: bool, message: str) -> None:
-    if not ok:
-        raise ValueError(message)
-
-
-def _as_int(name, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral | float | str):
-        raise ValueError(f"{name} must be an integer, got {value!r}")
-    try:
-        out = int(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be an integer, got {value!r}") from None
-    if isinstance(value, float) and out != value:
-        raise ValueError(f"{name} must be an integer, got {value!r}")
-    return out
-
-
-def _as_float(name, value) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(out):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return out

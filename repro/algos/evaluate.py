@@ -21,8 +21,8 @@ import numpy as np
 import torch
 
 from repro import algorithms, runs
-from repro.algos.config import EVAL_CAV_OFFSET_BY_LANES, env_config, from_manifest
-from repro.algos.stats import mean_ci
+from repro.algos.config import from_manifest
+from repro.envs import make_env
 from repro.protocol import (  # noqa: F401 - the protocol's facts, read here by their users
     EVAL_SEEDS,
     POWER_EPISODES_EVAL_ONLY,
@@ -33,7 +33,9 @@ from repro.protocol import (  # noqa: F401 - the protocol's facts, read here by 
     STREAM_TEST,
     STREAM_TRAIN,
     TEST_SEEDS,
+    eval_schedule,
     power_seeds,
+    summarize_test,
 )
 from repro.scenario import N_ACTIONS, POLICY_STEPS, SCENE_FEATURES, obs_shape
 
@@ -44,22 +46,6 @@ def policy_generator(*entropy: int) -> torch.Generator:
     """A ``torch.Generator`` seeded from ``SeedSequence(entropy)`` (e.g. run seed, stream, episode)."""
     state = np.random.SeedSequence([int(e) for e in entropy]).generate_state(1, np.uint64)[0]
     return torch.Generator().manual_seed(int(state))
-
-
-def make_train_env(cfg):
-    """The run's environment (:func:`repro.algos.config.env_config`: lanes, reward, supervisor and its mode),
-    for training, its evaluations and the test alike."""
-    from repro.envs import make_env
-
-    return make_env(cfg.mode, backend=cfg.backend, **env_config(cfg))
-
-
-def eval_schedule(mode: str, episodes: int = 3, lanes: int = 1) -> list[tuple[int, int]]:
-    """(seed, n_cav) of the in-training evaluation episodes: seeds 0, 20, 40 with i + the density's lowest
-    CAV count (1/2/4 for Easy/Medium/Hard; 2/4/6 with two through lanes)."""
-    return [(EVAL_SEEDS[i], i + EVAL_CAV_OFFSET_BY_LANES[lanes][mode]) for i in range(episodes)]
-
-
 
 
 class EpisodeBuffer:
@@ -165,26 +151,6 @@ def evaluate_policy(env, policy, generator: torch.Generator, episodes, on_episod
     return rows
 
 
-def summarize_test(rows: list[dict]) -> dict:
-    """test.json: collision rate, speed and return with 95 % bootstrap CIs, merge rate, interventions (no
-    wall-clock time: those go to timing.json)."""
-    col = {k: np.array([r[k] for r in rows], dtype=np.float64) for k in runs.TEST_COLUMNS}
-    return {
-        "episodes": len(rows),
-        "collision_rate": mean_ci(col["crashed"]),
-        "avg_speed": mean_ci(col["avg_speed"]),
-        "return": mean_ci(col["return"]),
-        "merge_rate": float(col["merged"].mean()),
-        "interventions_mean": float(col["interventions"].mean()),
-    }
-
-
-def algo_module(algo: str):
-    """The module ``repro.algos.<algo>`` of an algorithm (``TrainConfig``, ``train``, ``load_policy``, or
-    its own ``test_run``); ValueError for an unknown one."""
-    return algorithms.get(algo).load_module()
-
-
 def test_run(run_dir, progress: bool = True, force: bool = False) -> dict:
     """Final test of a trained run of any algorithm (the manifest's): 30 episodes (seeds 0, 20, ..., 580,
     random CAV counts) with the run's own supervisor setting, actions sampled from a generator seeded from
@@ -198,29 +164,24 @@ def test_run(run_dir, progress: bool = True, force: bool = False) -> dict:
         raise ValueError(f"{run_dir}: not a trained run (needs a finished manifest.json and model.pt)")
     if runs.is_complete(run_dir) and not force:
         return runs.read_test_summary(run_dir)
-    manifest = runs.read_manifest(run_dir)
-    mod = algo_module(manifest["config"]["algo"])
-    own = getattr(mod, "test_run", test_run)
-    if own is not test_run:  # an algorithm with its own episode loop (the MPC)
-        return own(run_dir, progress=progress, force=force)
-    return write_test(run_dir, manifest, test_rows(run_dir, progress=progress))
+    return write_test(run_dir, runs.read_manifest(run_dir), test_rows(run_dir, progress=progress))
 
 
 def test_rows(run_dir, seeds=None, progress: bool = False) -> list[dict]:
     """The final test's episode rows of a trained run, written nowhere: all of them, or those of the test
     ``seeds`` (a learned policy's episodes share one generator stream, so its ``seeds`` must be the first
-    ones of :data:`TEST_SEEDS`; an algorithm with its own episode loop, the MPC's ``play``, reseeds every
-    episode and takes any of them)."""
+    ones of :data:`TEST_SEEDS`; an algorithm with its own episode driver, the MPC's, reseeds every episode
+    and takes any of them)."""
     run_dir = Path(run_dir)
-    mod, cfg = _module_and_config(run_dir)
+    algo, cfg = run_algorithm(run_dir)
     seeds = TEST_SEEDS if seeds is None else tuple(int(s) for s in seeds)
     episodes = [(s, None) for s in seeds]
-    if hasattr(mod, "play"):
-        return mod.play(cfg, episodes, progress, f"test {run_dir.name}")
+    if algo.test:
+        return algo.test_entry()(cfg, episodes, progress, f"test {run_dir.name}")
     if seeds != TEST_SEEDS[: len(seeds)]:
         raise ValueError(f"a learned policy's test episodes share one generator stream: seeds must be the first "
                          f"of {TEST_SEEDS[:3]}..., got {seeds[:3]}...")
-    policy, env = _policy_and_env(run_dir, mod, cfg)
+    policy, env = _policy_and_env(run_dir, algo, cfg)
     generator = policy_generator(cfg.seed, STREAM_TEST)
     with _progress(progress, f"test {run_dir.name}", len(episodes)) as advance:
         rows = evaluate_policy(env, policy, generator, episodes, on_episode=lambda row: advance())
@@ -228,17 +189,17 @@ def test_rows(run_dir, seeds=None, progress: bool = False) -> list[dict]:
     return rows
 
 
-def _module_and_config(run_dir: Path):
-    """(the algorithm's module, the run's config) from the run's manifest."""
-    manifest = runs.read_manifest(run_dir)
-    mod = algo_module(manifest["config"]["algo"])
-    return mod, from_manifest(mod.TrainConfig, manifest["config"])
+def run_algorithm(run_dir: Path):
+    """(the run's algorithm, its table row; the run's config) from the run's manifest."""
+    config = runs.read_manifest(run_dir)["config"]
+    algo = algorithms.get(config["algo"])
+    return algo, from_manifest(algo.config_class(), config)
 
 
-def _policy_and_env(run_dir: Path, mod, cfg):
+def _policy_and_env(run_dir: Path, algo, cfg):
     """The run's trained policy (its model checked first) and its environment."""
     runs.check_model(run_dir)
-    return mod.load_policy(run_dir / runs.MODEL), make_train_env(cfg)
+    return algo.policy_entry()(run_dir / runs.MODEL), make_env(cfg.task)
 
 
 def power_rows(run_dir, seeds, progress: bool = False) -> list[dict]:
@@ -248,11 +209,11 @@ def power_rows(run_dir, seeds, progress: bool = False) -> list[dict]:
     (``policy_generator(run seed, STREAM_POWER, episode seed)``), so an episode is the same whichever
     episodes are played before it: the set resumes in chunks and a row re-derives alone."""
     run_dir = Path(run_dir)
-    mod, cfg = _module_and_config(run_dir)
+    algo, cfg = run_algorithm(run_dir)
     episodes = [(int(s), None) for s in seeds]
-    if hasattr(mod, "play"):  # its own episode loop, reseeded every episode (the MPC)
-        return mod.play(cfg, episodes, progress, f"power {run_dir.name}")
-    policy, env = _policy_and_env(run_dir, mod, cfg)
+    if algo.test:  # its own episode driver, reseeded every episode (the MPC)
+        return algo.test_entry()(cfg, episodes, progress, f"power {run_dir.name}")
+    policy, env = _policy_and_env(run_dir, algo, cfg)
     rows = []
     with _progress(progress, f"power {run_dir.name}", len(episodes)) as advance:
         for seed, n_cav in episodes:

@@ -89,10 +89,20 @@ class NumpyPolicy(NumpyMLPPolicy):
 
 
 def load_policy(model_path) -> NumpyPolicy:
-    state = torch.load(model_path, weights_only=True)
-    net = ActorCritic(n_obs=int(state["presence.weight"].shape[1]))  # sized from the saved observation
-    net.load_state_dict(state)
-    return NumpyPolicy(net)
+    """The acting policy of a saved :class:`ActorCritic` (its size read from the saved observation), straight
+    from the state dict: building the torch module first (``skip_init``) costs seconds of torch's meta-tensor
+    set-up on a cold start, most of a scene figure's time, and the acting arrays are the same."""
+    return NumpyPolicy(_Weights(torch.load(model_path, weights_only=True)))
+
+
+class _Weights:
+    """What ``NumpyPolicy.sync`` reads of a network: its state dict."""
+
+    def __init__(self, state: dict):
+        self._state = state
+
+    def state_dict(self) -> dict:
+        return self._state
 
 
 # --- 4. loss ------------------------------------------------------------------------------------------

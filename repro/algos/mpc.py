@@ -26,7 +26,6 @@ Choices (the authors published no MPC, so these are the project's own):
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -34,8 +33,8 @@ import numpy as np
 
 from repro import runs
 from repro.algos.config import MPCConfig as TrainConfig
-
-STREAM_TEST = 3  # = repro.algos.evaluate.STREAM_TEST
+from repro.envs import make_env
+from repro.protocol import STREAM_TEST
 
 
 # --- the controller ----------------------------------------------------------------------------------------
@@ -143,10 +142,8 @@ class MPCEpisodeEnv:
     ``reset(seed)`` also reseeds the controller's prediction noise from SeedSequence([run seed, seed])."""
 
     def __init__(self, cfg: TrainConfig):
-        from repro.algos.evaluate import make_train_env
-
         self.cfg = cfg
-        self.env = make_train_env(cfg)  # the one config-to-env mapping (the config checks backend "fast", no tn)
+        self.env = make_env(cfg.task)  # the run's env (the config checks backend "fast", no tn)
         self.controller = MPCController(cfg)
         self.controller.warm_up(self.env.traffic_state().f.shape[1])
         self._ramp = np.zeros(0, bool)
@@ -186,30 +183,13 @@ def train(cfg: TrainConfig, run_dir, progress: bool = True, stop_after: int | No
     return run_dir
 
 
-def test_run(run_dir, progress: bool = True, force: bool = False) -> dict:
-    """Final test of an MPC run: 30 episodes (seeds 0, 20, ..., 580, random CAV counts) played by
-    ``evaluate.run_episode`` (its metric definitions); writes ``test.csv`` / ``test.json`` as
-    ``evaluate.test_run`` does and returns the summary (an already tested run returns its test.json unless
-    ``force``)."""
-    from repro.algos import evaluate
-
-    run_dir = Path(run_dir)
-    if not runs.is_trained(run_dir):
-        raise ValueError(f"{run_dir}: not an MPC run directory (needs a complete manifest.json; run train first)")
-    if runs.is_complete(run_dir) and not force:
-        return json.loads((run_dir / runs.TEST_JSON).read_text())
-    manifest = runs.read_manifest(run_dir)
-    cfg = TrainConfig(**manifest["config"])
-    rows = play(cfg, [(s, None) for s in evaluate.TEST_SEEDS], progress, f"test {run_dir.name}")
-    return evaluate.write_test(run_dir, manifest, rows)
-
-
 def play(cfg: TrainConfig, episodes, progress: bool = False, description: str = "mpc") -> list[dict]:
-    """Metrics rows (``evaluate.evaluate_policy``) of the MPC on ``episodes`` = [(seed, n_cav or None)]."""
-    from repro.algos import evaluate
+    """Metrics rows (``evaluate.evaluate_policy``) of the MPC on ``episodes`` = [(seed, n_cav or None)]: its
+    test entry point (repro.algorithms), played by the suite's episode loop on :class:`MPCEpisodeEnv`."""
+    from repro.algos import evaluate  # the episode loop samples its uniforms with torch
 
     env = MPCEpisodeEnv(cfg)
-    generator = evaluate.policy_generator(cfg.seed, evaluate.STREAM_TEST)  # drawn by run_episode, unused
+    generator = evaluate.policy_generator(cfg.seed, STREAM_TEST)  # drawn by run_episode, unused
     with evaluate._progress(progress, description, len(episodes)) as advance:
         rows = evaluate.evaluate_policy(env, HoldPolicy(), generator, episodes, on_episode=lambda row: advance())
     env.close()

@@ -26,7 +26,6 @@ import torch
 from torch import nn
 
 from repro import algorithms, runs
-from repro.algos.config import run_lanes
 from repro.algos.evaluate import (
     STREAM_EVAL,
     STREAM_INIT,
@@ -34,17 +33,17 @@ from repro.algos.evaluate import (
     EpisodeBuffer,
     eval_schedule,
     evaluate_policy,
-    make_train_env,
     policy_generator,
     run_episode,
 )
+from repro.envs import make_env
 from repro.scenario import MAX_CAV_BY_LANES, obs_shape
 
 
 def init_network(cfg, network_class) -> nn.Module:
     """The network a run starts from: fresh (init stream of the run seed) or the curriculum parent's
     final weights (``init_from``; the parent must be a finished run)."""
-    g, lanes = policy_generator(cfg.seed, STREAM_INIT), run_lanes(cfg)
+    g, lanes = policy_generator(cfg.seed, STREAM_INIT), cfg.task.lanes
     # only MA2C's network takes n_obs: the benchmarks' configs have one through lane (no lanes field)
     net = network_class(g, n_obs=obs_shape(lanes)[0]) if lanes != 1 else network_class(g)
     if cfg.init_from is not None:
@@ -68,13 +67,13 @@ def check_parent(cfg) -> Path:
     if not runs.is_trained(parent):
         raise ValueError(f"init_from {cfg.init_from}: not a complete run (training unfinished or no model.pt)")
     parent_cfg = runs.read_manifest(parent).get("config", {})
-    if parent_cfg.get("lanes", 1) != getattr(cfg, "lanes", 1):
+    if parent_cfg.get("lanes", 1) != cfg.task.lanes:
         raise ValueError(f"init_from {cfg.init_from}: parent has {parent_cfg.get('lanes', 1)} through lane(s), "
-                         f"this run {cfg.lanes}")
+                         f"this run {cfg.task.lanes}")
     algo = parent_cfg.get("algo")
     if algo != cfg.algo:
-        weights = "MA2C" if cfg.algo == "ma2c" else cfg.algo
-        raise ValueError(f"init_from {cfg.init_from}: parent algo {algo!r} has no {weights} weights")
+        raise ValueError(f"init_from {cfg.init_from}: parent algo {algo!r} has no {algorithms.get(cfg.algo).label} "
+                         "weights")
     variant = parent_cfg.get("variant", runs.LATER_FIELDS["variant"])  # a run made before the variants: coded
     if variant != getattr(cfg, "variant", variant):
         raise ValueError(f"init_from {cfg.init_from}: a {variant} {algorithms.get(algo).label} run, this run is "
@@ -130,8 +129,8 @@ def _train(cfg, run_dir, manifest, learner_cls, progress, stop_after, fresh=True
         if progress:
             _say(f"resuming {run_dir} from episode {done} ({'checkpoint.pt' if done else 'no checkpoint yet'})")
 
-    env, eval_env = make_train_env(cfg), make_train_env(cfg)
-    lanes = run_lanes(cfg)
+    env, eval_env = make_env(cfg.task), make_env(cfg.task)
+    lanes = cfg.task.lanes
     # a learner with a centralised critic (standard MAPPO) asks for the scene's global state too
     buf = EpisodeBuffer(MAX_CAV_BY_LANES[lanes][cfg.mode], obs=obs_shape(lanes),
                         scene_rows=getattr(learner, "scene_rows", 0))

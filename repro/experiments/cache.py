@@ -10,8 +10,7 @@ from __future__ import annotations
 from functools import cached_property
 from pathlib import Path
 
-from repro import runs
-from repro.algorithms import WITH_VARIANTS
+from repro import algorithms, runs
 from repro.errors import DamagedFileError
 from repro.experiments.specs import RunSpec
 from repro.runs import RunRecord, RunStatus
@@ -119,21 +118,22 @@ def index_rows(data_dir: Path | str) -> list[dict]:
 
 
 def _stored_action(cfg: dict) -> str | None:
-    """The learning rule of a supervised MA2C run (empty where no supervisor acts: both rules are one)."""
-    if cfg.get("algo") != "ma2c" or cfg.get("tn") is None:
+    """The learning rule of a supervised run (empty where no supervisor acts: both rules are one; only an
+    algorithm whose row allows the supervisor has a horizon)."""
+    if cfg.get("tn") is None:
         return None
     return cfg.get("stored_action", runs.LATER_FIELDS["stored_action"])  # a run made before the field stored a'
 
 
 def _supervisor_mode(cfg: dict) -> str | None:
-    """The supervisor variant of a supervised MA2C run (empty where no supervisor acts)."""
-    if cfg.get("algo") != "ma2c" or cfg.get("tn") is None:
+    """The supervisor variant of a supervised run (empty where no supervisor acts)."""
+    if cfg.get("tn") is None:
         return None
     return cfg.get("supervisor_mode", runs.LATER_FIELDS["supervisor_mode"])
 
 
 def _variant(cfg: dict) -> str | None:
-    return cfg.get("variant", runs.LATER_FIELDS["variant"]) if cfg.get("algo") in WITH_VARIANTS else None
+    return cfg.get("variant", runs.LATER_FIELDS["variant"]) if cfg.get("algo") in algorithms.WITH_VARIANTS else None
 
 
 def write_index(data_dir: Path | str) -> Path:

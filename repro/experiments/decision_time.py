@@ -49,28 +49,20 @@ def measure_run(run_dir: Path | str, episodes: int = EPISODES) -> dict:
     """Replay ``episodes`` cached test episodes of a supervised run and time them (see the module doc)."""
     import numpy as np
 
-    from repro.algos.config import from_manifest
-    from repro.algos.evaluate import (
-        STREAM_TEST,
-        TEST_SEEDS,
-        algo_module,
-        make_train_env,
-        policy_generator,
-        run_episode,
-    )
+    from repro.algos.evaluate import policy_generator, run_algorithm, run_episode
+    from repro.envs import make_env
+    from repro.protocol import STREAM_TEST, TEST_SEEDS
 
     run_dir = Path(run_dir)
     if episodes < 2:
         raise ValueError(f"episodes must be >= 2 (one warm-up), got {episodes}")
     if not runs.is_complete(run_dir):
         raise ValueError(f"{run_dir}: not a complete run (trained and tested)")
-    config = runs.read_manifest(run_dir)["config"]
-    if config.get("tn") is None:
+    algo, cfg = run_algorithm(run_dir)
+    if not cfg.task.supervised:
         raise ValueError(f"{run_dir}: no supervisor (tn is None), no decision time to measure")
-    mod = algo_module(config["algo"])
-    cfg = from_manifest(mod.TrainConfig, config)
-    policy = mod.load_policy(run_dir / runs.MODEL)
-    env = TimedEnv(make_train_env(cfg))
+    policy = algo.policy_entry()(run_dir / runs.MODEL)
+    env = TimedEnv(make_env(cfg.task))
     generator = policy_generator(cfg.seed, STREAM_TEST)
     cached = runs.read_run_csv(run_dir, runs.TEST_CSV)  # pandas >= 3 parses floats round-trip
     timed_from = 0

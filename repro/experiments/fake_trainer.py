@@ -103,7 +103,7 @@ def write_fake_run(run_dir: Path, spec, parent_dir: Path | None = None, episodes
                 # every field, as a real manifest has
                 "config": dataclasses.asdict(spec.train_config(run_dir.parent.parent)),
                 "status": RunStatus.COMPLETE if trained else RunStatus.RUNNING, "episodes_done": n_ep,
-                **({"eval_only": True} if algorithms.get(cfg.algo).eval_only else {}),  # as a real MPC manifest
+                **({"eval_only": True} if not algorithms.get(cfg.algo).learns else {}),  # as a real MPC manifest
                 "wall_time_s": 1.0, "steps_per_s": 1000.0}
     runs.atomic_write_text(run_dir / runs.MANIFEST, json.dumps(manifest, indent=1))
     if trained and test:

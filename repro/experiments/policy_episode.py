@@ -17,14 +17,13 @@ def record_policy_episode(run_dir: Path | str, seed: int = 0, n_cav: int | None 
     import numpy as np
     import torch
 
-    from repro.algos import evaluate, ma2c
-    from repro.algos.config import TrainConfig, from_manifest
+    from repro.algos import evaluate
+    from repro.envs import make_env
 
     run_dir = Path(run_dir)
-    manifest = runs.read_manifest(run_dir)
-    cfg = from_manifest(TrainConfig, manifest["config"])
-    policy = ma2c.load_policy(run_dir / runs.MODEL)
-    env = evaluate.make_train_env(cfg)
+    algo, cfg = evaluate.run_algorithm(run_dir)
+    policy = algo.policy_entry()(run_dir / runs.MODEL)
+    env = make_env(cfg.task)
     generator = evaluate.policy_generator(cfg.seed, evaluate.STREAM_TEST)
     obs, info = env.reset(seed=seed, n_cav=n_cav)
     n = obs.shape[0]

@@ -21,16 +21,16 @@ from repro.scenario import MODES
 W_C = (10.0, 100.0, 200.0, 1000.0, 10000.0)  # Table I
 T_N = (3, 6, 7, 8, 9, 10, 12, 14)  # Table II
 # the MARL benchmarks (repro.algorithms) in the paper's row order of Table III / Fig. 13-14
-BENCHMARKS = tuple(sorted(algorithms.BENCHMARKS, key=("maa2c", "maacktr", "mappo").index))
+BENCHMARKS = algorithms.BENCHMARKS
 # Table III's methods (and Fig. 13-14's curves) over 10 seeds: the paper's 3, then 7 more (DECISIONS.md §2,
 # "aggregate comparisons over 10 seeds"); the MPC is deterministic: one evaluation per density (seed 0)
 HEADLINE_SEEDS = SEEDS + (1, 2, 3, 4, 5, 6, 7)
 # the benchmarks with two implementations (DECISIONS.md §5, revised), in the supplement's row order
-VARIANT_BENCHMARKS = tuple(sorted(algorithms.WITH_VARIANTS, key=("mappo", "maacktr").index))
+VARIANT_BENCHMARKS = algorithms.WITH_VARIANTS
 BENCHMARK_LABELS = {name: a.label for name, a in algorithms.ALGORITHMS.items()}
 # seaborn palette indices of the authors' plot script (reference-code.md §7.8); "ours" = MA2C's
 PALETTE = {name: a.colour for name, a in algorithms.ALGORITHMS.items() if a.colour is not None} | \
-    {"ours": algorithms.ALGORITHMS["ma2c"].colour}
+    {"ours": algorithms.get(TrainConfig.ALGO).colour}
 # y limits of the authors' benchmark plot (evaluation reward); used as a floor, widened to fit our data
 # the artifacts whose runs the claims ledger reads (repro.experiments.claims; a test keeps the two in step)
 CLAIM_ARTIFACTS = ("fig8", "table1", "fig9", "fig11", "table2", "fig13", "table3", "tableS6")
@@ -153,7 +153,7 @@ def _benchmark_groups(algos):
     # Table III / Fig. 13-14: the standard variants, 10 seeds (the MPC: one evaluation per density)
     for m in MODES:
         for a in algos:
-            seed_list = SEEDS[:1] if a in algorithms.EVAL_ONLY else HEADLINE_SEEDS
+            seed_list = SEEDS[:1] if algorithms.get(a).deterministic else HEADLINE_SEEDS
             yield Group(m, BENCHMARK_LABELS[a], seeds(benchmark, seed_list, algo=a, mode=m), color=PALETTE.get(a, 7),
                         dashed=True)
         yield Group(m, "bs + T_n=8", seeds(bs, HEADLINE_SEEDS, mode=m, tn=8, curriculum=True), color=PALETTE["ours"])

@@ -27,25 +27,19 @@ class CachedRun:
 
     @functools.cached_property
     def policy(self):
-        return _load_policy(self.path, self.cfg.algo)
+        from repro import algorithms, runs
+
+        runs.check_model(self.path)  # a damaged model.pt: one line naming it, not torch's traceback
+        return algorithms.get(self.cfg.algo).policy_entry()(self.path / runs.MODEL)
+
+    @property
+    def task(self):
+        """What the run trained and was tested on (:class:`repro.task.Task`; its env: ``repro.envs.make_env``)."""
+        return self.cfg.task
 
     @property
     def lanes(self) -> int:
-        from repro.algos.config import run_lanes
-
-        return run_lanes(self.cfg)
-
-    def make_env(self, mode: str | None = None, tn: int | None | str = "run", backend: str | None = None):
-        """The run's training environment (reward, w_c, lanes, supervisor and its mode), optionally with another
-        traffic ``mode``, supervisor horizon ``tn`` (None = off, "run" = the run's own) or ``backend``."""
-        from repro.algos.config import env_config
-        from repro.envs import make_env
-
-        c = self.cfg
-        config = env_config(c)
-        if tn != "run":
-            config["tn"] = tn
-        return make_env(mode or c.mode, backend=backend or c.backend, **config)
+        return self.task.lanes
 
 
 def load_run(run_dir: Path | str) -> CachedRun:
@@ -58,33 +52,9 @@ def load_run(run_dir: Path | str) -> CachedRun:
     if manifest is None or not runs.is_trained(run_dir):
         raise ValueError(f"{run_dir} is not a trained run directory (needs manifest.json and model.pt)")
     algo = algorithms.get(manifest["config"]["algo"])
-    if algo.eval_only:
+    if not algo.policy:
         raise ValueError(f"{run_dir}: a {algo.name} run has no policy network to act with")
     return CachedRun(run_dir, from_manifest(config_class(algo.name), manifest["config"]))
-
-
-def _load_policy(run_dir: Path, algo: str):
-    import torch
-
-    from repro import algorithms, runs
-
-    mod = algorithms.get(algo).load_module()
-    runs.check_model(run_dir)  # a damaged model.pt: one line naming it, not torch's traceback
-    if algo == "ma2c":  # the acting weights straight from the state dict (see _Weights)
-        return mod.NumpyPolicy(_Weights(torch.load(run_dir / runs.MODEL, weights_only=True)))
-    return mod.load_policy(run_dir / runs.MODEL)
-
-
-class _Weights:
-    """What ``NumpyPolicy.sync`` reads of a network: its state dict.  Loading MA2C's policy this way skips
-    building the torch module (``skip_init`` costs seconds of torch's meta-tensor set-up on a cold start,
-    most of a scene figure's time); the acting arrays are the same."""
-
-    def __init__(self, state: dict):
-        self._state = state
-
-    def state_dict(self) -> dict:
-        return self._state
 
 
 class PolicyActor:
@@ -165,7 +135,9 @@ def replay_test_episode(run: CachedRun, index: int, on_step) -> dict:
     else:
         seed, policy_act = test_episode(run, index)
         act = RecordingActor(policy_act)
-    env = run.make_env()
+    from repro.envs import make_env
+
+    env = make_env(run.task)
     obs, info = env.reset(seed=seed)
     on_step(env, None, info)
     total, done = 0.0, False

@@ -92,7 +92,7 @@ class RunSpec:
         b = get_budget(budget)
         parent = self.parent.with_budget(b) if self.parent is not None else None
         config = self.config
-        if not algorithms.get(self.config.algo).eval_only:  # an evaluation-only run trains no episodes at any budget
+        if algorithms.get(self.config.algo).learns:  # an evaluation-only run trains no episodes at any budget
             config = dataclasses.replace(config, episodes=b.episodes, eval_every=b.eval_every,
                                          eval_episodes=b.eval_episodes)
         return RunSpec(config, parent)

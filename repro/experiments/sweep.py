@@ -86,12 +86,11 @@ class Trainer:
 
         data_dir = Path(data_dir)
         for s in spec.lineage():  # parents first; a no-op for finished ones
-            mod = algorithms.get(s.config.algo).load_module()
             d = self.run_dir(s, data_dir)
             if not runs.is_trained(d):
-                mod.train(s.train_config(data_dir), d, progress=False)
+                algorithms.get(s.config.algo).train_entry()(s.train_config(data_dir), d, progress=False)
             if not runs.is_complete(d):
-                evaluate.test_run(d, progress=False)  # dispatches to the algorithm's own test if it has one
+                evaluate.test_run(d, progress=False)  # the algorithm's own test driver if its row declares one
         d = self.run_dir(spec, data_dir)
         if power and not (d / runs.POWER_CSV).exists():
             evaluate.power_test_run(d, progress=False)

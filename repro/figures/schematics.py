@@ -37,9 +37,9 @@ def build(art: registry.Artifact, budget: str, data_dir):
 # --- Fig. 4: the network ----------------------------------------------------------------------------------
 def network_class():
     """The network MA2C trains (its learner's ``network_class``)."""
-    from repro import algorithms
+    from repro.algos.ma2c import MA2C
 
-    return algorithms.get("ma2c").load_module().MA2C.network_class
+    return MA2C.network_class
 
 
 def network_frame(network_cls=None):
@@ -241,13 +241,13 @@ def system_frame(art: registry.Artifact, budget: str, data_dir):
     import pandas as pd
 
     from repro import scenario
-    from repro.algos.config import config_class, from_manifest, run_lanes
+    from repro.algos.config import config_class, from_manifest
     from repro.experiments.results import find_runs
 
     found = find_runs(art, budget, data_dir, allow_partial=False, need=RunStatus.TRAINED)
     rec = next(iter(found.records.values()))[0]
     cfg = from_manifest(config_class(rec.config["algo"]), rec.config)  # the run's config, defaults filled in
-    lanes = run_lanes(cfg)
+    lanes = cfg.task.lanes
     n_obs, n_features = scenario.obs_shape(lanes)
     (c0, c1), (h0, h1) = scenario.DENSITY_BY_LANES[lanes][cfg.mode]
     tn = cfg.tn

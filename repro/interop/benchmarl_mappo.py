@@ -35,8 +35,8 @@ import torch
 
 from repro import runs
 from repro.algos.config import BenchMARLMAPPOConfig as TrainConfig
-from repro.algos.config import env_config
-from repro.algos.evaluate import STREAM_EVAL, eval_schedule, evaluate_policy, make_train_env, policy_generator
+from repro.algos.evaluate import STREAM_EVAL, eval_schedule, evaluate_policy, policy_generator
+from repro.envs import make_env
 from repro.errors import ReproUsageError
 from repro.interop.policy import BenchMARLPolicy, load_policy
 
@@ -88,13 +88,12 @@ def benchmarl_configs(cfg: TrainConfig, save_folder):
 
 
 def merge_task(cfg: TrainConfig):
-    """The run's merge task (its env is the run's: repro.algos.config.env_config)."""
+    """The run's merge task (its env is the run's task's: BenchMARL's config is a plain dict of its fields)."""
+    import dataclasses
+
     from repro.interop.merge_task import MergeTask
 
-    env = env_config(cfg)
-    return MergeTask(f"merge_{cfg.mode}", {"mode": cfg.mode, "lanes": env["lanes"], "reward": env["reward"],
-                                           "w_c": env["w_c"], "tn": env["tn"], "backend": cfg.backend,
-                                           "seed": cfg.seed})
+    return MergeTask(f"merge_{cfg.mode}", {**dataclasses.asdict(cfg.task), "seed": cfg.seed})
 
 
 def actor_state(experiment) -> dict:
@@ -115,7 +114,7 @@ class RunLog:
         self.train_rows = {c: [] for c in runs.TRAIN_COLUMNS}
         self.eval_rows = {c: [] for c in runs.EVAL_COLUMNS}
         self.eval_list: list[dict] = []
-        self.eval_env = make_train_env(cfg)
+        self.eval_env = make_env(cfg.task)
         self.schedule = eval_schedule(cfg.mode, cfg.eval_episodes, cfg.lanes)
         self.frames, self.last_eval, self.t0 = 0, None, time.perf_counter()
 

@@ -106,8 +106,9 @@ class PaddedMergeEnv(ParallelEnv):
 
 
 class MergeTask(TaskClass):
-    """The merge task for BenchMARL: ``MergeTask(name, config)`` with ``config`` = {mode, lanes, reward, tn, w_c,
-    backend, seed} (tn None: no safety supervisor; seed: the base of the episodes' seeds).  ``episodes``
+    """The merge task for BenchMARL: ``MergeTask(name, config)`` with ``config`` = the fields of a
+    :class:`repro.task.Task` (mode, lanes, reward, w_c, w_l, backend, tn, supervisor_mode; any left out: the task's
+    default) and seed (tn None: no safety supervisor; seed: the base of the episodes' seeds).  ``episodes``
     collects the finished training episodes' metrics of the envs it built (the collector's; rows in the
     order they finish)."""
 

@@ -6,9 +6,12 @@ import dataclasses
 import pytest
 from algo_test_helpers import CASE_IDS, CASES, case_config
 
+from repro import algorithms
 from repro.algorithms import TRAINED
-from repro.algos.config import CONFIGS, EVAL_CAV_OFFSET_BY_LANES, LANES, MAX_CAV_BY_LANES, MODES, TrainConfig
+from repro.algos.config import CONFIGS, EVAL_CAV_OFFSET_BY_LANES, TrainConfig
 from repro.config import field_docs
+from repro.scenario import LANE_COUNTS as LANES
+from repro.scenario import MAX_CAV_BY_LANES, MODES
 
 
 def test_defaults_are_the_papers():
@@ -66,7 +69,7 @@ def _bad_inputs():
         cls = CONFIGS[case[0]]
         names = {f.name for f in dataclasses.fields(cls)}
         other = ({"algo": next(a for a in TRAINED if a != case[0])}, "unknown algo")  # another algorithm's name
-        for kwargs, words in BAD + BAD_TN[cls.SUPERVISED] + [other]:
+        for kwargs, words in BAD + BAD_TN[algorithms.get(cls.ALGO).supervised] + [other]:
             if set(kwargs) <= names:
                 yield pytest.param(case, kwargs, words, id=f"{case_id}-{'-'.join(map(str, kwargs.items()))}")
 

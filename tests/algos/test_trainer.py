@@ -14,7 +14,7 @@ import pytest
 import torch
 from algo_test_helpers import CASE_IDS, CASES, case_config, same
 
-from repro import runs
+from repro import algorithms, runs
 from repro.algorithms import ALGORITHMS
 from repro.algos import evaluate
 from repro.algos.config import CONFIGS, VARIANTS
@@ -189,7 +189,7 @@ def test_curriculum_parent_must_be_a_finished_run_of_the_same_algorithm(case, re
         evaluate.test_run(unfinished, progress=False)
     other_algo = "maa2c" if name == "ma2c" else "ma2c"
     other = train(case_config((other_algo, None), episodes=2, eval_every=2), tmp_path / other_algo)
-    weights = "MA2C" if name == "ma2c" else name
+    weights = algorithms.get(name).label
     with pytest.raises(ValueError, match=f"parent algo '{other_algo}' has no {weights} weights"):
         train(cfg_(case, init_from=str(other)), tmp_path / "c")
     if variant is not None:  # the other variant's run (MAPPO: its critic differs)

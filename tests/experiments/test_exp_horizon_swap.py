@@ -46,16 +46,16 @@ def test_untrained_directory_is_refused(tmp_path):
 
 def test_the_supervisor_mode_is_swapped_with_the_horizon(monkeypatch):
     """--supervisor-mode legacy tests the policy under the authors' supervisor (default: the run's own mode)."""
-    from repro.algos import evaluate
+    from repro import envs
 
     seen = []
-    real = evaluate.make_train_env
+    real = envs.make_env
 
-    def spy(cfg):
-        seen.append((cfg.tn, cfg.supervisor_mode))
-        return real(cfg)
+    def spy(task):
+        seen.append((task.tn, task.supervisor_mode))
+        return real(task)
 
-    monkeypatch.setattr(evaluate, "make_train_env", spy)
+    monkeypatch.setattr(envs, "make_env", spy)
     run = _cached("ma2c-easy-local-wc200-tn3-s0")
     out = evaluate_with_horizon(run, tn=8, supervisor_mode="legacy")
     assert seen[-1] == (8, "legacy") and out["tested_supervisor_mode"] == "legacy"

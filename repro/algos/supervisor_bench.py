@@ -23,8 +23,8 @@ import time
 
 import numpy as np
 
-from repro.safety import make_supervisor
-from repro.sim import make_env
+from repro.envs import make_env
+from repro.task import Task
 
 # Paper Table II, "infer. time" (ms) of the n-step supervisor on the baseline (reference-code.md §11.3).
 PAPER_MS = {
@@ -49,7 +49,7 @@ def _random_action(rng: np.random.Generator, mask: np.ndarray) -> np.ndarray:
 def collect_states(mode: str, tn: int, count: int, seed: int = 0) -> list:
     """``count`` (state clone, proposed, last executed) tuples from seeded random-policy episodes run
     under the supervisor with horizon ``tn`` (the proposals are the policy's actions in those states)."""
-    env = make_env(mode, backend="fast", supervisor=make_supervisor(tn))
+    env = make_env(Task(mode=mode, backend="fast", tn=tn))
     rng = np.random.default_rng([seed, 1])
     out, episode = [], 0
     while len(out) < count:
@@ -117,7 +117,7 @@ def time_sim_steps(samples: list, repeats: int = 3) -> float:
 
 
 def collision_rate(mode: str, tn: int | None, episodes: int) -> dict:
-    env = make_env(mode, backend="fast", supervisor=make_supervisor(tn))
+    env = make_env(Task(mode=mode, backend="fast", tn=tn))
     crashed = interventions = steps = 0
     for e in range(episodes):
         _, info = env.reset(seed=e)
