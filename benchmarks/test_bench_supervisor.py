@@ -1,6 +1,6 @@
 """pytest-benchmark case of the safety supervisor (``tox -e bench``): one decision of the numba kernel
 (priorities, every prediction, margins) on Hard states at T_n = 8, cycling through 500 states collected
-from seeded episodes of a uniformly random masked policy under the supervisor (see repro.algos.supervisor_bench).
+from seeded episodes of a uniformly random masked policy under the supervisor (see repro.safety.bench).
 Target: <= 0.2 ms mean on one core (the authors' Python supervisor: 28.13 ms, paper Table II)."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from repro.algos.supervisor_bench import collect_states
+from repro.safety.bench import collect_states
 from repro.safety.supervisor import Workspace, draw_noise, run_kernel
 
 MODE, TN, STATES = "hard", 8, 500

@@ -20,7 +20,7 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
-from repro import __version__, paths
+from repro import __version__, algorithms, paths
 from repro.algos.config import CONFIGS
 from repro.config import union_options
 from repro.experiments.registry import T_N
@@ -121,6 +121,17 @@ def _artifacts(kind: str | None = None) -> str:
     return ", ".join(a.id for a in registry.ARTIFACTS.values() if kind in (None, a.kind))
 
 
+def _algo_help() -> str:
+    """``--algo``'s help, from the algorithm table (a plugin's row included)."""
+    def names(keep):
+        return ", ".join(f"{n} ({a.label})" for n, a in algorithms.ALGORITHMS.items() if a.learns and keep(a))
+
+    return (f"Learning algorithm: {names(lambda a: a.supervised)} (the paper's baseline, the only one with the "
+            f"supervisor --tn); the paper's MARL benchmarks {names(lambda a: a.benchmark is not None)} (global "
+            f"reward, no masking); others: {names(lambda a: not a.supervised and a.benchmark is None)} (an "
+            "algorithm of another library needs its extra, docs/interop.md).")
+
+
 # help of a train option whose meaning differs between the algorithms' configs, or whose values the CLI spells
 TRAIN_HELP = {"lr": "Learning rate: RMSprop's (ma2c, maa2c), mappo's actor's (Adam; coded: RMSprop) or K-FAC's "
                     "(maacktr).",
@@ -138,9 +149,7 @@ TRAIN_HELP = {"lr": "Learning rate: RMSprop's (ma2c, maa2c), mappo's actor's (Ad
 
 @app.command()
 @union_options(CONFIGS, aliases={"w_c": ["--wc", "--w-c"], "tn": ["--tn"]}, helps=TRAIN_HELP,
-               key_help="Learning algorithm: ma2c (the paper's baseline) or one of the paper's MARL benchmarks "
-                        "maa2c, mappo, maacktr (global reward, no masking, no supervisor), or benchmarl-mappo "
-                        "(BenchMARL's MAPPO on the merge task: the interop extra, docs/interop.md).")
+               key_help=_algo_help())
 def train(cfg, run_dir: Path = typer.Option(None, "--run-dir", help="Run directory (default: runs/<run id> in "
                                                                     "the checkout).")):
     """Train MA2C (the paper's baseline, optionally with the safety supervisor) or a MARL benchmark (MAA2C,
@@ -259,8 +268,8 @@ def sweep(artifact: str = typer.Argument(..., help=f"Artifact id, a comma list o
           dry_run: bool = typer.Option(False, "--dry-run", help="List the runs and their status only."),
           data_dir: Path = typer.Option(None, help="Run cache (default: $REPRO_DATA_DIR or the checkout's data/ "
                                                    "for full, the checkout's runs/<budget>/ otherwise)."),
-          algo: str = typer.Option(None, help="Only these algorithms' runs: a comma list of ma2c, maa2c, mappo, "
-                                              "maacktr, mpc.")):
+          algo: str = typer.Option(None, help="Only these algorithms' runs: a comma list of "
+                                              f"{', '.join(algorithms.ALGORITHMS)}.")):
     """Train and test every missing run of an artifact, parents first; complete runs are skipped (exit 1 if a
     run failed)."""
     from repro.experiments import sweep as sweeps
@@ -540,8 +549,8 @@ def bench_supervisor(modes: str = typer.Option("easy,medium,hard", help="Comma-s
                      as_json: bool = typer.Option(False, "--json", help="Print JSON lists.")):
     """Supervisor decision time (mean, p99) per mode x T_n, and the collision rate it leaves to a random
     masked policy (off, T_n = 3, T_n = 8)."""
-    from repro.algos.supervisor_bench import bench_supervisor as run
-    from repro.algos.supervisor_bench import print_supervisor
+    from repro.safety.bench import bench_supervisor as run
+    from repro.safety.bench import print_supervisor
 
     result = run(_csv(modes, str), tns, states, episodes)
     _print_json(result) if as_json else print_supervisor(result, console)
@@ -552,7 +561,9 @@ def bench_train(modes: str = typer.Option("easy,medium,hard", help="Comma-separa
                 tns: str = typer.Option("none,8", callback=lambda v: _horizons(v),
                                         help=f"Comma-separated T_n, each {TN_RANGE} or 'none' (no supervisor)."),
                 episodes: int = typer.Option(500, help="Training episodes per cell."),
-                algo: str = typer.Option("ma2c", help="ma2c, or a benchmark: maa2c, mappo, maacktr (use --tns none)."),
+                algo: str = typer.Option(algorithms.TRAINED_HERE[0],
+                                         help=f"One of {', '.join(algorithms.TRAINED_HERE)} (use --tns none for one "
+                                              "the supervisor does not apply to)."),
                 as_json: bool = typer.Option(False, "--json", help="Print a JSON list.")):
     """Training episodes/s for bs and bs + T_n (or a benchmark), with the projected wall time of a
     20,000-episode run."""

@@ -51,7 +51,7 @@ def one_line_error(code, err, needle, exit_code=2):
     (["sweep", "fig8", "--jobs", "0"], "--jobs"),
     (["sweep", "fig8", "--jobs", "-3"], "--jobs"),
     (["rollout", "--policy", "clever"], "unknown policy"),
-    (["rollout", "--lanes", "3"], "lanes=3"),
+    (["rollout", "--lanes", "3"], "lanes must be 1 or 2"),
     (["rollout", "--out", "no/such/dir/ep.csv"], "directory no/such/dir does not exist"),
     (["eval", "no/such/run"], "not a run directory"),
     (["eval", str(DATA / "runs" / "none"), "--tn", "x"], "Invalid value for '--tn'"),  # parsed first
@@ -101,8 +101,8 @@ def test_version(capsys):
 
 
 @pytest.mark.parametrize(("argv", "needles"), [
-    (["train"], ["easy, medium or hard", "local (regional", "global", "fast (numba) or highway", "ma2c (the",
-                 "maa2c, mappo, maacktr", "proposed", "executed", "1 (the paper's main scenario) or 2",
+    (["train"], ["easy, medium or hard", "local (regional", "global", "fast (numba) or highway", "ma2c (MA2C) (the",
+                 "maa2c (MAA2C), mappo (MAPPO), maacktr (MAACKTR)", "proposed", "executed", "1 (the paper's main scenario) or 2",
                  "an integer 1 to 14 (the longest horizon the supervisor supports)", "a number >= 0"]),
     (["sweep"], ["full (20,000 episodes) or smoke", "local (process pool) or ray", "ma2c, maa2c, mappo, maacktr, mpc",
                  "an integer >= 1", "or all: fig1, fig5, fig7, fig3, fig2, fig4, fig6, fig8, table1, fig9"]),

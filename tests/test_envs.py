@@ -45,7 +45,8 @@ def test_bad_horizon_and_mode_are_one_line_errors():
     from repro.scenario import TN_MAX
 
     for tn in (0, TN_MAX + 1, 100_000):
-        with pytest.raises(ValueError, match=f"tn \\(supervisor horizon\\) must be 1 to {TN_MAX} policy steps, got {tn}"):
+        message = rf"tn \(supervisor horizon\) must be 1 to {TN_MAX} policy steps, got {tn}"
+        with pytest.raises(ValueError, match=message):
             make_env("easy", tn=tn)
     with pytest.raises(ValueError, match="unknown supervisor_mode 'authors'; choose 'paper' or 'legacy'"):
         make_env("easy", supervisor_mode="authors")  # checked without a supervisor too

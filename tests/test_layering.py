@@ -3,7 +3,8 @@ repro/, at module level and inside functions alike.
 
 The layers, lowest first (a module may import its own layer and the layers below it, never one above):
 
-    scenario / paths / errors / runs / task  ->  sim  ->  safety  ->  envs  ->  algos  ->  experiments  ->  figures  ->  cli
+    scenario / paths / errors / runs / task  ->  sim  ->  safety  ->  envs  ->  algos  ->  experiments  ->  figures
+    ->  cli
 
 (``repro/runs.py`` is the run contract every layer that writes or reads a run directory uses; ``repro/task.py``
 what a run trains and tests on;
@@ -28,6 +29,9 @@ LAYERS = {
     "repro": 0, "repro.scenario": 0, "repro.paths": 0, "repro.errors": 0, "repro.runs": 0, "repro.task": 0,
     "repro.sim": 1,
     "repro.safety": 2,
+    # the supervisor's benchmark runs envs with it (repro.envs.make_env): a tool above the envs, kept at the path
+    # `repro bench supervisor` and notebook 02 import; nothing in repro.safety imports it
+    "repro.safety.bench": 3,
     "repro.envs": 3,
     "repro.algos": 4, "repro.algorithms": 4, "repro.protocol": 4, "repro.interop": 4,
     "repro.experiments": 5,

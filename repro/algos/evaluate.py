@@ -48,6 +48,11 @@ def policy_generator(*entropy: int) -> torch.Generator:
     return torch.Generator().manual_seed(int(state))
 
 
+def make_train_env(cfg):
+    """The env of a run's config, ``repro.envs.make_env(cfg.task)`` (the name the notebooks use)."""
+    return make_env(cfg.task)
+
+
 class EpisodeBuffer:
     """One episode's transitions of all agents: observation, mask, executed action, training reward; with
     ``scene_rows`` also the scene's global state before each step (``env.scene_state()``, for a centralised

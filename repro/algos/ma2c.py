@@ -13,8 +13,8 @@ DECISIONS.md §3 (paper §III-B/C, Fig. 4, Algorithm 2):
 
 Acting is :class:`repro.algos.nets.NumpyMLPPolicy` with the three encoders fused into one block matrix; the
 update is one vectorised torch pass per episode.  The training loop (run directory, checkpoint and resume,
-evaluation, determinism) is :mod:`repro.algos.trainer`'s.  MAA2C and MAACKTR reuse :func:`a2c_loss` and
-:func:`episode_batch`.
+evaluation, determinism) is :mod:`repro.algos.trainer`'s; the loss (:func:`repro.algos.losses.a2c_loss`, which
+MAA2C and MAACKTR share) and its batch (:func:`repro.algos.returns.episode_batch`) are the shared modules'.
 """
 
 from __future__ import annotations
@@ -28,11 +28,11 @@ from torch import nn
 from repro.algos import trainer
 from repro.algos.config import TrainConfig
 from repro.algos.evaluate import EpisodeBuffer
+from repro.algos.losses import a2c_loss
 from repro.algos.nets import MASKED_LOGIT, NumpyMLPPolicy, clipped_step, linear
-from repro.algos.returns import discounted_returns
+from repro.algos.returns import episode_batch
 
-__all__ = ["MA2C", "ActorCritic", "NumpyPolicy", "TrainConfig", "a2c_loss", "episode_batch", "load_policy", "train",
-           "update"]
+__all__ = ["MA2C", "ActorCritic", "NumpyPolicy", "TrainConfig", "load_policy", "train", "update"]
 
 
 # --- 1. config: repro.algos.config.TrainConfig (torch-free, so the CLI imports it cheaply) ----------
@@ -105,37 +105,7 @@ class _Weights:
         return self._state
 
 
-# --- 4. loss ------------------------------------------------------------------------------------------
-def a2c_loss(logits: torch.Tensor, values: torch.Tensor, actions: torch.Tensor, returns: torch.Tensor,
-             entropy_coef: float, value_coef: float):
-    """Loss = mean(-log pi(a|s) A) - entropy_coef * mean(H) + value_coef * mean((V - G)^2), A = G - V
-    detached.  Returns (loss, {"policy", "entropy", "value", "advantage"}) with the pieces detached."""
-    logp = torch.log_softmax(logits, dim=-1)
-    p = logp.exp()
-    advantage = (returns - values).detach()
-    policy_loss = -(logp.gather(1, actions[:, None]).squeeze(1) * advantage).mean()
-    entropy = -(p * logp).sum(dim=-1).mean()
-    value_loss = (values - returns).pow(2).mean()
-    loss = policy_loss - entropy_coef * entropy + value_coef * value_loss
-    return loss, {"policy": policy_loss.detach(), "entropy": entropy.detach(), "value": value_loss.detach(),
-                  "advantage": advantage}
-
-
-def episode_batch(buf: EpisodeBuffer, cfg: TrainConfig):
-    """One episode's transitions of all agents as flat tensors: (obs, mask, executed action, return G)
-    with G the Monte-Carlo return of reward / reward_scale per agent (bootstrap 0 at the last step)."""
-    T, n = buf.steps, buf.n_cav
-    obs_rows = buf.obs.shape[2:]
-    actions = buf.actions[:T, :n].reshape(T * n)
-    mask = buf.mask[:T, :n].reshape(T * n, 5).copy()
-    # The executed action is valid under the mask (the supervisor picks among valid actions); should one
-    # not be, unmasking it keeps its log-probability finite.  Normally a no-op.
-    mask[np.arange(T * n), actions] = True
-    returns = discounted_returns(buf.rewards[:T, :n] / cfg.reward_scale, cfg.gamma).reshape(T * n)
-    return (torch.from_numpy(buf.obs[:T, :n].reshape(T * n, *obs_rows)), torch.from_numpy(mask),
-            torch.from_numpy(actions.copy()), torch.from_numpy(returns.astype(np.float32)))
-
-
+# --- 4. loss: repro.algos.losses.a2c_loss on repro.algos.returns.episode_batch ----------------------------
 def update(net: nn.Module, optimizer: torch.optim.Optimizer, buf: EpisodeBuffer, cfg, masked: bool = True):
     """One gradient step on one episode's transitions of all agents; returns (loss, entropy).
     ``masked=False`` (MAA2C): the policy is the softmax over all 5 actions."""

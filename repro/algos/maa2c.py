@@ -77,7 +77,7 @@ def load_policy(model_path) -> NumpyPolicy:
     return NumpyPolicy(net)
 
 
-# --- 4. loss: MA2C's (repro.algos.ma2c.a2c_loss on ma2c.episode_batch), unmasked --------------------------
+# --- 4. loss: A2C's (repro.algos.losses.a2c_loss on returns.episode_batch), unmasked --------------------------
 
 
 # --- 5. learner: MA2C's, with this network -----------------------------------------------------------

@@ -31,9 +31,9 @@ from repro.algos import trainer
 from repro.algos.config import MAACKTRConfig as TrainConfig
 from repro.algos.evaluate import EpisodeBuffer, policy_generator
 from repro.algos.kfac import KFAC
-from repro.algos.ma2c import a2c_loss, episode_batch
+from repro.algos.losses import a2c_loss
 from repro.algos.maa2c import ActorCritic, NumpyPolicy, load_policy
-from repro.algos.returns import agent_batches
+from repro.algos.returns import agent_batches, episode_batch
 
 __all__ = ["MAACKTR", "ActorCritic", "StandardMAACKTR", "TrainConfig", "fisher_loss", "load_policy", "train"]
 

@@ -36,8 +36,9 @@ from torch import nn
 from repro.algos import trainer
 from repro.algos.config import MAPPOConfig as TrainConfig
 from repro.algos.evaluate import EpisodeBuffer
+from repro.algos.losses import ppo_clip_loss
 from repro.algos.maa2c import NumpyPolicy
-from repro.algos.mappo_coded import MAPPO, OBS_DIM, Actor, ppo_clip_loss
+from repro.algos.mappo_coded import MAPPO, OBS_DIM, Actor
 from repro.algos.nets import clipped_step, entropy, linear, log_prob
 from repro.algos.returns import ValueNorm, gae
 from repro.scenario import MAX_VEHICLES_BY_LANES, POLICY_STEPS, SCENE_FEATURES
@@ -85,7 +86,7 @@ def load_policy(model_path) -> NumpyPolicy:
     return NumpyPolicy(actor)
 
 
-# --- 4. loss: the clipped value loss (the actor's: mappo_coded.ppo_clip_loss) and the critic's input -----
+# --- 4. loss: the clipped value loss (the actor's: losses.ppo_clip_loss) and the critic's input -----
 def clipped_value_loss(values: torch.Tensor, old_values: torch.Tensor, targets: torch.Tensor, clip: float,
                        huber_delta: float) -> torch.Tensor:
     """mean(max(huber(V - R), huber(V_clipped - R))) with V_clipped = V_old + clip(V - V_old, -clip, clip)."""

@@ -28,6 +28,7 @@ from torch import nn
 from repro.algos import trainer
 from repro.algos.config import MAPPOConfig
 from repro.algos.evaluate import EpisodeBuffer
+from repro.algos.losses import ppo_clip_loss
 from repro.algos.maa2c import NumpyPolicy
 from repro.algos.nets import clipped_step, entropy, linear, log_prob
 from repro.algos.returns import agent_batches
@@ -77,12 +78,7 @@ class MAPPONet(nn.Module):
         self.q = QCritic(g)
 
 
-# --- 2. loss -----------------------------------------------------------------------------------------------
-def ppo_clip_loss(logp: torch.Tensor, old_logp: torch.Tensor, advantage: torch.Tensor, clip_eps: float):
-    """-mean(min(ratio A, clip(ratio, 1 - eps, 1 + eps) A)) with ratio = exp(logp - old_logp)."""
-    ratio = torch.exp(logp - old_logp)
-    clipped = torch.clamp(ratio, 1.0 - clip_eps, 1.0 + clip_eps)
-    return -torch.min(ratio * advantage, clipped * advantage).mean()
+# --- 2. loss: repro.algos.losses.ppo_clip_loss --------------------------------------------------------------
 
 
 # --- 3. update (learner) -----------------------------------------------------------------------------------

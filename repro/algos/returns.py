@@ -1,5 +1,6 @@
 """From an episode's rewards to the targets the updates learn from: Monte-Carlo returns, GAE, the running
-ValueNorm of standard MAPPO, and one episode's transitions per agent (the coded benchmarks' batches)."""
+ValueNorm of standard MAPPO, one episode's transitions per agent (the coded benchmarks' batches) and all agents'
+as flat tensors with their returns (the A2C update's batch, :func:`episode_batch`)."""
 
 from __future__ import annotations
 
@@ -78,3 +79,18 @@ def agent_batches(buf: EpisodeBuffer, cfg):
     returns = discounted_returns(buf.rewards[:T, :n] / cfg.reward_scale, cfg.gamma).astype(np.float32)
     return [(torch.from_numpy(buf.obs[:T, j].copy()), torch.from_numpy(buf.actions[:T, j].copy()),
              torch.from_numpy(returns[:, j].copy())) for j in range(n)]
+
+
+def episode_batch(buf: EpisodeBuffer, cfg):
+    """One episode's transitions of all agents as flat tensors: (obs, mask, executed action, return G)
+    with G the Monte-Carlo return of reward / reward_scale per agent (bootstrap 0 at the last step)."""
+    T, n = buf.steps, buf.n_cav
+    obs_rows = buf.obs.shape[2:]
+    actions = buf.actions[:T, :n].reshape(T * n)
+    mask = buf.mask[:T, :n].reshape(T * n, 5).copy()
+    # The executed action is valid under the mask (the supervisor picks among valid actions); should one
+    # not be, unmasking it keeps its log-probability finite.  Normally a no-op.
+    mask[np.arange(T * n), actions] = True
+    returns = discounted_returns(buf.rewards[:T, :n] / cfg.reward_scale, cfg.gamma).reshape(T * n)
+    return (torch.from_numpy(buf.obs[:T, :n].reshape(T * n, *obs_rows)), torch.from_numpy(mask),
+            torch.from_numpy(actions.copy()), torch.from_numpy(returns.astype(np.float32)))

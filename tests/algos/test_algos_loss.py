@@ -8,8 +8,9 @@ import torch
 
 from repro.algos.config import TrainConfig
 from repro.algos.evaluate import EpisodeBuffer
-from repro.algos.ma2c import a2c_loss, episode_batch
+from repro.algos.losses import a2c_loss
 from repro.algos.nets import MASKED_LOGIT
+from repro.algos.returns import episode_batch
 
 
 def test_a2c_loss_pieces():

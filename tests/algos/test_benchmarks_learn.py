@@ -12,7 +12,8 @@ from algo_test_helpers import hand_buffer
 from repro import runs
 from repro.algos import evaluate, maacktr, mappo
 from repro.algos.config import MAACKTRConfig, MAPPOConfig
-from repro.algos.evaluate import STREAM_TEST, TEST_SEEDS, evaluate_policy, make_train_env, policy_generator
+from repro.algos.evaluate import STREAM_TEST, TEST_SEEDS, evaluate_policy, policy_generator
+from repro.envs import make_env
 
 FASTER = 3
 
@@ -80,7 +81,7 @@ def test_standard_mappo_learns_on_easy(tmp_path):
     rises = []
     for seed in GUARD_SEEDS:
         cfg = MAPPOConfig(mode="easy", episodes=1000, eval_every=500, seed=seed)
-        env = make_train_env(cfg)
+        env = make_env(cfg.task)
         start = _test_return(env, mappo.StandardMAPPO(cfg).policy, seed)
         run = mappo.train(cfg, tmp_path / runs.run_id(cfg), progress=False)
         end = _test_return(env, mappo.load_policy(run / runs.MODEL), seed)

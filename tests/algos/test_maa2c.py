@@ -5,10 +5,12 @@ import numpy as np
 import pytest
 import torch
 
-from repro import runs
-from repro.algos import evaluate, ma2c, maa2c
+from repro import algorithms, runs
+from repro.algos import losses, maa2c
 from repro.algos.config import MAA2CConfig
-from repro.algos.evaluate import EpisodeBuffer, make_train_env, policy_generator, run_episode
+from repro.algos.evaluate import EpisodeBuffer, policy_generator, run_episode
+from repro.algos.returns import episode_batch
+from repro.envs import make_env as make_run_env
 from repro.sim import Scene, make_env, rules
 from repro.sim.scene import cav
 
@@ -53,19 +55,19 @@ def test_numpy_policy_matches_torch_and_ignores_the_mask():
 def test_update_is_the_unmasked_a2c_loss():
     cfg = cfg_()
     buf = EpisodeBuffer(3)
-    env = make_train_env(cfg)
+    env = make_run_env(cfg.task)
     learner = maa2c.MAA2C(cfg)
     run_episode(env, learner.policy, policy_generator(0, 1), 3, n_cav=3, buffer=buf)
-    obs, _, actions, returns = ma2c.episode_batch(buf, cfg)
+    obs, _, actions, returns = episode_batch(buf, cfg)
     logits, values = learner.net(obs)  # no mask
-    expected, _ = ma2c.a2c_loss(logits, values, actions, returns, cfg.entropy_coef, cfg.value_coef)
+    expected, _ = losses.a2c_loss(logits, values, actions, returns, cfg.entropy_coef, cfg.value_coef)
     loss, _ = learner.update(buf)
     assert loss == pytest.approx(float(expected.detach()), rel=1e-6)
 
 
 def test_a_training_episode_executes_actions_the_mask_forbids():
     cfg = cfg_(reward="global")
-    env, buf, learner = make_train_env(cfg), EpisodeBuffer(3), maa2c.MAA2C(cfg)
+    env, buf, learner = make_run_env(cfg.task), EpisodeBuffer(3), maa2c.MAA2C(cfg)
     run_episode(env, learner.policy, policy_generator(0, 1), 7, n_cav=3, buffer=buf)
     t, n = buf.steps, buf.n_cav
     chosen_valid = np.take_along_axis(buf.mask[:t, :n], buf.actions[:t, :n, None], axis=2)
@@ -114,4 +116,4 @@ def test_benchmark_specs_resolve_to_exact_run_ids():
         cfg = spec.train_config()
         assert cfg is not None and cfg.algo == algo and cfg.reward == "global" and cfg.tn is None
         assert spec.run_id == runs.run_id(cfg)
-        assert type(cfg) is evaluate.algo_module(algo).TrainConfig
+        assert type(cfg) is algorithms.get(algo).config_class()

@@ -9,9 +9,10 @@ import torch
 from algo_test_helpers import hand_buffer as shared_hand_buffer
 from algo_test_helpers import same
 
-from repro.algos import ma2c, maa2c, maacktr
+from repro.algos import losses, maa2c, maacktr
 from repro.algos.config import MAACKTRConfig
 from repro.algos.evaluate import EpisodeBuffer
+from repro.algos.returns import episode_batch
 
 
 def cfg_(**kw):
@@ -82,10 +83,10 @@ def test_standard_takes_one_kfac_step_per_episode_on_the_whole_batch():
     learner = maacktr.StandardMAACKTR(cfg_(variant="standard"))
     assert type(learner.net) is maa2c.ActorCritic and learner.optimizer.lr == 0.25
     buf = hand_buffer(n_cav=3)
-    obs, _, actions, returns = ma2c.episode_batch(buf, learner.cfg)
+    obs, _, actions, returns = episode_batch(buf, learner.cfg)
     with torch.no_grad():
         logits, values = learner.net(obs)
-    expected, _ = ma2c.a2c_loss(logits, values, actions, returns, 0.01, 1.0)
+    expected, _ = losses.a2c_loss(logits, values, actions, returns, 0.01, 1.0)
     loss, entropy = learner.update(buf)
     assert learner.optimizer.steps == 1 and obs.shape[0] == 3 * 5
     assert loss == pytest.approx(float(expected), rel=1e-6) and 0 < entropy <= math.log(5)

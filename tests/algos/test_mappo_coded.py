@@ -8,7 +8,7 @@ import pytest
 import torch
 from algo_test_helpers import hand_buffer, same
 
-from repro.algos import mappo_coded
+from repro.algos import losses, mappo_coded
 from repro.algos.config import MAPPOConfig
 from repro.algos.evaluate import policy_generator
 from repro.algos.maa2c import NumpyPolicy
@@ -62,13 +62,13 @@ def test_ppo_clip_loss_value():
     advantage = torch.tensor([2.0, -1.0, 1.0, 3.0])
     old = torch.zeros(4)
     # min(r A, clip(r, 0.8, 1.2) A): 1.5*2 -> 2.4; 0.5*-1 -> -0.8; 1.1*1 -> 1.1; 0.7*3 -> 2.1 (unclipped smaller)
-    loss = mappo_coded.ppo_clip_loss(torch.log(ratio), old, advantage, 0.2)
+    loss = losses.ppo_clip_loss(torch.log(ratio), old, advantage, 0.2)
     assert math.isclose(float(loss), -(2.4 - 0.8 + 1.1 + 2.1) / 4, rel_tol=1e-6)
 
 
 def test_clipped_samples_get_no_gradient():
     logp = torch.log(torch.tensor([1.5, 1.0])).requires_grad_()
-    mappo_coded.ppo_clip_loss(logp, torch.zeros(2), torch.tensor([2.0, 2.0]), 0.2).backward()
+    losses.ppo_clip_loss(logp, torch.zeros(2), torch.tensor([2.0, 2.0]), 0.2).backward()
     assert logp.grad[0] == 0 and logp.grad[1] == pytest.approx(-1.0)  # d(-r A / 2)/d logp = -r A / 2
 
 

@@ -229,7 +229,7 @@ def test_eval_only_run_directory(tmp_path, monkeypatch):
         mpc.train(mpc.TrainConfig(mode="hard"), run_dir, progress=False)
 
     monkeypatch.setattr(evaluate, "TEST_SEEDS", (0, 20))
-    summary = mpc.test_run(run_dir, progress=False)
+    summary = evaluate.test_run(run_dir, progress=False)
     assert runs.is_complete(run_dir)
     import pandas as pd
 
@@ -240,7 +240,7 @@ def test_eval_only_run_directory(tmp_path, monkeypatch):
     on_disk = json.loads((run_dir / runs.TEST_JSON).read_text())
     assert on_disk == summary and summary["run_id"] == run_dir.name and summary["episodes"] == 2
     assert set(summary) == {"run_id", *evaluate.summarize_test(df.to_dict("records"))}
-    assert mpc.test_run(run_dir, progress=False) == summary  # cached
+    assert evaluate.test_run(run_dir, progress=False) == summary  # cached
 
 
 def test_model_less_runs_are_still_untrained(tmp_path):
@@ -258,5 +258,5 @@ def test_full_test_run_on_hard(tmp_path):
     cfg = mpc.TrainConfig(mode="hard")
     run_dir = tmp_path / runs.run_id(cfg)
     mpc.train(cfg, run_dir, progress=False)
-    summary = mpc.test_run(run_dir, progress=False)
+    summary = evaluate.test_run(run_dir, progress=False)
     assert summary["episodes"] == 30 and summary["merge_rate"] > 0.5

@@ -5,6 +5,7 @@ and the CLI."""
 
 import dataclasses
 import gzip
+import importlib
 import json
 import shutil
 
@@ -32,12 +33,12 @@ def cfg_(case, **kw):
 
 
 def train(cfg, run_dir, **kw):
-    return evaluate.algo_module(cfg.algo).train(cfg, run_dir, progress=False, **kw)
+    return algorithms.get(cfg.algo).train_entry()(cfg, run_dir, progress=False, **kw)
 
 
 def learner_class(case):
     name, variant = case
-    module = ALGORITHMS[name].load_module()
+    module = importlib.import_module(ALGORITHMS[name].train.partition(":")[0])
     return getattr(module, LEARNERS[name]) if variant is None else module.LEARNERS[variant]
 
 

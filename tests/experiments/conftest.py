@@ -5,6 +5,7 @@ from pathlib import Path
 
 import pytest
 
+from repro import algorithms
 from repro.algos.config import from_manifest
 
 DATA = Path(__file__).resolve().parents[2] / "data"
@@ -28,11 +29,10 @@ def committed_config():
     """``committed_config(run, **changes)``: the run's config as its manifest records it
     (``repro.algos.config.from_manifest``), with ``changes``; a curriculum parent is this checkout's copy."""
     from repro import runs
-    from repro.algos import evaluate
 
     def get(run: Path, **changes):
         manifest = runs.read_manifest(run)
-        cfg = from_manifest(evaluate.algo_module(manifest["config"]["algo"]).TrainConfig, manifest["config"])
+        cfg = from_manifest(algorithms.get(manifest["config"]["algo"]).config_class(), manifest["config"])
         if cfg.init_from is not None:
             parent = DATA / "runs" / Path(cfg.init_from).name
             assert (parent / "model.pt").is_file(), f"committed curriculum parent {parent} is missing"
@@ -53,12 +53,11 @@ def other_numerics(committed_config, tmp_path):
     another CPU a few hundred updates can flip a sampled action and part the trajectories, so a long
     re-derivation that differs is then not a defect of the code.  Anything beyond float32 noise fails here."""
     from repro import runs
-    from repro.algos import evaluate
     from repro.experiments import retest
 
     def check(run: Path) -> str | None:
         cfg = committed_config(run, episodes=NUMERICS_EPISODES)
-        out = evaluate.algo_module(cfg.algo).train(cfg, tmp_path / f"numerics-{run.name}", progress=False)
+        out = algorithms.get(cfg.algo).train_entry()(cfg, tmp_path / f"numerics-{run.name}", progress=False)
         fresh, cached = runs.read_csv_text(out / runs.TRAIN_CSV), runs.read_csv_text(run / runs.TRAIN_CSV)
         if cached.startswith(fresh):
             return None

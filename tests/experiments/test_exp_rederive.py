@@ -29,11 +29,11 @@ PREFIX = {
 @pytest.mark.slow
 @pytest.mark.parametrize("pick", list(PREFIX))
 def test_cached_run_rederives(pick, tmp_path, committed_run, committed_config, other_numerics):
-    from repro.algos.evaluate import algo_module
+    from repro import algorithms
 
     run = committed_run(PREFIX[pick])
     cfg = committed_config(run, episodes=400)
-    out = algo_module(cfg.algo).train(cfg, tmp_path / run.name, progress=False)
+    out = algorithms.get(cfg.algo).train_entry()(cfg, tmp_path / run.name, progress=False)
 
     cached = pd.read_csv(run / "evals.csv")
     fresh = pd.read_csv(out / "evals.csv")

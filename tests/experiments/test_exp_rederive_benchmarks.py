@@ -45,7 +45,7 @@ def test_cached_benchmark_runs_keep_their_ids(algo):
 @pytest.mark.slow
 @pytest.mark.parametrize("algo", VARIANT_ALGOS)
 def test_cached_coded_run_rederives(algo, tmp_path, other_numerics):
-    from repro.algos.evaluate import algo_module
+    from repro import algorithms
 
     coded = [m for m in _cached(algo) if m["config"].get("variant", "coded") == "coded"
              and m["config"]["mode"] == "easy" and m["config"]["episodes"] >= 400]
@@ -53,7 +53,8 @@ def test_cached_coded_run_rederives(algo, tmp_path, other_numerics):
         pytest.skip(f"no complete cached coded Easy {algo} run in data/runs")
     m = coded[0]
     config = {**m["config"], "episodes": 400}
-    out = algo_module(algo).train(from_manifest(CONFIGS[algo], config), tmp_path / m["run_id"], progress=False)
+    train = algorithms.get(algo).train_entry()
+    out = train(from_manifest(CONFIGS[algo], config), tmp_path / m["run_id"], progress=False)
     cached = pd.read_csv(DATA / "runs" / m["run_id"] / "evals.csv")
     fresh = pd.read_csv(out / "evals.csv")
     cached = cached[cached.train_episode <= 400].reset_index(drop=True)

@@ -14,7 +14,7 @@ import json
 import pandas as pd
 import pytest
 
-from repro import runs
+from repro import algorithms, runs
 from repro.algos import evaluate
 from repro.experiments import retest
 
@@ -81,7 +81,7 @@ def test_cached_training_prefix_rederives(key, tmp_path, committed_run, committe
     last digits follow the CPU's vector width)."""
     run = committed_run(STRATIFIED[key])
     cfg = committed_config(run, episodes=PREFIX_EPISODES)
-    out = evaluate.algo_module(cfg.algo).train(cfg, tmp_path / run.name, progress=False)
+    out = algorithms.get(cfg.algo).train_entry()(cfg, tmp_path / run.name, progress=False)
     fresh = runs.read_csv_text(out / runs.TRAIN_CSV)
     assert len(pd.read_csv(io.StringIO(fresh))) == PREFIX_EPISODES
     assert retest.training_log_differences(runs.read_csv_text(run / runs.TRAIN_CSV), fresh) == [], run.name

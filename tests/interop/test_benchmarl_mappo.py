@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 import torch
 
-from repro import runs
+from repro import algorithms, runs
 from repro.algos import evaluate
 from repro.algos.config import BenchMARLMAPPOConfig
 from repro.cli import main
@@ -76,7 +76,7 @@ def test_a_trained_run_is_skipped_and_the_policy_is_ours(trained, capsys):
     run_dir, _, _ = trained
     assert main(["train", *SHORT, "--run-dir", str(run_dir)]) == 0
     assert "already complete" in capsys.readouterr().out
-    policy = evaluate.algo_module("benchmarl-mappo").load_policy(run_dir / runs.MODEL)
+    policy = algorithms.get("benchmarl-mappo").policy_entry()(run_dir / runs.MODEL)
     obs = np.zeros((3, 5, 5), np.float32)
     assert policy.act(obs, np.ones((3, 5), bool), np.array([0.0, 0.5, 0.999])).shape == (3,)
 

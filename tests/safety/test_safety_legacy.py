@@ -289,15 +289,14 @@ def test_every_cached_run_keeps_its_id_and_name():
 
 
 def test_a_run_config_maps_to_its_env_with_its_mode():
-    from repro.algos.config import TrainConfig, env_config, from_manifest
+    from repro.algos.config import TrainConfig, from_manifest
 
     base = dataclasses.asdict(TrainConfig(tn=8))
     del base["supervisor_mode"]  # a manifest written before the field existed
     assert from_manifest(TrainConfig, base).supervisor_mode == "paper"
     cfg = from_manifest(TrainConfig, {**base, "supervisor_mode": "legacy"})
-    kw = env_config(cfg)
-    assert kw["tn"] == 8 and kw["supervisor_mode"] == "legacy"
-    env = make_env(cfg.mode, backend=cfg.backend, **kw)
+    assert cfg.task.tn == 8 and cfg.task.supervisor_mode == "legacy" and cfg.task.supervised
+    env = make_env(cfg.task)
     assert (env.tn, env.supervisor.mode) == (8, "legacy") and isinstance(env.supervisor, legacy.LegacySupervisor)
 
 
