@@ -23,8 +23,9 @@ the authors' plot script, reference-code.md §7.8; None = the figure's own) and 
 another library's loop, repro.interop; "" = ours).
 
 Third-party algorithms add rows through the entry-point group ``repro.algorithms``: each entry point names an
-:class:`Algorithm` (see ``examples/idm_mobil``).  They are loaded with the table, on its first use; one that
-fails to load is reported in one line and left out, the other commands unaffected.
+:class:`Algorithm` (a worked example: ``examples/`` of the repository, docs/plugins.md).  They are loaded with
+the table, on its first use; one that fails to load is reported in one line and left out, the other commands
+unaffected.
 """
 
 from __future__ import annotations

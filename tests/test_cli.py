@@ -102,7 +102,8 @@ def test_version(capsys):
 
 @pytest.mark.parametrize(("argv", "needles"), [
     (["train"], ["easy, medium or hard", "local (regional", "global", "fast (numba) or highway", "ma2c (MA2C) (the",
-                 "maa2c (MAA2C), mappo (MAPPO), maacktr (MAACKTR)", "proposed", "executed", "1 (the paper's main scenario) or 2",
+                 "maa2c (MAA2C), mappo (MAPPO), maacktr (MAACKTR)", "proposed", "executed",
+                 "1 (the paper's main scenario) or 2",
                  "an integer 1 to 14 (the longest horizon the supervisor supports)", "a number >= 0"]),
     (["sweep"], ["full (20,000 episodes) or smoke", "local (process pool) or ray", "ma2c, maa2c, mappo, maacktr, mpc",
                  "an integer >= 1", "or all: fig1, fig5, fig7, fig3, fig2, fig4, fig6, fig8, table1, fig9"]),

@@ -186,6 +186,22 @@ def _interop_groups():
                     color=PALETTE["benchmarl-mappo"])
 
 
+def _leaderboard_groups():
+    # every algorithm of the table (repro.algorithms, a plugin's included) under the paper's protocol, one column
+    # each: the paper's method as Table III has it (bs + T_n=8, Hard from Medium), every other algorithm at its
+    # config's defaults with the benchmarks' global reward (their standard variants), 10 seeds (one if its row is
+    # deterministic); the same runs as Table III's where it has them
+    for m in MODES:
+        for a, row in algorithms.ALGORITHMS.items():
+            if row.supervised:
+                yield Group(m, "bs + T_n=8", seeds(bs, HEADLINE_SEEDS, mode=m, tn=8, curriculum=True),
+                            color=PALETTE.get(a, 7))
+            else:
+                seed_list = SEEDS[:1] if row.deterministic else HEADLINE_SEEDS
+                yield Group(m, BENCHMARK_LABELS[a], seeds(benchmark, seed_list, algo=a, mode=m),
+                            color=PALETTE.get(a, 7), dashed=True)
+
+
 def _declare() -> dict[str, Artifact]:
     fig8 = tuple(_fig8_groups())
     cur = tuple(_curriculum_groups())
@@ -264,6 +280,10 @@ def _declare() -> dict[str, Artifact]:
         Artifact("tableS6", "table", "The supervisor's effect over 10 seeds: bs vs bs + T_n=8 (high-power test set)",
                  "supplementary (§V-C central claim, DECISIONS.md §2)", "runs", metric="test",
                  groups=tuple(_supervisor_effect_groups()), power=True, test_set="power"),
+        # its columns follow the algorithm table: a plugin's row (repro.algorithms) is swept and tabulated here
+        Artifact("leaderboard", "table", "Every algorithm of the table under the paper's protocol",
+                 "issue 29 (the paper's methods beside any other algorithm)", "runs", metric="test",
+                 groups=tuple(_leaderboard_groups())),
     ]
     by_id = {a.id: a for a in arts}
     # the claims ledger (repro.experiments.claims): every run a claim reads, its groups under their artifact's id

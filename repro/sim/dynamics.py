@@ -254,6 +254,14 @@ def _mobil(f, k, n, ego, lane):
 
 
 @njit(cache=True)
+def mobil_accepts(f, k, n, ego, lane):
+    """MOBIL's decision for ``ego`` to move to ``lane`` (the rule the HDVs change lanes by, highway-env's
+    ``IDMVehicle.mobil``): the new follower need not brake harder than the limit, and ego's acceleration gain
+    plus the politeness-weighted change of its old and new followers' exceeds the threshold."""
+    return _mobil(f, k, n, ego, lane)
+
+
+@njit(cache=True)
 def _lane_policy_active(lane, target_lane, timer):
     """Whether ``_change_lane_policy`` does anything: a lane change under way, or the MOBIL timer due
     (otherwise it returns at once, so callers may skip it)."""
