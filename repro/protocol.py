@@ -5,6 +5,8 @@ torch episode loop); the CLI, the experiments and the figures read the protocol 
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from repro import algorithms, runs
@@ -48,3 +50,13 @@ def summarize_test(rows: list[dict]) -> dict:
         "merge_rate": float(col["merged"].mean()),
         "interventions_mean": float(col["interventions"].mean()),
     }
+
+
+def write_test(run_dir: Path, manifest: dict, rows: list[dict]) -> dict:
+    """Write a run's final-test episodes (test.csv) and their summary (test.json); return the summary."""
+    runs.atomic_write_csv(run_dir / runs.TEST_CSV, {k: [r[k] for r in rows] for k in runs.TEST_COLUMNS},
+                          runs.TEST_COLUMNS)
+    summary = {"run_id": manifest["run_id"], **summarize_test(rows)}
+    runs.update_timing(run_dir, test=runs.wall_clock_means(rows))  # before test.json: it marks completion
+    runs.atomic_write_json(run_dir / runs.TEST_JSON, summary)
+    return summary

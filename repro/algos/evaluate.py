@@ -36,6 +36,7 @@ from repro.protocol import (  # noqa: F401 - the protocol's facts, read here by 
     eval_schedule,
     power_seeds,
     summarize_test,
+    write_test,
 )
 from repro.scenario import N_ACTIONS, POLICY_STEPS, SCENE_FEATURES, obs_shape
 
@@ -265,16 +266,6 @@ def power_test_run(run_dir, progress: bool = True, force: bool = False, chunk: i
         runs.update_timing(run_dir, test_power=runs.wall_clock_means(wall))
     partial.unlink(missing_ok=True)
     return summarize_test(rows)
-
-
-def write_test(run_dir: Path, manifest: dict, rows: list[dict]) -> dict:
-    """Write a run's final-test episodes (test.csv) and their summary (test.json); return the summary."""
-    runs.atomic_write_csv(run_dir / runs.TEST_CSV, {k: [r[k] for r in rows] for k in runs.TEST_COLUMNS},
-                          runs.TEST_COLUMNS)
-    summary = {"run_id": manifest["run_id"], **summarize_test(rows)}
-    runs.update_timing(run_dir, test=runs.wall_clock_means(rows))  # before test.json: it marks completion
-    runs.atomic_write_json(run_dir / runs.TEST_JSON, summary)
-    return summary
 
 
 class _progress:

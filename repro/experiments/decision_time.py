@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 from repro import runs
+from repro.protocol import STREAM_TEST, TEST_SEEDS
 
 EPISODES = 6  # replayed test episodes per run, the first a warm-up: 500 timed calls
 COMPARED = ("n_cav", "return", "avg_speed", "crashed", "steps", "merged", "interventions")
@@ -51,7 +52,6 @@ def measure_run(run_dir: Path | str, episodes: int = EPISODES) -> dict:
 
     from repro.algos.evaluate import policy_generator, run_algorithm, run_episode
     from repro.envs import make_env
-    from repro.protocol import STREAM_TEST, TEST_SEEDS
 
     run_dir = Path(run_dir)
     if episodes < 2:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from repro import algorithms, runs
 from repro.experiments.sweep import Trainer
+from repro.protocol import power_seeds
 from repro.runs import RunStatus
 
 TEST_EPISODES = 30
@@ -128,7 +129,6 @@ def _fake_episodes(spec, seeds, offset: int):
 
 def write_fake_power(run_dir: Path, spec) -> None:
     """A made-up high-power test set (test_power.csv) with the real set's seeds."""
-    from repro.protocol import power_seeds
 
     df, _ = _fake_episodes(spec, power_seeds(spec.config.algo), 2)
     runs.atomic_write_text(Path(run_dir) / runs.POWER_CSV, df.to_csv(index=False))

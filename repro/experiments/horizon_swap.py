@@ -12,6 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from repro import runs
+from repro.protocol import STREAM_TEST, TEST_SEEDS, summarize_test
 
 
 def evaluate_with_horizon(run_dir: Path | str, tn: int | None, supervisor_mode: str | None = None) -> dict:
@@ -19,7 +20,6 @@ def evaluate_with_horizon(run_dir: Path | str, tn: int | None, supervisor_mode: 
     ``supervisor_mode`` ("paper" | "legacy"; None = the run's own, "paper" for a run trained without one)."""
     from repro.algos.evaluate import evaluate_policy, policy_generator, run_algorithm
     from repro.envs import make_env
-    from repro.protocol import STREAM_TEST, TEST_SEEDS, summarize_test
 
     run_dir = Path(run_dir)
     if not runs.is_trained(run_dir):

@@ -14,6 +14,11 @@ import functools
 from dataclasses import dataclass
 from pathlib import Path
 
+from repro import algorithms, runs
+from repro.algos.config import config_class, from_manifest
+from repro.protocol import STREAM_TEST
+from repro.scenario import POLICY_STEPS
+
 STREAM_ROLLOUT = 4  # policy stream of `repro rollout --policy` episodes (evaluate's streams are 0-3)
 
 
@@ -27,8 +32,6 @@ class CachedRun:
 
     @functools.cached_property
     def policy(self):
-        from repro import algorithms, runs
-
         runs.check_model(self.path)  # a damaged model.pt: one line naming it, not torch's traceback
         return algorithms.get(self.cfg.algo).policy_entry()(self.path / runs.MODEL)
 
@@ -44,9 +47,6 @@ class CachedRun:
 
 def load_run(run_dir: Path | str) -> CachedRun:
     """The run in ``run_dir`` (ValueError if it is not a trained run of a policy-based algorithm)."""
-    from repro import algorithms, runs
-    from repro.algos.config import config_class, from_manifest
-
     run_dir = Path(run_dir)
     manifest = runs.read_manifest(run_dir)
     if manifest is None or not runs.is_trained(run_dir):
@@ -68,8 +68,6 @@ class PolicyActor:
     def __call__(self, obs, info):
         import torch
 
-        from repro.algos.evaluate import POLICY_STEPS
-
         if info["step"] == 0:
             self.u = torch.rand((POLICY_STEPS, obs.shape[0]), generator=self.generator,
                                 dtype=torch.float64).numpy()
@@ -89,15 +87,14 @@ def test_episode(run: CachedRun, index: int) -> tuple[int, PolicyActor]:
     uniform blocks of the episodes before it (their CAV counts from test.csv)."""
     import torch
 
-    from repro import runs
     from repro.algos import evaluate
 
     test = runs.read_run_csv(run.path, runs.TEST_CSV)
     if not 0 <= index < len(test):
         raise ValueError(f"{run.path.name}: no test episode {index} (test.csv has {len(test)})")
-    generator = evaluate.policy_generator(run.cfg.seed, evaluate.STREAM_TEST)
+    generator = evaluate.policy_generator(run.cfg.seed, STREAM_TEST)
     for n_cav in test["n_cav"].iloc[:index]:
-        torch.rand((evaluate.POLICY_STEPS, int(n_cav)), generator=generator, dtype=torch.float64)
+        torch.rand((POLICY_STEPS, int(n_cav)), generator=generator, dtype=torch.float64)
     return int(test["seed"].iloc[index]), PolicyActor(run.policy, generator)
 
 
@@ -123,8 +120,6 @@ def replay_test_episode(run: CachedRun, index: int, on_step) -> dict:
     import copy
 
     import numpy as np
-
-    from repro import runs
 
     test = runs.read_run_csv(run.path, runs.TEST_CSV)
     log = action_log_path(run.path, index)
@@ -169,8 +164,6 @@ def action_log_path(run_dir: Path, index: int) -> Path:
 
 def write_action_log(path: Path, actions: list) -> Path:
     """One row per policy step: the step and every CAV's proposed action (integers, so the bytes are exact)."""
-    from repro import runs
-
     n = len(actions[0]) if actions else 0
     lines = [",".join(["step", *(f"cav_{i}" for i in range(n))])]
     lines += [",".join([str(t), *(str(int(a)) for a in row)]) for t, row in enumerate(actions)]

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from repro import runs
+from repro.protocol import write_test
 
 # Columns of test.csv that measure wall-clock time (machine- and load-dependent): never compared.
 TIMING_COLUMNS = ("supervisor_ms",)
@@ -144,11 +145,9 @@ def _shadow_links(run_dir: Path, shadow_dir: Path, retested: bool = True) -> Non
 
 def _retest_into(run_dir: Path, shadow_dir: Path) -> Retest:
     """Re-test one run; write its fresh test.csv / test.json into the shadow run directory."""
-    from repro.algos import evaluate
-
     cached = cached_test(run_dir)
     rows = fresh_rows(run_dir)
-    evaluate.write_test(shadow_dir, runs.read_manifest(run_dir), rows)
+    write_test(shadow_dir, runs.read_manifest(run_dir), rows)
     return Retest(run_dir.name, len(rows), differences(cached, rows_csv(rows)))
 
 

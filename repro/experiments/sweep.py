@@ -28,6 +28,7 @@ from repro.experiments import registry
 from repro.experiments.cache import Cache, write_index
 from repro.experiments.errors import ReproUsageError
 from repro.experiments.specs import RunSpec, default_data_dir, get_budget
+from repro.protocol import power_seeds
 from repro.runs import RunStatus
 
 # A planned run's status besides the RunStatus values: complete, but a policy figure (Fig. 15) also needs
@@ -430,8 +431,6 @@ def _power_episodes(p: PlannedRun, data_dir: Path) -> int:
     """The high-power test episodes a planned run still has to play (0 when it needs none or has it)."""
     if not registry.needs_power_test(p.spec) or (Path(data_dir) / "runs" / p.run_id / runs.POWER_CSV).exists():
         return 0
-    from repro.protocol import power_seeds
-
     return len(power_seeds(p.spec.config.algo))
 
 
