@@ -44,6 +44,13 @@ class CachedRun:
     def lanes(self) -> int:
         return self.task.lanes
 
+    def make_env(self, **options):
+        """The run's env, ``repro.envs.make_env(self.task, **options)`` (``options``: the scenario's own, e.g.
+        ``render_mode``; another task: ``make_env(run.task.replace(...))``)."""
+        from repro.envs import make_env
+
+        return make_env(self.task, **options)
+
 
 def load_run(run_dir: Path | str) -> CachedRun:
     """The run in ``run_dir`` (ValueError if it is not a trained run of a policy-based algorithm)."""
@@ -130,9 +137,7 @@ def replay_test_episode(run: CachedRun, index: int, on_step) -> dict:
     else:
         seed, policy_act = test_episode(run, index)
         act = RecordingActor(policy_act)
-    from repro.envs import make_env
-
-    env = make_env(run.task)
+    env = run.make_env()
     obs, info = env.reset(seed=seed)
     on_step(env, None, info)
     total, done = 0.0, False

@@ -19,7 +19,7 @@ def test_every_paper_artifact_is_declared():
     assert set(registry.ARTIFACTS) == {"fig1", "fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "table1", "fig9",
                                        "fig10", "fig11", "fig12", "table2", "fig13", "fig14", "table3", "fig15",
                                        "fig16", "figS1", "tableS1", "tableS2", "tableS3", "tableS4", "figS4",
-                                       "tableS5", "figS5", "tableS6", "claims"}
+                                       "tableS5", "figS5", "tableS6", "claims", "leaderboard"}
     assert registry.get("fig3").source == "analytic"
     assert registry.get("tables1") is registry.get("tableS1")  # ids are case-insensitive
     assert registry.get("fig16").source == "runs"
@@ -70,8 +70,10 @@ def test_run_counts_and_sharing():
     assert len(runs_of("tableS3") - runs_of("table3")) == 18  # the coded runs; the standard ones are Table III's
     assert len(runs_of("tableS5") - runs_of("table3")) == 9  # BenchMARL's MAPPO; our MAPPO's are Table III's
     # + stored-action supplement, fig16, coded benchmarks, Table II as coded, the baseline at 10 seeds (tableS6),
-    # BenchMARL's MAPPO
-    assert len(runs_of(*registry.ARTIFACTS)) == 18 + 12 + 3 + 72 + 114 + 9 + 18 + 18 + 72 + 21 + 9
+    # BenchMARL's MAPPO; the leaderboard: every algorithm of the table at Table III's 10 seeds (BenchMARL's MAPPO:
+    # 7 seeds beyond tableS5's 3, per mode), the rest Table III's runs
+    assert len(runs_of("leaderboard") - runs_of("table3") - runs_of("tableS5")) == 7 * 3
+    assert len(runs_of(*registry.ARTIFACTS)) == 18 + 12 + 3 + 72 + 114 + 9 + 18 + 18 + 72 + 21 + 9 + 21
 
 
 def test_table2_as_coded_is_the_legacy_supervisor_at_every_horizon():

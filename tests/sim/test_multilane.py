@@ -140,7 +140,7 @@ def test_draw_order_per_spawn_lane():
 
 
 def test_lanes_are_checked():
-    with pytest.raises(ValueError, match="lanes=3"):
+    with pytest.raises(ValueError, match="lanes must be 1 or 2"):
         make_env("easy", lanes=3)
     with pytest.raises(ValueError, match="not on the 1-through-lane road"):
         make_env("easy").reset(scene=Scene([cav(AB1, 10.0)]))
