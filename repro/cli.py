@@ -20,7 +20,7 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
-from repro import __version__, paths
+from repro import __version__, algorithms, paths
 from repro.algos.config import CONFIGS
 from repro.config import union_options
 from repro.experiments.registry import T_N
@@ -121,6 +121,17 @@ def _artifacts(kind: str | None = None) -> str:
     return ", ".join(a.id for a in registry.ARTIFACTS.values() if kind in (None, a.kind))
 
 
+def _algo_help() -> str:
+    """``--algo``'s help, from the algorithm table (a plugin's row included)."""
+    def names(keep):
+        return ", ".join(f"{n} ({a.label})" for n, a in algorithms.ALGORITHMS.items() if a.learns and keep(a))
+
+    return (f"Learning algorithm: {names(lambda a: a.supervised)} (the paper's baseline, the only one with the "
+            f"supervisor --tn); the paper's MARL benchmarks {names(lambda a: a.benchmark is not None)} (global "
+            f"reward, no masking); others: {names(lambda a: not a.supervised and a.benchmark is None)} (an "
+            "algorithm of another library needs its extra, docs/interop.md).")
+
+
 # help of a train option whose meaning differs between the algorithms' configs, or whose values the CLI spells
 TRAIN_HELP = {"lr": "Learning rate: RMSprop's (ma2c, maa2c), mappo's actor's (Adam; coded: RMSprop) or K-FAC's "
                     "(maacktr).",
@@ -138,15 +149,12 @@ TRAIN_HELP = {"lr": "Learning rate: RMSprop's (ma2c, maa2c), mappo's actor's (Ad
 
 @app.command()
 @union_options(CONFIGS, aliases={"w_c": ["--wc", "--w-c"], "tn": ["--tn"]}, helps=TRAIN_HELP,
-               key_help="Learning algorithm: ma2c (the paper's baseline) or one of the paper's MARL benchmarks "
-                        "maa2c, mappo, maacktr (global reward, no masking, no supervisor), or benchmarl-mappo "
-                        "(BenchMARL's MAPPO on the merge task: the interop extra, docs/interop.md).")
+               key_help=_algo_help())
 def train(cfg, run_dir: Path = typer.Option(None, "--run-dir", help="Run directory (default: runs/<run id> in "
                                                                     "the checkout).")):
     """Train MA2C (the paper's baseline, optionally with the safety supervisor) or a MARL benchmark (MAA2C,
     MAPPO, MAACKTR); resumes an interrupted run from its last checkpoint (every --eval-every episodes)."""
-    from repro import runs
-    from repro.algos.evaluate import algo_module
+    from repro import algorithms, runs
 
     if cfg.w_c < 0:
         raise InputError(f"--wc must be >= 0 (the collision penalty weight), got {cfg.w_c:g}")
@@ -155,7 +163,7 @@ def train(cfg, run_dir: Path = typer.Option(None, "--run-dir", help="Run directo
         _out(f"already complete: {run_dir} ({cfg.episodes} episodes); nothing to train")
         return
     with _on_interrupt(lambda: _train_saved(run_dir, cfg)):
-        out = algo_module(cfg.algo).train(cfg, run_dir, progress=True)
+        out = algorithms.get(cfg.algo).train_entry()(cfg, run_dir, progress=True)
     _out(f"trained: {out}")
 
 
@@ -260,8 +268,8 @@ def sweep(artifact: str = typer.Argument(..., help=f"Artifact id, a comma list o
           dry_run: bool = typer.Option(False, "--dry-run", help="List the runs and their status only."),
           data_dir: Path = typer.Option(None, help="Run cache (default: $REPRO_DATA_DIR or the checkout's data/ "
                                                    "for full, the checkout's runs/<budget>/ otherwise)."),
-          algo: str = typer.Option(None, help="Only these algorithms' runs: a comma list of ma2c, maa2c, mappo, "
-                                              "maacktr, mpc.")):
+          algo: str = typer.Option(None, help="Only these algorithms' runs: a comma list of "
+                                              f"{', '.join(algorithms.ALGORITHMS)}.")):
     """Train and test every missing run of an artifact, parents first; complete runs are skipped (exit 1 if a
     run failed)."""
     from repro.experiments import sweep as sweeps
@@ -482,18 +490,18 @@ def rollout(backend: str = typer.Option("highway", help="fast or highway."),
 
     if video is not None and video.suffix.lower() not in (".gif", ".mp4"):
         raise InputError(f"--video must name a .gif or .mp4 file, got {video.name!r}")
-    make_act, config, title = _rollout_policy(policy, seed, lanes, tn)
+    make_act, task, title = _rollout_policy(policy, mode, backend, seed, lanes, tn)
     if out is None and video is None:
         out = Path("rollout.csv")
     out, video = _out_path(out, "--out", is_dir=False), _out_path(video, "--video", is_dir=False)
     if out is not None:
-        console.print(str(run_rollout(make_env(mode, backend=backend, **config), seed, make_act(), out)))
+        console.print(str(run_rollout(make_env(task), seed, make_act(), out)))
     if video is not None:
         from rich.progress import Progress
 
         from repro.sim.video import episode_video
 
-        env = make_env(mode, backend=backend, **config)
+        env = make_env(task)
         with Progress(transient=True) as bar:
             task = bar.add_task(f"rendering {video.name}", total=None)
             path, subs = episode_video(env, make_act(), video, seed=seed, title=f"{mode}, seed {seed}, {title}",
@@ -503,13 +511,16 @@ def rollout(backend: str = typer.Option("highway", help="fast or highway."),
                       f"{replaced} supervisor replacements)")
 
 
-def _rollout_policy(policy: str, seed: int, lanes: int | None, horizon):
-    """(fresh-actor factory, make_env config, label) of ``repro rollout --policy``."""
+def _rollout_policy(policy: str, mode: str, backend: str, seed: int, lanes: int | None, horizon):
+    """(fresh-actor factory, task, label) of ``repro rollout --policy``: the policy run's own task in traffic
+    ``mode`` on ``backend``, with the horizon asked for."""
     from repro.sim.rollout import POLICIES, actor
+    from repro.task import Task
 
     if policy in POLICIES:  # a fresh actor each time: the CSV and the video play the same episode
-        config = {"lanes": 1 if lanes is None else lanes, "tn": None if horizon == "run" else horizon}
-        return (lambda: actor(policy, seed)), config, f"{policy} policy"
+        task = Task(mode=mode, backend=backend, lanes=1 if lanes is None else lanes,
+                    tn=None if horizon == "run" else horizon)
+        return (lambda: actor(policy, seed)), task, f"{policy} policy"
     if not Path(policy).is_dir():
         raise InputError(f"unknown policy {policy!r}; choose idle, random or a run directory")
     from repro.experiments.replay import load_run, rollout_actor
@@ -517,12 +528,8 @@ def _rollout_policy(policy: str, seed: int, lanes: int | None, horizon):
     run = load_run(policy)
     if lanes is not None and lanes != run.lanes:
         raise InputError(f"--lanes {lanes}: the policy of {run.path.name} acts on {run.lanes} through lane(s)")
-    from repro.algos.config import env_config
-
-    config = env_config(run.cfg)
-    if horizon != "run":
-        config["tn"] = horizon
-    return (lambda: rollout_actor(run, seed)), config, f"policy {run.path.name}"
+    task = run.task.replace(mode=mode, backend=backend, **({} if horizon == "run" else {"tn": horizon}))
+    return (lambda: rollout_actor(run, seed)), task, f"policy {run.path.name}"
 
 
 @cache_app.command("verify")
@@ -619,7 +626,9 @@ def bench_train(modes: str = typer.Option("easy,medium,hard", help="Comma-separa
                 tns: str = typer.Option("none,8", callback=lambda v: _horizons(v),
                                         help=f"Comma-separated T_n, each {TN_RANGE} or 'none' (no supervisor)."),
                 episodes: int = typer.Option(500, help="Training episodes per cell."),
-                algo: str = typer.Option("ma2c", help="ma2c, or a benchmark: maa2c, mappo, maacktr (use --tns none)."),
+                algo: str = typer.Option(algorithms.TRAINED_HERE[0],
+                                         help=f"One of {', '.join(algorithms.TRAINED_HERE)} (use --tns none for one "
+                                              "the supervisor does not apply to)."),
                 as_json: bool = typer.Option(False, "--json", help="Print a JSON list.")):
     """Training episodes/s for bs and bs + T_n (or a benchmark), with the projected wall time of a
     20,000-episode run."""

@@ -14,6 +14,11 @@ import functools
 from dataclasses import dataclass
 from pathlib import Path
 
+from repro import algorithms, runs
+from repro.algos.config import config_class, from_manifest
+from repro.protocol import STREAM_TEST
+from repro.scenario import POLICY_STEPS
+
 STREAM_ROLLOUT = 4  # policy stream of `repro rollout --policy` episodes (evaluate's streams are 0-3)
 
 
@@ -27,64 +32,36 @@ class CachedRun:
 
     @functools.cached_property
     def policy(self):
-        return _load_policy(self.path, self.cfg.algo)
+        runs.check_model(self.path)  # a damaged model.pt: one line naming it, not torch's traceback
+        return algorithms.get(self.cfg.algo).policy_entry()(self.path / runs.MODEL)
+
+    @property
+    def task(self):
+        """What the run trained and was tested on (:class:`repro.task.Task`; its env: ``repro.envs.make_env``)."""
+        return self.cfg.task
 
     @property
     def lanes(self) -> int:
-        from repro.algos.config import run_lanes
+        return self.task.lanes
 
-        return run_lanes(self.cfg)
-
-    def make_env(self, mode: str | None = None, tn: int | None | str = "run", backend: str | None = None):
-        """The run's training environment (reward, w_c, lanes, supervisor and its mode), optionally with another
-        traffic ``mode``, supervisor horizon ``tn`` (None = off, "run" = the run's own) or ``backend``."""
-        from repro.algos.config import env_config
+    def make_env(self, **options):
+        """The run's env, ``repro.envs.make_env(self.task, **options)`` (``options``: the scenario's own, e.g.
+        ``render_mode``; another task: ``make_env(run.task.replace(...))``)."""
         from repro.envs import make_env
 
-        c = self.cfg
-        config = env_config(c)
-        if tn != "run":
-            config["tn"] = tn
-        return make_env(mode or c.mode, backend=backend or c.backend, **config)
+        return make_env(self.task, **options)
 
 
 def load_run(run_dir: Path | str) -> CachedRun:
     """The run in ``run_dir`` (ValueError if it is not a trained run of a policy-based algorithm)."""
-    from repro import algorithms, runs
-    from repro.algos.config import config_class, from_manifest
-
     run_dir = Path(run_dir)
     manifest = runs.read_manifest(run_dir)
     if manifest is None or not runs.is_trained(run_dir):
         raise ValueError(f"{run_dir} is not a trained run directory (needs manifest.json and model.pt)")
     algo = algorithms.get(manifest["config"]["algo"])
-    if algo.eval_only:
+    if not algo.policy:
         raise ValueError(f"{run_dir}: a {algo.name} run has no policy network to act with")
     return CachedRun(run_dir, from_manifest(config_class(algo.name), manifest["config"]))
-
-
-def _load_policy(run_dir: Path, algo: str):
-    import torch
-
-    from repro import algorithms, runs
-
-    mod = algorithms.get(algo).load_module()
-    runs.check_model(run_dir)  # a damaged model.pt: one line naming it, not torch's traceback
-    if algo == "ma2c":  # the acting weights straight from the state dict (see _Weights)
-        return mod.NumpyPolicy(_Weights(torch.load(run_dir / runs.MODEL, weights_only=True)))
-    return mod.load_policy(run_dir / runs.MODEL)
-
-
-class _Weights:
-    """What ``NumpyPolicy.sync`` reads of a network: its state dict.  Loading MA2C's policy this way skips
-    building the torch module (``skip_init`` costs seconds of torch's meta-tensor set-up on a cold start,
-    most of a scene figure's time); the acting arrays are the same."""
-
-    def __init__(self, state: dict):
-        self._state = state
-
-    def state_dict(self) -> dict:
-        return self._state
 
 
 class PolicyActor:
@@ -97,8 +74,6 @@ class PolicyActor:
 
     def __call__(self, obs, info):
         import torch
-
-        from repro.algos.evaluate import POLICY_STEPS
 
         if info["step"] == 0:
             self.u = torch.rand((POLICY_STEPS, obs.shape[0]), generator=self.generator,
@@ -119,15 +94,14 @@ def test_episode(run: CachedRun, index: int) -> tuple[int, PolicyActor]:
     uniform blocks of the episodes before it (their CAV counts from test.csv)."""
     import torch
 
-    from repro import runs
     from repro.algos import evaluate
 
     test = runs.read_run_csv(run.path, runs.TEST_CSV)
     if not 0 <= index < len(test):
         raise ValueError(f"{run.path.name}: no test episode {index} (test.csv has {len(test)})")
-    generator = evaluate.policy_generator(run.cfg.seed, evaluate.STREAM_TEST)
+    generator = evaluate.policy_generator(run.cfg.seed, STREAM_TEST)
     for n_cav in test["n_cav"].iloc[:index]:
-        torch.rand((evaluate.POLICY_STEPS, int(n_cav)), generator=generator, dtype=torch.float64)
+        torch.rand((POLICY_STEPS, int(n_cav)), generator=generator, dtype=torch.float64)
     return int(test["seed"].iloc[index]), PolicyActor(run.policy, generator)
 
 
@@ -153,8 +127,6 @@ def replay_test_episode(run: CachedRun, index: int, on_step) -> dict:
     import copy
 
     import numpy as np
-
-    from repro import runs
 
     test = runs.read_run_csv(run.path, runs.TEST_CSV)
     log = action_log_path(run.path, index)
@@ -197,8 +169,6 @@ def action_log_path(run_dir: Path, index: int) -> Path:
 
 def write_action_log(path: Path, actions: list) -> Path:
     """One row per policy step: the step and every CAV's proposed action (integers, so the bytes are exact)."""
-    from repro import runs
-
     n = len(actions[0]) if actions else 0
     lines = [",".join(["step", *(f"cav_{i}" for i in range(n))])]
     lines += [",".join([str(t), *(str(int(a)) for a in row)]) for t, row in enumerate(actions)]

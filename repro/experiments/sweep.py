@@ -28,6 +28,7 @@ from repro.experiments import registry
 from repro.experiments.cache import Cache, write_index
 from repro.experiments.errors import ReproUsageError
 from repro.experiments.specs import RunSpec, default_data_dir, get_budget
+from repro.protocol import power_seeds
 from repro.runs import RunStatus
 
 # A planned run's status besides the RunStatus values: complete, but a policy figure (Fig. 15) also needs
@@ -86,12 +87,11 @@ class Trainer:
 
         data_dir = Path(data_dir)
         for s in spec.lineage():  # parents first; a no-op for finished ones
-            mod = algorithms.get(s.config.algo).load_module()
             d = self.run_dir(s, data_dir)
             if not runs.is_trained(d):
-                mod.train(s.train_config(data_dir), d, progress=False)
+                algorithms.get(s.config.algo).train_entry()(s.train_config(data_dir), d, progress=False)
             if not runs.is_complete(d):
-                evaluate.test_run(d, progress=False)  # dispatches to the algorithm's own test if it has one
+                evaluate.test_run(d, progress=False)  # the algorithm's own test driver if its row declares one
         d = self.run_dir(spec, data_dir)
         if power and not (d / runs.POWER_CSV).exists():
             evaluate.power_test_run(d, progress=False)
@@ -431,8 +431,6 @@ def _power_episodes(p: PlannedRun, data_dir: Path) -> int:
     """The high-power test episodes a planned run still has to play (0 when it needs none or has it)."""
     if not registry.needs_power_test(p.spec) or (Path(data_dir) / "runs" / p.run_id / runs.POWER_CSV).exists():
         return 0
-    from repro.protocol import power_seeds
-
     return len(power_seeds(p.spec.config.algo))
 
 

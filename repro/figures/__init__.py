@@ -154,10 +154,13 @@ def table(n, budget: str = "full", out: Path | None = None, allow_partial: bool 
         return Built(paths)
     found = find_runs(art, budget, data_dir, allow_partial, need=RunStatus.COMPLETE)
     if art.metric == "leaderboard":  # the declared methods and every other algorithm of the cache
+        import pandas as pd
+
         from repro.experiments.leaderboard import leaderboard_frame
         from repro.figures import leaderboard as writer
 
-        df = leaderboard_frame(data_dir, art.panels[0], budget, art.test_set, artifact=art.id)
+        df = pd.concat([leaderboard_frame(data_dir, m, budget, art.test_set, artifact=art.id)
+                        for m in dict.fromkeys(g.mode for g in art.groups)], ignore_index=True)
     elif art.metric == "aggregate":  # IQM and probability of improvement over runs (rliable)
         from repro.figures import aggregate as writer
 

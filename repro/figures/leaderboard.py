@@ -18,9 +18,12 @@ def _cell(row, value: str, ci: str) -> str:
 
 
 def _rows(df):
+    from repro.figures.tables import MODE_TITLES
+
     for _, r in df.iterrows():
         seeds = f"{int(r.n_seeds)}" + (f" x {int(r.n_episodes) // max(int(r.n_seeds), 1)}" if r.n_seeds else "")
-        yield [str(r.method), seeds] + [_cell(r, v, c) if r.n_seeds else "not tested yet" for _, v, c in CELLS]
+        yield [MODE_TITLES.get(r["mode"], r["mode"]), str(r.method), seeds] + \
+            [_cell(r, v, c) if r.n_seeds else "not tested yet" for _, v, c in CELLS]
 
 
 def title(art, df) -> str:
@@ -30,7 +33,7 @@ def title(art, df) -> str:
 
 
 def markdown(art, df, missing=()) -> str:
-    head = ["method", "seeds x episodes"] + [c[0] for c in CELLS]
+    head = ["mode", "method", "seeds x episodes"] + [c[0] for c in CELLS]
     lines = [f"# {title(art, df)}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     lines += ["| " + " | ".join(cells) + " |" for cells in _rows(df)]
     if missing:
@@ -39,8 +42,8 @@ def markdown(art, df, missing=()) -> str:
 
 
 def latex(art, df) -> str:
-    lines = [r"\begin{tabular}{l" + "r" * (len(CELLS) + 1) + "}", r"\hline",
-             " & ".join(["method", "seeds"] + [c[0] for c in CELLS]) + r" \\", r"\hline"]
+    lines = [r"\begin{tabular}{ll" + "r" * (len(CELLS) + 1) + "}", r"\hline",
+             " & ".join(["mode", "method", "seeds"] + [c[0] for c in CELLS]) + r" \\", r"\hline"]
     lines += [" & ".join(c.replace("_", r"\_") for c in cells) + r" \\" for cells in _rows(df)]
     lines += [r"\hline", r"\end{tabular}"]
     return "\n".join(lines) + "\n"
@@ -49,7 +52,7 @@ def latex(art, df) -> str:
 def rich_table(art, df):
     from rich.table import Table
 
-    t = Table("Method", "Seeds x episodes", *(c[0] for c in CELLS), title=title(art, df))
+    t = Table("Mode", "Method", "Seeds x episodes", *(c[0] for c in CELLS), title=title(art, df))
     for cells in _rows(df):
         t.add_row(*cells)
     return t

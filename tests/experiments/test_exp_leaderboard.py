@@ -30,11 +30,12 @@ def test_the_rows_are_the_declared_methods_reference_first_with_re_derived_numbe
     df = leaderboard_frame(cache, "hard", budget="smoke", n_boot=200)
     assert list(df.columns) == COLUMNS
     assert df.method.iloc[0] == art.reference
-    assert set(df.method) == {g.label for g in art.groups}
+    hard = [g for g in art.groups if g.mode == "hard"]
+    assert set(df.method) == {g.label for g in hard}
     found = find_runs(art, "smoke", cache, allow_partial=True)
     ref = found.records[("hard", art.reference)]
     ref_scores = np.array([t["return"].mean() for t in _tests(ref)])
-    for g in art.groups:
+    for g in hard:
         row = df[df.method == g.label].iloc[0]
         tests = _tests(found.records[("hard", g.label)])
         assert row.n_seeds == len(tests) and row.algo == g.specs[0].config.algo

@@ -70,8 +70,10 @@ def test_run_counts_and_sharing():
     assert len(runs_of("tableS3") - runs_of("table3")) == 18  # the coded runs; the standard ones are Table III's
     assert len(runs_of("tableS5") - runs_of("table3")) == 9  # BenchMARL's MAPPO; our MAPPO's are Table III's
     # + stored-action supplement, fig16, coded benchmarks, Table II as coded, the baseline at 10 seeds (tableS6),
-    # BenchMARL's MAPPO
-    assert len(runs_of(*registry.ARTIFACTS)) == 18 + 12 + 3 + 72 + 114 + 9 + 18 + 18 + 72 + 21 + 9
+    # BenchMARL's MAPPO; the leaderboard: every algorithm of the table at Table III's 10 seeds (BenchMARL's MAPPO:
+    # 7 seeds beyond tableS5's 3, per mode), the rest Table III's runs
+    assert len(runs_of("leaderboard") - runs_of("table3") - runs_of("tableS5")) == 7 * 3
+    assert len(runs_of(*registry.ARTIFACTS)) == 18 + 12 + 3 + 72 + 114 + 9 + 18 + 18 + 72 + 21 + 9 + 21
 
 
 def test_table2_as_coded_is_the_legacy_supervisor_at_every_horizon():

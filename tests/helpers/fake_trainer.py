@@ -14,6 +14,7 @@ from pathlib import Path
 
 from repro import algorithms, runs
 from repro.experiments.sweep import Trainer
+from repro.protocol import power_seeds
 from repro.runs import RunStatus
 
 TEST_EPISODES = 30
@@ -103,7 +104,7 @@ def write_fake_run(run_dir: Path, spec, parent_dir: Path | None = None, episodes
                 # every field, as a real manifest has
                 "config": dataclasses.asdict(spec.train_config(run_dir.parent.parent)),
                 "status": RunStatus.COMPLETE if trained else RunStatus.RUNNING, "episodes_done": n_ep,
-                **({"eval_only": True} if algorithms.get(cfg.algo).eval_only else {}),  # as a real MPC manifest
+                **({"eval_only": True} if not algorithms.get(cfg.algo).learns else {}),  # as a real MPC manifest
                 "wall_time_s": 1.0, "steps_per_s": 1000.0}
     runs.atomic_write_text(run_dir / runs.MANIFEST, json.dumps(manifest, indent=1))
     if trained and test:
@@ -128,7 +129,6 @@ def _fake_episodes(spec, seeds, offset: int):
 
 def write_fake_power(run_dir: Path, spec) -> None:
     """A made-up high-power test set (test_power.csv) with the real set's seeds."""
-    from repro.protocol import power_seeds
 
     df, _ = _fake_episodes(spec, power_seeds(spec.config.algo), 2)
     runs.atomic_write_text(Path(run_dir) / runs.POWER_CSV, df.to_csv(index=False))
