@@ -39,9 +39,18 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "N
 
 
 def limit_threads() -> None:
-    """One core per run: N runs on N cores beat one run fighting for them."""
+    """One core per run: N runs on N cores beat one run fighting for them.
+
+    numba reads NUMBA_NUM_THREADS again at every compilation and refuses a new value once its thread pool is
+    running (a parallel kernel ran in this process, e.g. the bootstrap's): a process that has imported numba is
+    limited through ``numba.set_num_threads`` instead of its environment."""
+    import sys
+
     for v in _THREAD_VARS:
-        os.environ[v] = "1"
+        if v != "NUMBA_NUM_THREADS" or "numba" not in sys.modules:
+            os.environ[v] = "1"
+    if "numba" in sys.modules:
+        sys.modules["numba"].set_num_threads(1)
     try:
         import torch
 

@@ -191,3 +191,23 @@ def test_each_finished_run_is_logged_with_the_sweep_eta(tmp_path, capsys):
 def test_eta_is_the_rate_so_far_over_what_is_left():
     assert _eta_s(600.0, 1, 4) == 1800.0  # a quarter in 10 min: 30 min to go
     assert _eta_s(600.0, 0, 4) is None and _eta_s(600.0, 4, 4) is None and _eta_s(1.0, 0, 0) is None
+
+
+def test_limiting_threads_after_a_parallel_kernel_keeps_numba_compiling(tmp_path):
+    """run_one limits the threads of its own process; after numba's pool runs (the bootstrap's parallel kernel)
+    a changed NUMBA_NUM_THREADS would make every later compilation raise: a fresh process shows it does not."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import numpy as np, numba\n"
+            "from repro.bootstrap_kernel import resample_sums\n"
+            "resample_sums(np.ones(4), 3, np.uint64(1))\n"
+            "from repro.experiments.sweep import limit_threads\n"
+            "limit_threads()\n"
+            "f = numba.njit(lambda x: x + 1)\n"
+            "assert f(1) == 2 and numba.get_num_threads() == 1\n")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    env.pop("NUMBA_NUM_THREADS", None)
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
