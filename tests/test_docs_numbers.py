@@ -15,6 +15,7 @@ import pytest
 from repro.experiments import claims as claims_ledger
 from repro.experiments.compare import DISCUSSION_MARKER, SUMMARY_END
 from repro.experiments.paper_numbers import NOTES, TABLE_CELLS
+from repro.experiments.results import METHOD_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
 SECTION = "## Discussion: Table III and Fig. 13-14"
@@ -229,7 +230,8 @@ def source_rows(name: str) -> list[list[float]]:
             if key not in last or int(r["epoch"]) > int(last[key]["epoch"]):
                 last[key] = r
         rows = list(last.values())
-    out = [[v for cell in r.values() if cell for v in _numbers(cell)] for r in rows]
+    # a table's method columns say which method a row is (algo, w_c, tn, ...): identifiers, not results to quote
+    out = [[v for c, cell in r.items() if cell and c not in METHOD_COLUMNS for v in _numbers(cell)] for r in rows]
     if rows and "seed" in rows[0]:
         decimal = [c for c in rows[0] if any("." in (r[c] or "") and _numbers(r[c]) for r in rows)]
         keys = [c for c in rows[0] if c not in set(decimal) | {"seed", "run_id"}]

@@ -34,8 +34,9 @@ CELL_VERDICTS = (CONSISTENT, OUTSIDE, NOT_JUDGED, NOT_RUN)
 
 
 def table_results(data_dir: Path, budget: str = "full") -> dict:
-    """(table, mode, method, metric) -> (row of the generated table, seeds declared for the cell)."""
-    from repro.experiments.results import declared_seeds, find_runs, table_frame
+    """(table, mode, method key, metric) -> (row of the generated table, seeds declared for the cell): keyed by the
+    row's structured method columns (:func:`repro.experiments.results.method_key`), not its label."""
+    from repro.experiments.results import METHOD_COLUMNS, declared_seeds, find_runs, method_key, table_frame
     from repro.runs import POWER_CSV, TEST_CSV, prefetch_run_files
 
     out = {}
@@ -48,7 +49,8 @@ def table_results(data_dir: Path, budget: str = "full") -> dict:
         df = table_frame(art, found[tid])  # the tables' own rows, so the CIs agree
         declared = declared_seeds(art)
         for row in df.itertuples(index=False):
-            out[(tid, row.mode, row.method, row.metric)] = (row, declared[(row.mode, row.method)])
+            key = method_key({c: getattr(row, c) for c in METHOD_COLUMNS})
+            out[(tid, row.mode, key, row.metric)] = (row, declared[(row.mode, row.method)])
     return out
 
 
@@ -100,10 +102,24 @@ def cell_verdict(metric: str, paper: float, row, declared: int = len(SEEDS), rou
     return cell_text(row, declared), f"[{lo:.3f}, {hi:.3f}]", f"{row.mean - paper:+.2f}", verdict
 
 
-def _cell(results: dict, key):
-    """(row, declared, rounding, ratio row) of a table cell for :func:`cell_verdict`."""
-    t, mode, method, metric = key
-    row, declared = results.get(key, (None, len(SEEDS)))
+def method_of(table: str, mode: str, label: str) -> tuple:
+    """The structured method key of a paper cell's row: the method the table's artifact declares under the paper's
+    row label (the paper prints labels; the join is on what the runs are)."""
+    from repro.experiments.results import method_key, spec_method_fields
+
+    for g in registry.get(table).groups:
+        if (g.mode, g.label) == (mode, label):
+            return method_key(spec_method_fields(g.specs[0]))
+    raise KeyError((table, mode, label))
+
+
+def _cell(results: dict, key, table: str | None = None):
+    """(row, declared, rounding, ratio row) of the paper's table cell ``key`` for :func:`cell_verdict`, our row
+    taken from ``table`` (default: the paper's own)."""
+    t, mode, label, metric = key
+    t = table or t
+    method = method_of(t, mode, label)
+    row, declared = results.get((t, mode, method, metric), (None, len(SEEDS)))
     ratio = results.get((t, mode, method, "decision_time_per_sim_step"), (None,))[0]
     return row, declared, rounding_of(key), ratio
 
@@ -157,7 +173,7 @@ def scorecard(data_dir: Path, budget: str = "full", ledger=None) -> str:
         if t != "table2" or method == "bs":
             continue
         ours = cell_verdict(metric, paper, *_cell(results, key))[0]
-        coded, interval, diff, verdict = cell_verdict(metric, paper, *_cell(results, ("tableS2",) + key[1:]))
+        coded, interval, diff, verdict = cell_verdict(metric, paper, *_cell(results, key, table="tableS2"))
         _count(legacy, verdict)
         lines.append(f"| {mode} | {METRIC[metric]} | {method} | {paper:g} | {ours} | {coded} | {interval} | {diff} "
                      f"| {verdict} |")

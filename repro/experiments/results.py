@@ -28,7 +28,11 @@ from repro.runs import EVALS_CSV, TRAIN_CSV, RunRecord, RunStatus
 
 SMOOTH_WINDOW = 10
 CURVE_COLUMNS = ["panel", "series", "epoch", "mean", "std", "n_seeds"]
-TABLE_COLUMNS = ["mode", "method", "metric", "mean", "ci_low", "ci_high", "upper_bound_0_events", "n_seeds",
+METHOD_COLUMNS = ("algo", "variant", "reward", "w_c", "tn", "supervisor_mode", "stored_action", "lanes",
+                  "curriculum")
+"""The columns that say which method a table row is, from its runs' config (the scorecard joins on them)."""
+TABLE_COLUMNS = ["mode", "method", *METHOD_COLUMNS, "metric", "mean", "ci_low", "ci_high", "upper_bound_0_events",
+                 "n_seeds",
                  "n_distinct_seed_outcomes", "n_episodes", "seed_means"]
 # metric -> test.csv column
 SEED_MEAN_FORMAT = "%.6f"
@@ -236,7 +240,8 @@ def table_frame(art: registry.Artifact, found: Found, n_boot: int = 10_000):
         tests = [r.power_episodes() if art.test_set == "power" else r.test_episodes() for r in recs]
         distinct = distinct_seed_tests(tests)
         for metric in table_metrics(art):
-            row = {"mode": g.mode, "method": g.label, "metric": metric, "mean": np.nan, "ci_low": np.nan,
+            row = {"mode": g.mode, "method": g.label, **spec_method_fields(g.specs[0]), "metric": metric,
+                   "mean": np.nan, "ci_low": np.nan,
                    "ci_high": np.nan, "upper_bound_0_events": np.nan, "n_seeds": len(recs),
                    "n_distinct_seed_outcomes": len(distinct), "n_episodes": 0, "seed_means": ""}
             if metric in TIMING_METRICS:
@@ -263,6 +268,33 @@ def table_frame(art: registry.Artifact, found: Found, n_boot: int = 10_000):
                         row["upper_bound_0_events"] = zero_event_upper_bound(row["n_episodes"])
             rows.append(row)
     return pd.DataFrame(rows, columns=TABLE_COLUMNS)
+
+
+def method_fields(config, curriculum: bool | None = None) -> dict:
+    """:data:`METHOD_COLUMNS` of a run config (a config dataclass or a manifest's dict): what the method is, without
+    its seed; fields an algorithm's config does not have are empty (a supervisor's fields only with a horizon).
+    ``curriculum``: whether it starts from a parent run (default: the config's ``init_from`` says; a declared
+    spec's parent is the spec's, not its config's)."""
+    get = config.get if isinstance(config, dict) else (lambda k, d=None: getattr(config, k, d))
+    supervised = get("tn") is not None
+    return {"algo": get("algo", ""), "variant": get("variant", "") or "", "reward": get("reward", "") or "",
+            "w_c": get("w_c"), "tn": get("tn"), "supervisor_mode": (get("supervisor_mode", "paper") or "paper")
+            if supervised else "", "stored_action": (get("stored_action", "") or "") if supervised else "",
+            "lanes": get("lanes", 1) or 1,
+            "curriculum": get("init_from") is not None if curriculum is None else bool(curriculum)}
+
+
+def spec_method_fields(spec) -> dict:
+    """:func:`method_fields` of a declared run."""
+    return method_fields(spec.config, curriculum=spec.parent is not None)
+
+
+def method_key(fields: dict) -> tuple:
+    """A method's identity as a join key: its :data:`METHOD_COLUMNS` in order (NaN-free: None and "" as "")."""
+    import math
+
+    return tuple("" if v is None or (isinstance(v, float) and math.isnan(v)) else v
+                 for v in (fields[c] for c in METHOD_COLUMNS))
 
 
 def bootstrap_key(statistic: str, run_ids) -> str:

@@ -106,7 +106,7 @@ def check(data_dir: Path | str | None = None, path: Path | str | None = None, bu
           missing_ok: bool = False, bounds: list[Bound] | None = None) -> list[Violation]:
     """Every bound (of the file ``path``, default: the data directory's; or the parsed ``bounds``) the cache
     violates: a value outside [min, max], or a missing run unless ``missing_ok``."""
-    from repro.experiments.compare import curve_finals_for, table_results
+    from repro.experiments.compare import curve_finals_for, method_of, table_results
 
     data_dir = Path(data_dir) if data_dir is not None else default_data_dir(budget)
     bounds = bounds if bounds is not None else load(path if path is not None else default_path(data_dir))
@@ -115,7 +115,10 @@ def check(data_dir: Path | str | None = None, path: Path | str | None = None, bu
     out = []
     for b in bounds:
         if b.series is None:
-            row, _ = tables.get((b.artifact, b.mode, b.method, b.metric), (None, 0))
+            try:  # a band names the table's row label; the rows are keyed by what their runs are
+                row, _ = tables.get((b.artifact, b.mode, method_of(b.artifact, b.mode, b.method), b.metric), (None, 0))
+            except KeyError:  # a label the table does not declare
+                row = None
             value = None if row is None or row.n_seeds == 0 or math.isnan(row.mean) else float(row.mean)
         else:
             f = finals.get((b.artifact, b.mode, b.series))
@@ -139,7 +142,8 @@ def suggest(artifact_id: str, data_dir: Path | str | None = None, budget: str = 
         raise ValueError(f"{art.id} is a figure; bands are suggested for tables")
     data_dir = Path(data_dir) if data_dir is not None else default_data_dir(budget)
     out = []
-    for (tid, mode, method, metric), (row, declared) in table_results(data_dir, budget).items():
+    for (tid, mode, _, metric), (row, declared) in table_results(data_dir, budget).items():
+        method = row.method  # the band names the row by its label, as the table prints it
         if tid != art.id or row.n_seeds < declared or math.isnan(row.mean):
             continue
         if metric == "decision_time_ms":

@@ -187,3 +187,22 @@ max = 2.0
     assert p.read_text().startswith("# leading comment\n")
     assert bounds[0].artifact == "fig9" and bounds[1:] == new == tolerances.suggest("table1", cache, "smoke")
     assert tolerances.rewrite("table1", cache, path=p, budget="smoke") == new and tolerances.load(p) == bounds
+
+
+def test_the_scorecard_joins_paper_cells_on_what_the_runs_are():
+    """Every paper cell names a row label; its join key is the declared method's structured columns, distinct within
+    a table (so a relabelled row still finds its numbers, and two labels of one method could not)."""
+    from repro.experiments import compare, registry
+    from repro.experiments.paper_numbers import TABLE_CELLS
+    from repro.experiments.results import METHOD_COLUMNS, method_key, spec_method_fields
+
+    for t, mode, label, _ in TABLE_CELLS:
+        key = compare.method_of(t, mode, label)
+        assert len(key) == len(METHOD_COLUMNS)
+        group = next(g for g in registry.get(t).groups if (g.mode, g.label) == (mode, label))
+        assert key == method_key(spec_method_fields(group.specs[0]))
+    for tid in {k[0] for k in TABLE_CELLS} | {"tableS2"}:
+        keys = [(g.mode, method_key(spec_method_fields(g.specs[0]))) for g in registry.get(tid).groups]
+        assert len(keys) == len(set(keys)), tid
+    # Table II and its legacy twin: same labels, different methods (the supervisor's mode)
+    assert compare.method_of("table2", "hard", "bs + T_n=8") != compare.method_of("tableS2", "hard", "bs + T_n=8")
