@@ -148,6 +148,14 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
+def configured_by(config: str) -> str:
+    """The name of the built-in algorithm whose config dataclass is ``repro.algos.config:<config>``: a config class
+    reads its ``algo`` from the table, which holds every algorithm name once."""
+    path = f"repro.algos.config:{config}"
+    (name,) = [a.name for a in BUILTIN if a.config == path]
+    return name
+
+
 def get(name: str) -> Algorithm:
     """The table entry of ``name`` (ValueError naming the choices otherwise)."""
     table = _table()

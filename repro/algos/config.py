@@ -120,9 +120,9 @@ class A2CConfig(RunConfig):
 class TrainConfig(A2CConfig, RMSpropConfig):
     """MA2C, the paper's baseline: the A2C update with RMSprop."""
 
-    ALGO: ClassVar[str] = "ma2c"
+    ALGO: ClassVar[str] = algorithms.configured_by("TrainConfig")
 
-    algo: str = "ma2c"
+    algo: str = ALGO
     """Learning algorithm: ma2c (the paper's baseline, shared actor-critic with action masking)."""
     stored_action: str = "proposed"
     """Action the update learns from when the supervisor is on: proposed (the policy's sample; the supervisor is
@@ -160,9 +160,9 @@ class BenchmarkConfig(RunConfig):
 class MAA2CConfig(BenchmarkConfig, A2CConfig, RMSpropConfig):
     """MAA2C: MA2C's A2C update with RMSprop on a plain network, unmasked."""
 
-    ALGO: ClassVar[str] = "maa2c"
+    ALGO: ClassVar[str] = algorithms.configured_by("MAA2CConfig")
 
-    algo: str = "maa2c"
+    algo: str = ALGO
     """Learning algorithm: maa2c (benchmark: MA2C's A2C on a plain 25-128-128 shared trunk, no masking)."""
 
 
@@ -199,13 +199,13 @@ class MAPPOConfig(VariantConfig, A2CConfig, RMSpropConfig):
     """MAPPO: lr is the actor's learning rate (standard: Adam; coded: RMSprop); an episode is one update of the
     coded variant (one step per agent), one of batch_episodes of the standard variant's updates."""
 
-    ALGO: ClassVar[str] = "mappo"
+    ALGO: ClassVar[str] = algorithms.configured_by("MAPPOConfig")
     VARIANT_DEFAULTS: ClassVar[dict] = {
         "standard": {"grad_clip": 10.0, **MAPPO_STANDARD_ONLY},
         "coded": {"grad_clip": 5.0, "rms_alpha": 0.99, "rms_eps": 1e-8, "target_update_every": 3},
     }
 
-    algo: str = "mappo"
+    algo: str = ALGO
     """Learning algorithm: mappo (benchmark: PPO actor shared by the CAVs; standard: centralised V, GAE, several
     epochs per batch; coded: Q(s,a) critic, old policy refreshed every 3 episodes)."""
     variant: str = "standard"
@@ -258,10 +258,10 @@ class MAACKTRConfig(VariantConfig, A2CConfig):
     """MAACKTR: the A2C update with K-FAC (value_coef 1 as the authors' code, whose vf_coef 0.5 is unused); an
     episode is one K-FAC step of the standard variant, one per agent of the coded variant."""
 
-    ALGO: ClassVar[str] = "maacktr"
+    ALGO: ClassVar[str] = algorithms.configured_by("MAACKTRConfig")
     VARIANT_DEFAULTS: ClassVar[dict] = {"standard": {"lr": 0.25}, "coded": {"lr": 5e-4}}
 
-    algo: str = "maacktr"
+    algo: str = ALGO
     """Learning algorithm: maacktr (benchmark: A2C on a plain 25-128-128 shared trunk, K-FAC natural gradient)."""
     variant: str = "standard"
     """Implementation: standard (K-FAC at its published step size lr 0.25, one step per episode on all agents'
@@ -310,9 +310,9 @@ class BenchMARLMAPPOConfig(BenchmarkConfig):
     frames, the most steps our 20,000-episode runs can take; :meth:`max_frames`); ``eval_every`` counts training
     episodes, as ours."""
 
-    ALGO: ClassVar[str] = "benchmarl-mappo"
+    ALGO: ClassVar[str] = algorithms.configured_by("BenchMARLMAPPOConfig")
 
-    algo: str = "benchmarl-mappo"
+    algo: str = ALGO
     """Learning algorithm: benchmarl-mappo (BenchMARL's MAPPO on the merge task, repro.interop; needs the interop
     extra)."""
     lanes: int = 1
@@ -372,9 +372,9 @@ HESSIANS = ("gauss-newton", "limited-memory", "exact")
 
 @dataclass
 class MPCConfig(RunConfig):
-    ALGO: ClassVar[str] = "mpc"
+    ALGO: ClassVar[str] = algorithms.configured_by("MPCConfig")
 
-    algo: str = "mpc"
+    algo: str = ALGO
     """Algorithm: mpc (the paper's nonlinear MPC benchmark; evaluation only, nothing is trained)."""
     seed: int = 0
     """Run seed: seeds the MPC's prediction noise of the HDVs (see prediction_noise)."""
