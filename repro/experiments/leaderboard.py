@@ -1,10 +1,11 @@
 """The leaderboard: every algorithm with complete cached runs of a density, one row each, beside the paper's
 proposed method (bs + T_n = 8), tested by the paper's protocol (DECISIONS.md §2).
 
-The rows are the methods the ``leaderboard`` artifact declares (Table III's: bs + T_n = 8, the MARL benchmarks,
-the MPC) and then every other algorithm of the cache, one row per configuration its complete runs share (seeds
-apart): an algorithm registered by a plugin (``repro.algorithms`` entry points) or of another library appears
-as soon as its runs are tested, with no declaration.  Per row: collision rate, average speed and test return,
+The rows are the methods the ``leaderboard`` artifact declares (every algorithm of the table under the paper's
+protocol: bs + T_n = 8, the MARL benchmarks, the MPC, a plugin's row) and then every other algorithm of the cache,
+one row per configuration its complete runs share (seeds apart).  A declared algorithm none of whose declared runs
+is cached shows the runs it has instead (a plugin trained with ``--episodes 20``, say), so an algorithm appears as
+soon as its runs are tested.  Per row: collision rate, average speed and test return,
 each the pooled mean over seeds x test episodes with its two-level bootstrap 95 % CI (as the tables); the IQM of
 the runs' mean test returns with its stratified bootstrap CI; and P(improvement), the probability that a run of
 the row scores a higher mean test return than a run of bs + T_n = 8, with its CI (rliable).
@@ -79,8 +80,12 @@ def leaderboard_frame(data_dir: Path, mode: str, budget: str = "full", test_set:
     found = find_runs(art, budget, data_dir, allow_partial=True, need=RunStatus.COMPLETE, running=False)
     rows = [(g.label, found.records.get((g.mode, g.label), [])) for g in art.groups if g.mode == mode]
     rows.sort(key=lambda r: r[0] != art.reference)  # the reference first, then the declared order
-    declared = {s.config.algo for g in art.groups for s in g.specs}
-    rows += _others(Path(data_dir), mode, declared)
+    algo_of = {g.label: g.specs[0].config.algo for g in art.groups if g.mode == mode}
+    # an algorithm whose declared runs are not cached (a plugin trained at another budget, say) shows the runs it has
+    untested = {algo_of[label] for label, recs in rows if not recs}
+    others = _others(Path(data_dir), mode, {s.config.algo for g in art.groups for s in g.specs} - untested)
+    shown = {recs[0].config.get("algo") for _, recs in others}
+    rows = [(label, recs) for label, recs in rows if recs or algo_of[label] not in shown] + others
     name = TEST_SETS[test_set]
     tests = {label: [r.read_file(name) for r in recs if (r.path / name).is_file()] for label, recs in rows}
     scores = {label: np.array([t["return"].to_numpy(dtype=float).mean() for t in ts]) for label, ts in tests.items()}

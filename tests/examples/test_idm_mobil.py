@@ -44,6 +44,15 @@ def test_train_eval_sweep_and_the_index(tmp_path, capsys):
     evals = runs.read_run_csv(run_dir, runs.EVALS_CSV)
     assert len(evals) == 2 * 3 and evals["return"].nunique() == 3  # a fixed controller: the same 3 episodes twice
 
+    # trained at 20 episodes, not the declared budget: the leaderboard lists the runs it has
+    from repro.experiments.leaderboard import leaderboard_frame
+
+    board = tmp_path / "board"
+    (board / "runs").mkdir(parents=True)
+    (board / "runs" / run_dir.name).symlink_to(run_dir, target_is_directory=True)
+    row = leaderboard_frame(board, "easy", n_boot=100).set_index("algo").loc["idm-mobil"]
+    assert row.n_seeds == 1 and row.n_episodes == 30 and row.collision_rate == summary["collision_rate"]["mean"]
+
     data = tmp_path / "data"
     data.mkdir()
     assert main(["sweep", "leaderboard", "--budget", "smoke", "--algo", "idm-mobil", "--data-dir", str(data),

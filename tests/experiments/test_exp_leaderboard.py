@@ -74,3 +74,22 @@ def test_a_mode_without_runs_lists_the_declared_methods_untested(tmp_path):
     (tmp_path / "runs").mkdir()
     df = leaderboard_frame(tmp_path, "hard", budget="smoke", n_boot=50)
     assert (df.n_seeds == 0).all() and df.collision_rate.isna().all()
+
+
+def test_an_algorithm_without_its_declared_runs_shows_the_runs_it_has(cache):
+    """A declared algorithm whose declared runs are not cached (e.g. a plugin trained with --episodes 20) is listed
+    by the runs it has, one row per configuration, in place of its empty declared row."""
+    art = registry.get("leaderboard", "table")
+    recs = find_runs(art, "smoke", cache, allow_partial=True).records[("hard", "MAPPO")]
+    keep = recs[0].path
+    other = cache / "runs" / "mappo-hard-other-budget"
+    shutil.copytree(keep, other)
+    manifest = json.loads((other / runs.MANIFEST).read_text())
+    manifest["config"] = {**manifest["config"], "episodes": 20}
+    manifest["run_id"] = other.name
+    (other / runs.MANIFEST).write_text(json.dumps(manifest))
+    for r in recs:
+        shutil.rmtree(r.path)
+    df = leaderboard_frame(cache, "hard", budget="smoke", n_boot=100)
+    mappo = df[df.algo == "mappo"]
+    assert len(mappo) == 1 and mappo.iloc[0].n_seeds == 1 and not np.isnan(mappo.iloc[0].collision_rate)
