@@ -628,63 +628,61 @@ def _memo_checked(path: Path, spec: RunFile, fix: str):
 
 class _FrameMemo:
     """The checked frames of the run files this process has read, by their path and bytes (length and CRC-32, so
-    a rewritten file is a new key), the least recently used dropped past
-    ``max_bytes``.  A command that reads a run's file twice (``repro compare``: a table, then the claims ledger)
-    parses and checks it once; readers get copies, so none can change another's."""
+    a rewritten file is a new key), the least recently used dropped past ``max_bytes``.  A command that reads a
+    run's file twice (``repro compare``: a table, then the claims ledger) parses and checks it once; readers get
+    copies, so none can change another's."""
 
     def __init__(self, max_bytes: int = 1 << 30):
         import collections
-        import threading
 
         self.max_bytes, self.bytes, self._frames = max_bytes, 0, collections.OrderedDict()
-        self._lock = threading.Lock()  # prefetch_run_files fills it from threads
 
     def get(self, key):
-        with self._lock:
-            kept = self._frames.get(key)
-            if kept is None:
-                return None
-            self._frames.move_to_end(key)
-            return kept[0]
+        kept = self._frames.get(key)
+        if kept is None:
+            return None
+        self._frames.move_to_end(key)
+        return kept[0]
 
     def put(self, key, frame, size: int) -> None:
         """Keep ``frame`` under ``key``; ``size``: its bytes, about (the file's text length: a numeric frame holds
         about as many bytes as its CSV text, and pandas' own count costs more than the read)."""
-        with self._lock:
-            if size > self.max_bytes or key in self._frames:
-                return
-            self._frames[key] = frame, size
-            self.bytes += size
-            while self.bytes > self.max_bytes:
-                _, (_, old_size) = self._frames.popitem(last=False)
-                self.bytes -= old_size
-
-    def clear(self) -> None:
-        with self._lock:
-            self._frames.clear()
-            self.bytes = 0
+        if size > self.max_bytes or key in self._frames:
+            return
+        self._frames[key] = frame, size
+        self.bytes += size
+        while self.bytes > self.max_bytes:
+            _, (_, old_size) = self._frames.popitem(last=False)
+            self.bytes -= old_size
 
 
 _CHECKED_FRAMES = _FrameMemo()
 
 
-def prefetch_run_files(files, workers: int | None = None) -> None:
-    """Read and check the run files ``files`` ((RunRecord, file name) pairs) in ``workers`` processes (default: one
-    per core) into this process's memo, so the readers that follow find them parsed: parsing a CSV holds the GIL,
-    so threads would not overlap it.  A damaged or missing file is left for its reader to report."""
+def in_worker_processes(fn, jobs: list, min_jobs_per_worker: int, workers: int | None = None) -> list:
+    """``fn`` of every job in forked worker processes, one per core (default), in job order; [] when there are too
+    few jobs for the workers to pay for themselves (the caller then does them in turn).  For reading run files:
+    parsing a CSV holds the GIL, so threads would not overlap it.  fork: the workers inherit the imported modules,
+    and ``fn`` must run only numpy / pandas code (no threads of ours)."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
+    workers = workers or os.cpu_count() or 1
+    if workers < 2 or len(jobs) < min_jobs_per_worker * workers:
+        return []
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
+        return list(pool.map(fn, jobs, chunksize=max(1, len(jobs) // (4 * workers))))
+
+
+def prefetch_run_files(files, workers: int | None = None) -> None:
+    """Read and check the run files ``files`` ((RunRecord, file name) pairs) in worker processes
+    (:func:`in_worker_processes`) into this process's memo, so the readers that follow find them parsed.  A damaged
+    or missing file is left for its reader to report."""
     jobs = list({(str(rec.path), name): (str(rec.path), name) for rec, name in files
                  if (rec.path / name).is_file()}.values())
-    workers = workers or os.cpu_count() or 1
-    if workers < 2 or len(jobs) < 8 * workers:
-        return  # not worth the workers: the readers read them in turn
-    # fork: the workers inherit the imported modules and run only pandas code
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
-        for done in pool.map(_read_in_worker, jobs, chunksize=max(1, len(jobs) // (4 * workers))):
-            if done is not None:
-                _CHECKED_FRAMES.put(*done)
+    for done in in_worker_processes(_read_in_worker, jobs, min_jobs_per_worker=8, workers=workers):
+        if done is not None:
+            _CHECKED_FRAMES.put(*done)
 
 
 def _read_in_worker(job):

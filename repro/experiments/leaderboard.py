@@ -20,7 +20,8 @@ from repro.experiments import registry
 from repro.metrics import METRICS
 from repro.runs import POWER_CSV, TEST_CSV, RunStatus
 
-COLUMNS = ["mode", "method", "algo", "variant", "tn", "supervisor_mode", "test_set", "n_seeds", "n_episodes",
+_METHOD = ("algo", "variant", "tn", "supervisor_mode")  # the method columns shown (of results.METHOD_COLUMNS)
+COLUMNS = ["mode", "method", *_METHOD, "test_set", "n_seeds", "n_episodes",
            "collision_rate", "collision_ci_low", "collision_ci_high", "avg_speed", "speed_ci_low", "speed_ci_high",
            "return", "return_ci_low", "return_ci_high", "iqm_return", "iqm_ci_low", "iqm_ci_high",
            "p_improvement", "p_improvement_ci_low", "p_improvement_ci_high"]
@@ -28,12 +29,6 @@ TEST_SETS = {"paper": TEST_CSV, "power": POWER_CSV}
 _METRICS = tuple((short, METRICS[name].column, name)  # (column prefix, test-episode column, metric)
                  for short, name in (("collision", "collision_rate"), ("speed", "avg_speed"), ("return", "return")))
 _IGNORED = ("seed", "init_from")  # a method's runs differ in these (the curriculum parent is per seed)
-
-
-def method_fields(config: dict) -> dict:
-    """The structured columns that say which method a run is (its config's algo, variant, tn, supervisor)."""
-    return {"algo": config.get("algo", ""), "variant": config.get("variant", ""), "tn": config.get("tn"),
-            "supervisor_mode": config.get("supervisor_mode", "paper") if config.get("tn") is not None else ""}
 
 
 def _others(data_dir: Path, mode: str, declared_algos: set) -> list[tuple[str, list]]:
@@ -72,15 +67,23 @@ def leaderboard_frame(data_dir: Path, mode: str, budget: str = "full", test_set:
     import pandas as pd
 
     from repro import stats
-    from repro.experiments.results import bootstrap_key, distinct_seed_tests, find_runs, method_bootstrap
+    from repro.experiments.results import (
+        bootstrap_key,
+        distinct_seed_tests,
+        find_runs,
+        method_bootstrap,
+        method_fields,
+        spec_method_fields,
+    )
 
     if test_set not in TEST_SETS:
         raise ValueError(f"unknown test set {test_set!r}; choose one of {', '.join(TEST_SETS)}")
     art = registry.get(artifact)
     found = find_runs(art, budget, data_dir, allow_partial=True, need=RunStatus.COMPLETE, running=False)
-    rows = [(g.label, found.records.get((g.mode, g.label), [])) for g in art.groups if g.mode == mode]
+    group = {g.label: g for g in art.groups if g.mode == mode}
+    rows = [(label, found.records.get((mode, label), [])) for label in group]
     rows.sort(key=lambda r: r[0] != art.reference)  # the reference first, then the declared order
-    algo_of = {g.label: g.specs[0].config.algo for g in art.groups if g.mode == mode}
+    algo_of = {label: g.specs[0].config.algo for label, g in group.items()}
     # an algorithm whose declared runs are not cached (a plugin trained at another budget, say) shows the runs it has
     untested = {algo_of[label] for label, recs in rows if not recs}
     others = _others(Path(data_dir), mode, {s.config.algo for g in art.groups for s in g.specs} - untested)
@@ -92,9 +95,9 @@ def leaderboard_frame(data_dir: Path, mode: str, budget: str = "full", test_set:
     ref = scores.get(art.reference, np.array([]))
     out = []
     for label, recs in rows:
-        row = {"mode": mode, "method": label, **method_fields(recs[0].config if recs else
-                                                            _declared_config(art, mode, label)),
-               "test_set": test_set, "n_seeds": len(tests[label]), "n_episodes": 0}
+        fields = method_fields(recs[0].config) if recs else spec_method_fields(group[label].specs[0])
+        row = {"mode": mode, "method": label, **{c: fields[c] for c in _METHOD}, "test_set": test_set,
+               "n_seeds": len(tests[label]), "n_episodes": 0}
         row.update({c: math.nan for c in COLUMNS if c not in row})
         distinct = distinct_seed_tests(tests[label])
         if distinct:
@@ -103,8 +106,7 @@ def leaderboard_frame(data_dir: Path, mode: str, budget: str = "full", test_set:
                 groups = [t[col].to_numpy(dtype=float) for t in distinct]
                 boot = method_bootstrap(bootstrap_key(f"{test_set}:{statistic}", ids), groups, n_boot)
                 lo, hi = stats.percentile_interval(boot)
-                prefix = "collision_rate" if short == "collision" else statistic
-                row.update({prefix: stats.pooled_mean(groups), f"{short}_ci_low": lo, f"{short}_ci_high": hi})
+                row.update({statistic: stats.pooled_mean(groups), f"{short}_ci_low": lo, f"{short}_ci_high": hi})
             row["n_episodes"] = int(sum(t.shape[0] for t in distinct))
             row["iqm_return"], row["iqm_ci_low"], row["iqm_ci_high"] = stats.stratified_bootstrap(
                 "iqm", [scores[label]], n_boot=n_boot)
@@ -114,11 +116,3 @@ def leaderboard_frame(data_dir: Path, mode: str, budget: str = "full", test_set:
         out.append(row)
     return pd.DataFrame(out, columns=COLUMNS)
 
-
-def _declared_config(art, mode: str, label: str) -> dict:
-    import dataclasses
-
-    for g in art.groups:
-        if (g.mode, g.label) == (mode, label):
-            return dataclasses.asdict(g.specs[0].config)
-    return {}

@@ -32,9 +32,7 @@ METHOD_COLUMNS = ("algo", "variant", "reward", "w_c", "tn", "supervisor_mode", "
                   "curriculum")
 """The columns that say which method a table row is, from its runs' config (the scorecard joins on them)."""
 TABLE_COLUMNS = ["mode", "method", *METHOD_COLUMNS, "metric", "mean", "ci_low", "ci_high", "upper_bound_0_events",
-                 "n_seeds",
-                 "n_distinct_seed_outcomes", "n_episodes", "seed_means"]
-# metric -> test.csv column
+                 "n_seeds", "n_distinct_seed_outcomes", "n_episodes", "seed_means"]
 SEED_MEAN_FORMAT = "%.6f"
 
 
@@ -162,23 +160,16 @@ def _curve_in_worker(job):
 
 
 def prefetch_curves(records, metric: str, workers: int | None = None) -> None:
-    """Compute the curves of many runs in worker processes, one per core, for :func:`run_curve` to find: reading
-    and checking a training log (gunzip, parse, every value) is most of a curve figure's or the claims ledger's
-    time, and only the small curve comes back."""
-    import multiprocessing
-    import os
-    from concurrent.futures import ProcessPoolExecutor
+    """Compute the curves of many runs in worker processes (:func:`repro.runs.in_worker_processes`) for
+    :func:`run_curve` to find: reading and checking a training log (gunzip, parse, every value) is most of a curve
+    figure's or the claims ledger's time, and only the small curve comes back."""
+    from repro.runs import in_worker_processes
 
     jobs = [(r.run_id, str(r.path), r.manifest, metric) for r in records
             if (r.path / CURVE_FILES[metric]).is_file()]
-    workers = workers or os.cpu_count() or 1
-    if workers < 2 or len(jobs) < 4 * workers:
-        return  # not worth the workers: run_curve reads them in turn
-    # fork: the workers inherit the imported modules; they run only numpy / pandas code, no threads of ours
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
-        for done in pool.map(_curve_in_worker, jobs, chunksize=max(1, len(jobs) // (4 * workers))):
-            if done is not None and done[0] is not None:
-                _RUN_CURVES[done[0]] = done[1]
+    for done in in_worker_processes(_curve_in_worker, jobs, min_jobs_per_worker=4, workers=workers):
+        if done is not None and done[0] is not None:
+            _RUN_CURVES[done[0]] = done[1]
 
 
 def curve_frame(art: registry.Artifact, found: Found):
