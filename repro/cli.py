@@ -178,8 +178,7 @@ def _train_saved(run_dir: Path, cfg) -> str:
     if done:
         return (f"{run_dir} keeps its checkpoint at episode {done} of {cfg.episodes}; the same command resumes "
                 "from there")
-    return (f"nothing saved before the first checkpoint (episode {cfg.eval_every}) of {run_dir}; the same command "
-            "starts it over")
+    return f"nothing saved before the first checkpoint of {run_dir}; the same command starts it over"
 
 
 @app.command("eval")

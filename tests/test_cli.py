@@ -326,7 +326,7 @@ def test_ctrl_c_in_train_says_what_was_saved(capsys, tmp_path, monkeypatch):
     assert code == 130 and err.strip() == (f"interrupted: {d} keeps its checkpoint at episode 2 of 6; the same "
                                            "command resumes from there")
     code, _, err = run(capsys, "train", "--mode", "easy", "--episodes", "6", "--run-dir", tmp_path / "new")
-    assert code == 130 and err.strip() == (f"interrupted: nothing saved before the first checkpoint (episode 200) of "
+    assert code == 130 and err.strip() == (f"interrupted: nothing saved before the first checkpoint of "
                                            f"{tmp_path / 'new'}; the same command starts it over")
 
 

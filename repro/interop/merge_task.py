@@ -26,6 +26,7 @@ env in TorchRL's ``PettingZooWrapper``; what the library needs besides our Paral
 from __future__ import annotations
 
 import itertools
+import pickle
 
 import numpy as np
 from benchmarl.environments.common import TaskClass
@@ -100,6 +101,20 @@ class PaddedMergeEnv(ParallelEnv):
 
     def state(self) -> np.ndarray:
         return self.env.state().reshape(-1)
+
+    # what changes while the env runs (the simulator mid-episode, the episode counter and the running episode's
+    # sums), for an exact checkpoint between two batches; the entropy and the sink stay the built env's
+    _RUNNING = ("env", "agents", "_episodes", "_steps", "_return", "_speed")
+
+    def snapshot(self) -> bytes:
+        """This env's running state (a pickle: the simulator's arrays and generators)."""
+        return pickle.dumps({k: getattr(self, k) for k in self._RUNNING if hasattr(self, k)})
+
+    def restore(self, snapshot: bytes) -> None:
+        """Continue from a :meth:`snapshot` (of an env built with the same arguments)."""
+        self.env.close()
+        for k, v in pickle.loads(snapshot).items():  # noqa: S301 - the run's own checkpoint
+            setattr(self, k, v)
 
     def close(self) -> None:
         self.env.close()
@@ -199,6 +214,29 @@ def _group_keys(env: EnvBase, keep: set) -> Composite:
                 del spec[group][key]
     del spec["state"]
     return spec
+
+
+def global_rngs() -> dict:
+    """The global RNG states BenchMARL draws from (Python, NumPy, torch), as plain values for a checkpoint."""
+    import random
+
+    import torch
+
+    kind, keys, pos, has_gauss, gauss = np.random.get_state()
+    return {"python": random.getstate(), "numpy": (kind, torch.from_numpy(keys.copy()), pos, has_gauss, gauss),
+            "torch": torch.get_rng_state()}
+
+
+def set_global_rngs(states: dict) -> None:
+    """Set the global RNGs to :func:`global_rngs`' ``states``."""
+    import random
+
+    import torch
+
+    kind, keys, pos, has_gauss, gauss = states["numpy"]
+    random.setstate(states["python"])
+    np.random.set_state((kind, keys.numpy(), pos, has_gauss, gauss))
+    torch.set_rng_state(states["torch"])
 
 
 def global_rng_saved():

@@ -45,6 +45,7 @@ def test_a_short_training_is_a_normal_run(trained):
     assert list(log.columns) == list(runs.TRAIN_COLUMNS) and manifest["episodes_done"] == len(log)
     assert log["episode"].tolist() == list(range(len(log))) and log["steps"].sum() <= 2000
     assert log["loss"].notna().sum() == 2  # one update per batch, on its last finished episode
+    assert not (run_dir / runs.CHECKPOINT).exists()  # deleted when the run completes
     evals = pd.read_csv(run_dir / runs.EVALS_CSV)
     points = sorted(set(evals["train_episode"]))
     assert points == list(range(5, len(log) + 1, 5)) and (evals.groupby("train_episode").size() == 3).all()
@@ -79,6 +80,42 @@ def test_a_trained_run_is_skipped_and_the_policy_is_ours(trained, capsys):
     policy = algorithms.get("benchmarl-mappo").policy_entry()(run_dir / runs.MODEL)
     obs = np.zeros((3, 5, 5), np.float32)
     assert policy.act(obs, np.ones((3, 5), bool), np.array([0.0, 0.5, 0.999])).shape == (3,)
+
+
+@pytest.mark.interop
+def test_an_interrupted_run_resumes_to_the_files_of_an_uninterrupted_one(tmp_path, capsys):
+    from repro.interop import benchmarl_mappo
+
+    cfg = BenchMARLMAPPOConfig(mode="easy", episodes=30, frames_per_batch=1000, eval_every=5)  # 3 batches
+    straight, resumed = tmp_path / "straight", tmp_path / "resumed"
+    benchmarl_mappo.train(cfg, straight, progress=False)
+    assert not (straight / runs.CHECKPOINT).exists()  # a complete run keeps none
+    stops = []
+    for stop_after in (1, None):  # twice interrupted: at the first checkpoint, then at the next
+        benchmarl_mappo.train(cfg, resumed, progress=False, stop_after=stop_after or stops[-1] + 1)
+        assert not runs.is_trained(resumed) and (resumed / runs.CHECKPOINT).is_file()
+        stops.append(runs.read_manifest(resumed)["episodes_done"])
+    benchmarl_mappo.train(cfg, resumed, progress=False)
+    for name in FILES:
+        assert (resumed / name).read_bytes() == (straight / name).read_bytes(), name
+    manifest = runs.read_manifest(resumed)
+    assert manifest["status"] == "complete" and manifest["frames"] == 3000
+    assert [s["from_episode"] for s in manifest["segments"]] == [0, *stops] and 0 < stops[0] < stops[1]
+    assert not (resumed / runs.CHECKPOINT).exists()
+
+
+@pytest.mark.interop
+def test_a_damaged_checkpoint_is_a_one_line_error(tmp_path, capsys):
+    from repro.interop import benchmarl_mappo
+
+    cfg = BenchMARLMAPPOConfig(mode="easy", episodes=20, frames_per_batch=1000, eval_every=5)
+    run_dir = tmp_path / "run"
+    benchmarl_mappo.train(cfg, run_dir, progress=False, stop_after=1)
+    (run_dir / runs.CHECKPOINT).write_bytes(b"not a checkpoint")
+    capsys.readouterr()
+    assert main(["train", *SHORT, "--run-dir", str(run_dir)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "checkpoint.pt" in err[0] and "delete it to restart the run" in err[0]
 
 
 def test_without_the_extra_training_is_a_one_line_error(tmp_path, capsys, monkeypatch):
