@@ -29,6 +29,7 @@ import itertools
 import pickle
 
 import numpy as np
+import torch
 from benchmarl.environments.common import TaskClass
 from benchmarl.experiment.callback import Callback
 from gymnasium import spaces
@@ -120,6 +121,63 @@ class PaddedMergeEnv(ParallelEnv):
         self.env.close()
 
 
+class PaddedMergeWrapper(PettingZooWrapper):
+    """TorchRL's ``PettingZooWrapper`` of a :class:`PaddedMergeEnv` (``categorical_actions``, ``use_mask``,
+    ``done_on_any=False``, ``return_state``), stepping it without the wrapper's per-agent loop.
+
+    The general wrapper copies every agent's entries into its output one at a time through spec lookups (most
+    of a training's collection time; our env's own step is a tenth of it).  A padded env always returns every
+    possible agent, so each entry is one array; the output is the general wrapper's, entry for entry
+    (``tests/interop/test_merge_task.py`` steps both through whole episodes and compares them)."""
+
+    def __init__(self, env: PaddedMergeEnv, device=None):
+        super().__init__(env, categorical_actions=True, use_mask=True, done_on_any=False, return_state=True,
+                         device=device)
+        (self._group, agents), = self.group_map.items()
+        if list(agents) != list(env.possible_agents):
+            raise ValueError(f"one group of the possible agents in order expected, got {self.group_map}")
+
+    def _mask(self) -> torch.Tensor:
+        live = set(self._env.agents)
+        return torch.tensor([a in live for a in self._env.possible_agents])
+
+    def _observations(self, obs: dict) -> torch.Tensor:
+        return torch.from_numpy(np.stack([obs[a] for a in self._env.possible_agents]).astype(np.float32, copy=False))
+
+    def _reset(self, tensordict=None, **kwargs):
+        if tensordict is not None:
+            _reset = tensordict.get("_reset", None)
+            if _reset is not None and not _reset.all():
+                raise RuntimeError(f"a partial reset of {type(self).__name__}: {_reset}")
+        obs, _ = self._env.reset(**kwargs)
+        out = self.cached_reset_output_zero.clone()
+        g = self._group
+        out.set((g, "mask"), self._mask())
+        out.set((g, "observation"), self._observations(obs))
+        out.set("state", torch.from_numpy(np.asarray(self._env.state())))
+        return out
+
+    def _step(self, tensordict):
+        g, everyone = self._group, self._env.possible_agents
+        actions = tensordict.get((g, "action")).numpy()
+        obs, rewards, terminations, truncations, _ = self._env.step(dict(zip(everyone, actions, strict=True)))
+        terminated = torch.tensor([[bool(terminations[a])] for a in everyone])
+        truncated = torch.tensor([[bool(truncations[a])] for a in everyone])
+        out = self.cached_step_output_zero.clone()
+        out.set((g, "mask"), self._mask())
+        out.set((g, "observation"), self._observations(obs))
+        out.set((g, "reward"), torch.tensor([[rewards[a]] for a in everyone], dtype=torch.float32))
+        out.set((g, "done"), terminated | truncated)
+        out.set((g, "terminated"), terminated)
+        out.set((g, "truncated"), truncated)
+        # done_on_any=False: the episode is done when every agent is
+        out.set("done", (terminated | truncated).all().reshape(1))
+        out.set("terminated", terminated.all().reshape(1))
+        out.set("truncated", truncated.all().reshape(1))
+        out.set("state", torch.from_numpy(np.asarray(self._env.state())))
+        return out
+
+
 class MergeTask(TaskClass):
     """The merge task for BenchMARL: ``MergeTask(name, config)`` with ``config`` = the fields of a
     :class:`repro.task.Task` (mode, lanes, reward, w_c, w_l, backend, tn, supervisor_mode; any left out: the task's
@@ -146,8 +204,7 @@ class MergeTask(TaskClass):
         self._built = True
 
         def make() -> EnvBase:
-            return PettingZooWrapper(self.make_parallel_env(next(counter), record), categorical_actions=True,
-                                     use_mask=True, done_on_any=False, return_state=True, device=device)
+            return PaddedMergeWrapper(self.make_parallel_env(next(counter), record), device=device)
 
         return make
 

@@ -124,3 +124,38 @@ def test_the_episode_metrics_are_our_protocols():
 def test_a_bad_config_fails_before_the_library_starts():
     with pytest.raises(ValueError, match="multiple of n_envs"):
         dataclasses.replace(BenchMARLMAPPOConfig(), frames_per_batch=1001)
+
+
+@pytest.mark.parametrize("mode", ["easy", "hard"])
+def test_the_padded_wrapper_is_torchrls_general_one_entry_for_entry(mode):
+    """PaddedMergeWrapper's resets and steps equal TorchRL's PettingZooWrapper's on the same env (with the
+    options the task used it with), through whole episodes with random actions, crashes and ends included."""
+    from torchrl.envs import PettingZooWrapper
+
+    from repro.interop.merge_task import PaddedMergeWrapper
+
+    t = task(mode)
+    fast = PaddedMergeWrapper(t.make_parallel_env(0, record=False))
+    general = PettingZooWrapper(t.make_parallel_env(0, record=False), categorical_actions=True, use_mask=True,
+                                done_on_any=False, return_state=True)
+    assert fast.full_observation_spec == general.full_observation_spec
+    assert fast.full_done_spec == general.full_done_spec and fast.full_reward_spec == general.full_reward_spec
+    g = torch.Generator().manual_seed(1)
+    ends = 0
+    for _ in range(3):  # episodes
+        a, b = fast.reset(), general.reset()
+        assert set(a.keys(True, True)) == set(b.keys(True, True))
+        for key in b.keys(True, True):
+            assert torch.equal(a[key], b[key]) and a[key].dtype == b[key].dtype, key
+        done = False
+        while not done:
+            action = torch.randint(0, N_ACTIONS, (len(fast.possible_agents),), generator=g)
+            a = fast.step(a.set(("cav", "action"), action.clone()))["next"]
+            b = general.step(b.set(("cav", "action"), action.clone()))["next"]
+            assert set(a.keys(True, True)) == set(b.keys(True, True))
+            for key in b.keys(True, True):
+                assert torch.equal(a[key], b[key]) and a[key].dtype == b[key].dtype, key
+            done = bool(b["done"])
+            a, b = a.clone(), b.clone()
+        ends += 1
+    assert ends == 3
