@@ -83,24 +83,45 @@ def test_a_trained_run_is_skipped_and_the_policy_is_ours(trained, capsys):
 
 
 @pytest.mark.interop
-def test_an_interrupted_run_resumes_to_the_files_of_an_uninterrupted_one(tmp_path, capsys):
+def test_an_interrupted_run_resumes_to_the_files_of_an_uninterrupted_one(tmp_path):
+    """Killed (SIGKILL, in a process of its own) after its first checkpoint, then stopped at the next one, the run
+    ends with the files of a run trained in one go."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
     from repro.interop import benchmarl_mappo
 
     cfg = BenchMARLMAPPOConfig(mode="easy", episodes=30, frames_per_batch=1000, eval_every=5)  # 3 batches
     straight, resumed = tmp_path / "straight", tmp_path / "resumed"
     benchmarl_mappo.train(cfg, straight, progress=False)
     assert not (straight / runs.CHECKPOINT).exists()  # a complete run keeps none
-    stops = []
-    for stop_after in (1, None):  # twice interrupted: at the first checkpoint, then at the next
-        benchmarl_mappo.train(cfg, resumed, progress=False, stop_after=stop_after or stops[-1] + 1)
-        assert not runs.is_trained(resumed) and (resumed / runs.CHECKPOINT).is_file()
-        stops.append(runs.read_manifest(resumed)["episodes_done"])
+
+    train = ("from repro.algos.config import BenchMARLMAPPOConfig as C; from repro.interop.benchmarl_mappo import "
+             f"train; train(C(mode='easy', episodes=30, frames_per_batch=1000, eval_every=5), {str(resumed)!r}, "
+             "progress=False)")
+    proc = subprocess.Popen([sys.executable, "-c", train], env={**os.environ, "OMP_NUM_THREADS": "1"},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 300
+        while not (resumed / runs.CHECKPOINT).is_file() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGKILL)  # mid-batch 2 (a batch takes seconds): what a session's end does
+    finally:
+        proc.wait()
+    first = runs.torch_load(resumed / runs.CHECKPOINT, "")["episodes_done"]
+    assert not runs.is_trained(resumed) and first > 0
+    benchmarl_mappo.train(cfg, resumed, progress=False, stop_after=first + 1)  # stops at the next checkpoint
+    second = runs.read_manifest(resumed)["episodes_done"]
+    assert not runs.is_trained(resumed) and second > first
     benchmarl_mappo.train(cfg, resumed, progress=False)
     for name in FILES:
         assert (resumed / name).read_bytes() == (straight / name).read_bytes(), name
     manifest = runs.read_manifest(resumed)
     assert manifest["status"] == "complete" and manifest["frames"] == 3000
-    assert [s["from_episode"] for s in manifest["segments"]] == [0, *stops] and 0 < stops[0] < stops[1]
+    assert [s["from_episode"] for s in manifest["segments"]] == [0, first, second]
     assert not (resumed / runs.CHECKPOINT).exists()
 
 
