@@ -9,11 +9,29 @@ from __future__ import annotations
 import ast
 import dataclasses
 import inspect
+import sys
 import textwrap
 import typing
 from functools import cache
 
 import typer
+
+
+@cache
+def _class_bodies(module_name: str) -> dict[str, list[ast.stmt]]:
+    """{class qualname: its body} of a module's source, parsed once: ``inspect.getsource`` of a class parses its
+    whole module again for every class (about 0.15 s of every command's start for the configs' MROs)."""
+    tree = ast.parse(inspect.getsource(sys.modules[module_name]))
+    bodies = {}
+
+    def visit(body, prefix):
+        for node in body:
+            if isinstance(node, ast.ClassDef):
+                bodies[prefix + node.name] = node.body
+                visit(node.body, f"{prefix}{node.name}.")
+
+    visit(tree.body, "")
+    return bodies
 
 
 @cache
@@ -24,7 +42,9 @@ def field_docs(cls) -> dict[str, str]:
     for klass in reversed(cls.__mro__):
         if not dataclasses.is_dataclass(klass):
             continue
-        body = ast.parse(textwrap.dedent(inspect.getsource(klass))).body[0].body
+        body = _class_bodies(klass.__module__).get(klass.__qualname__)
+        if body is None:  # a class made in a function: its own source
+            body = ast.parse(textwrap.dedent(inspect.getsource(klass))).body[0].body
         for node, nxt in zip(body, body[1:] + [None], strict=True):
             if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(nxt, ast.Expr) \
                     and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str):
