@@ -60,17 +60,34 @@ def palette(n: int = 10) -> list[tuple[float, float, float]]:
     return [tuple(int(c[i:i + 2], 16) / 255 for i in (1, 3, 5)) for c in DEEP[:n]]
 
 
-def save(fig, out: Path, stem: str) -> list[Path]:
-    import io
+FORMATS = (("png", PNG_METADATA), ("pdf", PDF_METADATA))
 
+
+def save(fig, out: Path, stem: str) -> list[Path]:
+    """Write ``fig`` as ``out/stem.png`` and ``.pdf`` (tight bounding box), the PDF in a forked child on the
+    second core while this process writes the PNG (:mod:`repro.figures.overlap`): each file's bytes are those of
+    writing it alone, in about the time of the slower one."""
     import matplotlib.pyplot as plt
+
+    from repro.figures.overlap import in_child
+
+    try:
+        wait_pdf = in_child(write_format, fig, out, stem, "pdf")
+        try:
+            png = write_format(fig, out, stem, "png")
+        finally:
+            pdf = wait_pdf()  # also when the PNG failed: the child is never left behind
+    finally:
+        plt.close(fig)
+    return [png, pdf]
+
+
+def write_format(fig, out: Path, stem: str, ext: str) -> Path:
+    """``out/stem.ext`` (a format of :data:`FORMATS`), written atomically."""
+    import io
 
     from repro import runs
 
-    paths = []
-    for ext, metadata in (("png", PNG_METADATA), ("pdf", PDF_METADATA)):
-        buf = io.BytesIO()
-        fig.savefig(buf, format=ext, metadata=metadata, bbox_inches="tight")
-        paths.append(runs.atomic_write_bytes(out / f"{stem}.{ext}", buf.getvalue()))
-    plt.close(fig)
-    return paths
+    buf = io.BytesIO()
+    fig.savefig(buf, format=ext, metadata=dict(FORMATS)[ext], bbox_inches="tight")
+    return runs.atomic_write_bytes(out / f"{stem}.{ext}", buf.getvalue())
