@@ -39,6 +39,27 @@ def numba_sources(root) -> list:
     return sorted(seen)
 
 
+def user_cache(name: str):
+    """``repro-<name>`` in the user's cache directory ($XDG_CACHE_HOME, else ~/.cache): compiled kernels, memos."""
+    import os
+    from pathlib import Path
+
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / f"repro-{name}"
+
+
+def source_digest(root, paths) -> str:
+    """sha256 (hex) of the package files ``paths`` under ``root``: their names and bytes, in the given order."""
+    import hashlib
+    from pathlib import Path
+
+    root = Path(root)
+    digest = hashlib.sha256()
+    for path in paths:
+        digest.update(Path(path).relative_to(root).as_posix().encode())
+        digest.update(Path(path).read_bytes())
+    return digest.hexdigest()
+
+
 def _numba_cache_dir() -> None:
     """Key numba's on-disk cache by the source compiled code depends on.
 
@@ -47,19 +68,13 @@ def _numba_cache_dir() -> None:
     directory named after a hash of those files (:func:`numba_sources`) makes such an edit a fresh compile,
     while an edit elsewhere (the CLI, the figures) keeps the compiled kernels.
     """
-    import hashlib
     import os
     from pathlib import Path
 
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
     root = Path(__file__).resolve().parent
-    digest = hashlib.sha256()
-    for path in numba_sources(root):
-        digest.update(path.relative_to(root).as_posix().encode())
-        digest.update(path.read_bytes())
-    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "repro-numba"
-    os.environ["NUMBA_CACHE_DIR"] = str(base / digest.hexdigest()[:16])
+    os.environ["NUMBA_CACHE_DIR"] = str(user_cache("numba") / source_digest(root, numba_sources(root))[:16])
 
 
 # Wall time of the first compile of the simulator's and the supervisor's kernels into an empty cache (repro

@@ -113,3 +113,81 @@ def test_fig2_follows_another_run(drawn_texts):
     (c0, c1), (h0, h1) = scenario.DENSITY_BY_LANES[2]["medium"]
     assert "N = 8 vehicles" in texts and f"Medium: {c0}-{c1} CAVs, {h0}-{h1} HDVs" in texts
     assert "2 through lanes" in texts
+
+
+# --- Fig. 4's memo: the rows of MA2C's network without torch in a fresh process ------------------------------
+def _csv(rows) -> str:
+    return pd.DataFrame(rows, columns=schematics.NETWORK_COLUMNS).to_csv(index=False, float_format="%.6f")
+
+
+def _never():
+    raise AssertionError("a memo hit must not build the network")
+
+
+def test_fig4_memo_hit_equals_the_computation(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    fresh = schematics.network_frame(ma2c.MA2C.network_class).to_csv(index=False, float_format="%.6f")
+    assert _csv(schematics.memoized_network_rows()) == fresh  # a miss: built, memo written
+    assert schematics.memo_path(schematics.memo_key()).is_file()
+    assert _csv(schematics.memoized_network_rows(_never)) == fresh  # a hit: read back, the same bytes
+
+
+def test_fig4_memo_key_follows_every_source_file(tmp_path):
+    import shutil
+
+    import repro
+
+    pkg = tmp_path / "repro"
+    shutil.copytree(Path(repro.__file__).parent, pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    before = schematics.memo_key(pkg)
+    assert schematics.memo_key(pkg) == before
+    nets = pkg / "algos" / "nets.py"
+    nets.write_text(nets.read_text() + "\n# a changed layer\n")
+    assert schematics.memo_key(pkg) != before
+
+
+def test_fig4_memo_of_another_key_misses(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    schematics.memoized_network_rows(lambda: [{"kind": "input", "value": 1}])
+    monkeypatch.setattr(schematics, "memo_key", lambda root=None: "another-source")
+    assert schematics.memoized_network_rows(lambda: [{"kind": "input", "value": 2}]) == [{"kind": "input", "value": 2}]
+
+
+@pytest.mark.parametrize("damage", ["truncated", "a digit changed", "not json", "no digest"])
+def test_fig4_damaged_memo_is_rebuilt(tmp_path, monkeypatch, damage):
+    import json
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    rows = [{"kind": "input", "name": "observation", "value": 5}, {"kind": "parameters", "value": 12345}]
+    schematics.memoized_network_rows(lambda: rows)
+    path = schematics.memo_path(schematics.memo_key())
+    text = path.read_text()
+    undigested = {k: v for k, v in json.loads(text).items() if k != "sha256"}
+    damaged = {"truncated": text[: len(text) // 2], "a digit changed": text.replace("12345", "12346"),
+               "not json": "\x00\x01", "no digest": json.dumps(undigested)}
+    path.write_text(damaged[damage])
+    assert schematics.read_memo(path, schematics.memo_key()) is None
+    rebuilt = [{"kind": "parameters", "value": 7}]
+    assert schematics.memoized_network_rows(lambda: rebuilt) == rebuilt
+    assert schematics.read_memo(path, schematics.memo_key()) == rebuilt  # rewritten
+
+
+@pytest.mark.slow
+def test_fig4_fresh_process_hits_the_memo_without_torch(tmp_path):
+    """`repro figure 4` twice in fresh processes: the first builds the network and writes the memo, the second
+    reads it without importing torch; both write the committed CSV's bytes."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "cache")}
+    code = ("import sys; from repro.figures import figure; figure(4, out=sys.argv[1]); "
+            "print('torch' in sys.modules)")
+    imported = []
+    for k in range(2):
+        out = subprocess.run([sys.executable, "-c", code, str(tmp_path / str(k))], env=env, check=True,
+                             capture_output=True, text=True).stdout.split()
+        imported.append(out[-1])
+    assert imported == ["True", "False"]
+    committed = (DATA.parent / "paper_figures" / "fig04.csv").read_bytes()
+    assert (tmp_path / "0" / "fig04.csv").read_bytes() == (tmp_path / "1" / "fig04.csv").read_bytes() == committed
