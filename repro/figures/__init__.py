@@ -84,11 +84,9 @@ def figure(n, budget: str = "full", out: Path | None = None, allow_partial: bool
     missing: list[str] = []
     if art.source == "not_buildable":
         raise NotBuildableError(f"{art.id} is not buildable yet: {art.reason}")
-    if art.metric in scenes.SCENE_METRICS:
-        df, render = scenes.build(art, budget, data_dir)
-    elif art.metric in schematics.METRICS:
-        df, render = schematics.build(art, budget, data_dir)
-    elif art.source == "analytic":
+    if art.metric in scenes.SCENE_METRICS + schematics.METRICS:
+        return _drawn_figure(art, budget, out, data_dir)
+    if art.source == "analytic":
         df = draw.merging_cost_frame()
         render = draw.merging_cost
     elif art.metric == "policy":
@@ -111,13 +109,38 @@ def figure(n, budget: str = "full", out: Path | None = None, allow_partial: bool
         def render(d, plt):
             return draw.curves(art, d, plt)
 
-    out.mkdir(parents=True, exist_ok=True)
-    csv = out / f"{stem(art)}.csv"
-    runs.atomic_write_text(csv, df.to_csv(index=False, float_format="%.6f", lineterminator="\n"))
+    csv = _write_csv(df, out, art)
     with paper_style() as plt:
         paths = save(render(df, plt), out, stem(art))
     _report(art.id, missing)
     return Built(paths + [csv], missing)
+
+
+def _write_csv(df, out: Path, art: registry.Artifact) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    return runs.atomic_write_text(out / f"{stem(art)}.csv",
+                                  df.to_csv(index=False, float_format="%.6f", lineterminator="\n"))
+
+
+def _drawn_figure(art: registry.Artifact, budget: str, out: Path, data_dir) -> Built:
+    """A figure drawn from the simulator or the code (:mod:`repro.figures.scenes`, :mod:`repro.figures.schematics`):
+    its frame built in a forked child (:mod:`repro.figures.overlap`) while this process imports what it needs
+    next, matplotlib and pandas (the frame comes back pickled) and the PDF backend (inherited by the PDF writer
+    of :func:`~repro.figures.style.save`): the imports take no time of their own."""
+    from repro.figures import scenes, schematics
+    from repro.figures.overlap import in_child
+    from repro.figures.style import paper_style, save
+
+    builder = scenes.build if art.metric in scenes.SCENE_METRICS else schematics.build
+    wait = in_child(builder, art, budget, data_dir)
+    with paper_style() as plt:
+        import matplotlib.backends.backend_pdf  # noqa: F401 - imported here, while the child builds
+        import pandas  # noqa: F401
+
+        df, render = wait()
+        csv = _write_csv(df, out, art)
+        paths = save(render(df, plt), out, stem(art))
+    return Built(paths + [csv])
 
 
 def _policy_episode(art, budget, data_dir, allow_partial):
