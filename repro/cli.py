@@ -11,7 +11,9 @@ differs from the cache); 2 bad input or a damaged file (one line ``error: ...`` 
 
 from __future__ import annotations
 
+import atexit
 import contextlib
+import gc
 import json
 import sys
 from collections.abc import Callable
@@ -42,6 +44,9 @@ export_app = typer.Typer(no_args_is_help=True, help="Export cached runs for othe
 app.add_typer(export_app, name="export")
 console = Console()
 err = Console(stderr=True)
+# The interpreter's collections at exit walk every object left (matplotlib's, pandas', torch's): 0.3-0.5 s of a
+# figure command. Frozen, they are skipped; the memory goes back to the OS with the process all the same.
+atexit.register(gc.freeze)
 
 
 class InputError(Exception):
