@@ -99,7 +99,8 @@ FIELDS = tuple(f.name for f in dataclasses.fields(Task))
 def task_of(obj) -> Task:
     """The task of any object with (some of) the task's fields as attributes, e.g. a run config: a field it
     lacks takes the task's default (a benchmark's config has no ``lanes``: one through lane)."""
-    return Task(**{name: getattr(obj, name) for name in FIELDS if name in _field_names(obj)})
+    has = _field_names(obj)
+    return Task(**{name: getattr(obj, name) for name in FIELDS if name in has})
 
 
 def _field_names(obj) -> frozenset[str]:
