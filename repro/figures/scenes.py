@@ -259,14 +259,14 @@ def conflict_frame(run_dir):
 
 def conflict(df, plt):
     from repro.figures.draw import draw_road
-    from repro.sim import road, rules
+    from repro.scenario import ACTION_NAMES as names  # the scenario's, not rules' (numba): drawing compiles nothing
+    from repro.sim import road
 
     colors = palette()
     meta = df.iloc[0]
     ego, other, tn = int(meta.ego), int(meta.other), int(meta.tn)
     cand = df[df.kind == "candidate"].set_index("action")
     k_crash = int(cand.crash_substep[int(meta.proposed)])
-    names = rules.ACTION_NAMES
     fig = plt.figure(figsize=(16, 5.2))
     gs = fig.add_gridspec(1, 2, width_ratios=[3.2, 1])
     ax = fig.add_subplot(gs[0])
@@ -453,13 +453,12 @@ def margins(df, plt):
     """Left: the two cases on the road (now: filled bodies; the prediction: lines, and outlines at the sub-step
     of the minimum margin with the x-distances it takes the minimum over); right: the margin per sub-step."""
     from repro.figures.draw import draw_road
+    from repro.scenario import ACTION_NAMES as names  # the scenario's, not rules' (numba): drawing compiles nothing
     from repro.scenario import SUBSTEPS
-    from repro.sim import rules
 
     colors = palette()
     meta = df.iloc[0]
     ego, tn = int(meta.ego), int(meta.tn)
-    names = rules.ACTION_NAMES
     scene_rows = df[df.kind == "scene"].set_index("vehicle")
     who = {v: f"{'CAV' if r.is_cav else 'HDV'} {v}" for v, r in scene_rows.iterrows()}
     who[ego] += " (ego)"
