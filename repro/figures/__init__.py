@@ -11,6 +11,7 @@ Fig. 4 (:mod:`repro.figures.schematics`) builds the network it draws.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -126,13 +127,19 @@ def _drawn_figure(art: registry.Artifact, budget: str, out: Path, data_dir) -> B
     """A figure drawn from the simulator or the code (:mod:`repro.figures.scenes`, :mod:`repro.figures.schematics`):
     its frame built in a forked child (:mod:`repro.figures.overlap`) while this process imports what it needs
     next, matplotlib and pandas (the frame comes back pickled) and the PDF backend (inherited by the PDF writer
-    of :func:`~repro.figures.style.save`): the imports take no time of their own."""
+    of :func:`~repro.figures.style.save`): in a fresh process the imports take no time of their own."""
     from repro.figures import scenes, schematics
     from repro.figures.overlap import in_child
     from repro.figures.style import paper_style, save
 
     builder = scenes.build if art.metric in scenes.SCENE_METRICS else schematics.build
-    wait = in_child(builder, art, budget, data_dir)
+    # a process that has drawn before (a notebook, a test session) has no import to overlap; one that has torch
+    # builds in turn (OpenMP's threads do not survive a fork, and Fig. 4 builds its network with torch there)
+    if "matplotlib.pyplot" in sys.modules or "torch" in sys.modules:
+        def wait():
+            return builder(art, budget, data_dir)
+    else:
+        wait = in_child(builder, art, budget, data_dir)
     with paper_style() as plt:
         import matplotlib.backends.backend_pdf  # noqa: F401 - imported here, while the child builds
         import pandas  # noqa: F401

@@ -251,15 +251,16 @@ def test_fig6_margins_are_the_supervisors(tmp_path, drawn_texts):
 
 
 @pytest.mark.skipif(overlap.cores() < 2, reason="one core: the frame is built in this process")
-def test_drawing_a_scene_figure_loads_no_simulator(tmp_path):
-    """Fig. 5 and 6 are built in a forked child (repro.figures.overlap): the process that draws them imports no
-    numba (nor torch), or its 0.3-0.8 s would come back on top of the build."""
+@pytest.mark.parametrize("n", [5, 6])
+def test_drawing_a_scene_figure_loads_no_simulator(tmp_path, n):
+    """Fig. 5 and 6 are built in a forked child (repro.figures.overlap): the fresh process that draws them imports
+    no numba (nor torch), or its 0.3-0.8 s would come back on top of the build."""
     import subprocess
     import sys
 
-    cached_run("fig6")
-    code = ("import sys; from repro.figures import figure; [figure(n, out=sys.argv[1], data_dir=sys.argv[2]) "
-            "for n in (5, 6)]; print(sorted(m for m in ('numba', 'torch', 'repro.sim.rules') if m in sys.modules))")
+    cached_run(f"fig{n}")
+    code = (f"import sys; from repro.figures import figure; figure({n}, out=sys.argv[1], data_dir=sys.argv[2]); "
+            "print(sorted(m for m in ('numba', 'torch', 'repro.sim.rules') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code, str(tmp_path), str(DATA)], check=True, capture_output=True,
                          text=True).stdout.split("\n")
     assert out[-2] == "[]"
