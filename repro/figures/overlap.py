@@ -10,10 +10,12 @@ itself: the same result, in turn.
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import os
 import pickle
 import signal
+import sys
 import traceback
 from collections.abc import Callable
 from typing import TypeVar
@@ -80,6 +82,9 @@ def _child(fn, args, read_end: int, write_end: int):
             pipe.write(payload)
         code = 0
     finally:
+        for stream in (sys.stdout, sys.stderr):  # what the child printed itself (os._exit flushes nothing)
+            with contextlib.suppress(Exception):
+                stream.flush()
         os._exit(code)
 
 

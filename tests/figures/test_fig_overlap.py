@@ -44,3 +44,16 @@ def test_a_child_that_dies_is_an_error():
 def test_one_core_does_it_in_turn(monkeypatch):
     monkeypatch.setattr(overlap, "cores", lambda: 1)
     assert overlap.in_child(_pid_and, 1)() == (os.getpid(), 2)
+
+
+
+@pytest.mark.skipif(overlap.cores() < 2, reason="one core: no child")
+def test_what_the_child_prints_is_not_lost():
+    """stdout to a pipe is block-buffered: the child flushes before its os._exit."""
+    import subprocess
+    import sys
+
+    code = "from repro.figures.overlap import in_child; in_child(print, 'from the child')()"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env).stdout
+    assert out == "from the child\n"
