@@ -6,11 +6,15 @@ compares. A missing run raises ``MissingRunsError`` (message: the missing runs a
 command that makes them); ``allow_partial=True`` draws what exists and lists the rest in ``.missing``.
 Imports stay lazy and torch-free so a figure takes a second or two from a fresh clone; the scene figures that
 replay a cached policy (Fig. 1, 5, 6: :mod:`repro.figures.scenes`) import torch only without an action log, and
-Fig. 4 (:mod:`repro.figures.schematics`) builds the network it draws.
+Fig. 4 (:mod:`repro.figures.schematics`) builds the network it draws once per version of the code (a memo in the
+user cache).  The drawn figures (Fig. 1, 2, 4-7) build their frame in a forked child while the drawing process
+imports matplotlib, and every figure writes its PDF in a forked child while it writes the PNG
+(:mod:`repro.figures.overlap`).
 """
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -84,11 +88,9 @@ def figure(n, budget: str = "full", out: Path | None = None, allow_partial: bool
     missing: list[str] = []
     if art.source == "not_buildable":
         raise NotBuildableError(f"{art.id} is not buildable yet: {art.reason}")
-    if art.metric in scenes.SCENE_METRICS:
-        df, render = scenes.build(art, budget, data_dir)
-    elif art.metric in schematics.METRICS:
-        df, render = schematics.build(art, budget, data_dir)
-    elif art.source == "analytic":
+    if art.metric in scenes.SCENE_METRICS + schematics.METRICS:
+        return _drawn_figure(art, budget, out, data_dir)
+    if art.source == "analytic":
         df = draw.merging_cost_frame()
         render = draw.merging_cost
     elif art.metric == "policy":
@@ -111,13 +113,44 @@ def figure(n, budget: str = "full", out: Path | None = None, allow_partial: bool
         def render(d, plt):
             return draw.curves(art, d, plt)
 
-    out.mkdir(parents=True, exist_ok=True)
-    csv = out / f"{stem(art)}.csv"
-    runs.atomic_write_text(csv, df.to_csv(index=False, float_format="%.6f", lineterminator="\n"))
+    csv = _write_csv(df, out, art)
     with paper_style() as plt:
         paths = save(render(df, plt), out, stem(art))
     _report(art.id, missing)
     return Built(paths + [csv], missing)
+
+
+def _write_csv(df, out: Path, art: registry.Artifact) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    return runs.atomic_write_text(out / f"{stem(art)}.csv",
+                                  df.to_csv(index=False, float_format="%.6f", lineterminator="\n"))
+
+
+def _drawn_figure(art: registry.Artifact, budget: str, out: Path, data_dir) -> Built:
+    """A figure drawn from the simulator or the code (:mod:`repro.figures.scenes`, :mod:`repro.figures.schematics`):
+    its frame built in a forked child (:mod:`repro.figures.overlap`) while this process imports what it needs
+    next, matplotlib and pandas (the frame comes back pickled) and the PDF backend (inherited by the PDF writer
+    of :func:`~repro.figures.style.save`): in a fresh process the imports take no time of their own."""
+    from repro.figures import scenes, schematics
+    from repro.figures.overlap import in_child
+    from repro.figures.style import paper_style, save
+
+    builder = scenes.build if art.metric in scenes.SCENE_METRICS else schematics.build
+    # a process that has drawn before (a notebook, a test session) has no import to overlap; one that has torch
+    # builds in turn (OpenMP's threads do not survive a fork, and Fig. 4 builds its network with torch there)
+    if "matplotlib.pyplot" in sys.modules or "torch" in sys.modules:
+        def wait():
+            return builder(art, budget, data_dir)
+    else:
+        wait = in_child(builder, art, budget, data_dir)
+    with paper_style() as plt:
+        import matplotlib.backends.backend_pdf  # noqa: F401 - imported here, while the child builds
+        import pandas  # noqa: F401
+
+        df, render = wait()
+        csv = _write_csv(df, out, art)
+        paths = save(render(df, plt), out, stem(art))
+    return Built(paths + [csv])
 
 
 def _policy_episode(art, budget, data_dir, allow_partial):
