@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from repro.experiments import registry
+from repro.figures import memo
 from repro.figures.style import palette
 from repro.runs import RunStatus
 from repro.scenario import CAV_COLOR, HDV_COLOR
@@ -44,16 +45,33 @@ SETTINGS_COLUMNS = ["kind", "lanes", "lane", "x", "y", "mode", "cav_min", "cav_m
                     "length_m"]
 
 
+REPLAY_MODULE = "repro.experiments.replay"  # what replays the test episodes a scene is taken from
+
+
 def build(art: registry.Artifact, budget: str, data_dir):
-    """(data frame, render(df, plt)) of a scene figure."""
+    """(data frame, render(df, plt)) of a scene figure; a fresh process reads the frame of a replayed scene from
+    its memo (:mod:`repro.figures.memo`, keyed by the code and the run's files)."""
     if art.metric == "scenario_settings":
         return settings_frame(), settings
     run_dir = _run_dir(art, budget, data_dir)
-    if art.metric == "scene":
-        return scene_frame(run_dir), scene
-    if art.metric == "margins":
-        return margins_frame(run_dir), margins
-    return conflict_frame(run_dir), conflict
+    compute, render, columns = {"scene": (scene_frame, scene, SCENE_COLUMNS),
+                                "margins": (margins_frame, margins, MARGIN_COLUMNS),
+                                "conflict": (conflict_frame, conflict, CONFLICT_COLUMNS)}[art.metric]
+    if not memo.fresh(REPLAY_MODULE):
+        return compute(run_dir), render
+    return memoized_frame(art.metric, run_dir, compute, columns), render
+
+
+def memoized_frame(metric: str, run_dir, compute, columns):
+    """``compute(run_dir)``'s frame through its memo (the run's files, its action log included, are the key)."""
+    import pandas as pd
+
+    from repro import runs
+
+    files = sorted(p for p in run_dir.rglob("*") if p.is_file() and p.name not in (runs.CHECKPOINT, ".lock"))
+    rows = memo.rows(metric, memo.key(metric, run_dir.name, files=files),
+                     lambda: compute(run_dir).to_dict("records"))
+    return pd.DataFrame(rows, columns=columns)
 
 
 def _run_dir(art, budget, data_dir):

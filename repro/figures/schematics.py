@@ -13,22 +13,16 @@
   A changed layer changes the figure and its CSV.
 
   Building the network needs torch (its import alone is 1.3-2 s of a 3 s budget), so a fresh ``repro figure 4``
-  reads the rows from a memo in the user's cache (``$XDG_CACHE_HOME/repro-figures/network-<key>.json``, beside the
-  compiled kernels of ``repro-numba``), keyed by a digest of every source file of the package, torch's version and
-  Python's: an edited layer (any edited file) is another key, a miss builds the network and writes the memo
-  atomically, and a memo that does not parse or match its own digest is rebuilt, never trusted.  A process that
-  has imported MA2C's module (a test, a notebook) always builds from the class as it is then, patched or not; a
-  class passed in (a stub) is always built.
+  reads the rows from their memo (:mod:`repro.figures.memo`: keyed by every source file of the package and the
+  library versions, so an edited layer is another key).  A process that has imported MA2C's module (a test, a
+  notebook) always builds from the class as it is then, patched or not; a class passed in (a stub) is always
+  built.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
-import sys
-from pathlib import Path
-
 from repro.experiments import registry
+from repro.figures import memo
 from repro.figures.style import MODE_TITLES, palette
 from repro.runs import RunStatus
 
@@ -65,8 +59,8 @@ def network_frame(network_cls=None):
     it (see the module docstring); any other class (a stub) is always built."""
     import pandas as pd
 
-    if network_cls is None and MA2C_MODULE not in sys.modules:
-        rows = memoized_network_rows()
+    if network_cls is None and memo.fresh(MA2C_MODULE):
+        rows = memo.rows("network", memo.key("network"), lambda: network_rows(network_class()))
     else:
         rows = network_rows(network_cls if network_cls is not None else network_class())
     return pd.DataFrame(rows, columns=NETWORK_COLUMNS)
@@ -83,65 +77,6 @@ def network_rows(cls) -> list[dict]:
         n_obs, _ = obs_shape(lanes)
         net = cls(torch.Generator().manual_seed(0), n_obs=n_obs)
         rows += [{"lanes": lanes, "n_obs": n_obs, **r} for r in describe_network(net, obs_shape(lanes))]
-    return rows
-
-
-# --- the memo of MA2C's network rows (Fig. 4 without importing torch) ---------------------------------------
-def memo_key(root: Path | None = None) -> str:
-    """What the rows of MA2C's network depend on: every source file of the package (``root``), torch's version
-    (read from its metadata, not imported) and Python's."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    import repro
-
-    root = Path(root) if root is not None else Path(repro.__file__).resolve().parent
-    try:
-        torch_version = version("torch")
-    except PackageNotFoundError:
-        torch_version = "none"
-    package = repro.source_digest(root, sorted(root.rglob("*.py")))
-    return hashlib.sha256(f"{package} torch {torch_version} python {sys.version}".encode()).hexdigest()[:16]
-
-
-def memo_path(key: str) -> Path:
-    import repro
-
-    return repro.user_cache("figures") / f"network-{key}.json"
-
-
-def _rows_digest(rows: list[dict]) -> str:
-    return hashlib.sha256(json.dumps(rows, sort_keys=True).encode()).hexdigest()
-
-
-def read_memo(path: Path, key: str) -> list[dict] | None:
-    """The memo's rows, or None when it is missing, unreadable, of another key or does not match its digest (a
-    damaged file)."""
-    try:
-        memo = json.loads(path.read_text())
-        rows = memo["rows"]
-        if memo["key"] == key and memo["sha256"] == _rows_digest(rows):
-            return rows
-    except (OSError, ValueError, KeyError, TypeError):
-        pass
-    return None
-
-
-def memoized_network_rows(compute=None) -> list[dict]:
-    """MA2C's network rows from the memo of this :func:`memo_key`; a miss (or a damaged memo) builds them
-    (``compute``, default: :func:`network_rows` of :func:`network_class`) and writes the memo atomically (an
-    unwritable cache is only slower)."""
-    from repro import runs
-    from repro.errors import UnwritableError
-
-    key = memo_key()
-    path = memo_path(key)
-    rows = read_memo(path, key)
-    if rows is None:
-        rows = compute() if compute is not None else network_rows(network_class())
-        try:
-            runs.atomic_write_text(path, json.dumps({"key": key, "sha256": _rows_digest(rows), "rows": rows}))
-        except UnwritableError:
-            pass
     return rows
 
 

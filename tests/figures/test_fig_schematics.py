@@ -115,61 +115,17 @@ def test_fig2_follows_another_run(drawn_texts):
     assert "2 through lanes" in texts
 
 
-# --- Fig. 4's memo: the rows of MA2C's network without torch in a fresh process ------------------------------
-def _csv(rows) -> str:
-    return pd.DataFrame(rows, columns=schematics.NETWORK_COLUMNS).to_csv(index=False, float_format="%.6f")
-
-
-def _never():
-    raise AssertionError("a memo hit must not build the network")
-
-
+# --- Fig. 4's memo (repro.figures.memo; its rules: tests/figures/test_fig_memo.py) --------------------------------
 def test_fig4_memo_hit_equals_the_computation(tmp_path, monkeypatch):
+    from repro.figures import memo
+
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     fresh = schematics.network_frame(ma2c.MA2C.network_class).to_csv(index=False, float_format="%.6f")
-    assert _csv(schematics.memoized_network_rows()) == fresh  # a miss: built, memo written
-    assert schematics.memo_path(schematics.memo_key()).is_file()
-    assert _csv(schematics.memoized_network_rows(_never)) == fresh  # a hit: read back, the same bytes
-
-
-def test_fig4_memo_key_follows_every_source_file(tmp_path):
-    import shutil
-
-    import repro
-
-    pkg = tmp_path / "repro"
-    shutil.copytree(Path(repro.__file__).parent, pkg, ignore=shutil.ignore_patterns("__pycache__"))
-    before = schematics.memo_key(pkg)
-    assert schematics.memo_key(pkg) == before
-    nets = pkg / "algos" / "nets.py"
-    nets.write_text(nets.read_text() + "\n# a changed layer\n")
-    assert schematics.memo_key(pkg) != before
-
-
-def test_fig4_memo_of_another_key_misses(tmp_path, monkeypatch):
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    schematics.memoized_network_rows(lambda: [{"kind": "input", "value": 1}])
-    monkeypatch.setattr(schematics, "memo_key", lambda root=None: "another-source")
-    assert schematics.memoized_network_rows(lambda: [{"kind": "input", "value": 2}]) == [{"kind": "input", "value": 2}]
-
-
-@pytest.mark.parametrize("damage", ["truncated", "a digit changed", "not json", "no digest"])
-def test_fig4_damaged_memo_is_rebuilt(tmp_path, monkeypatch, damage):
-    import json
-
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    rows = [{"kind": "input", "name": "observation", "value": 5}, {"kind": "parameters", "value": 12345}]
-    schematics.memoized_network_rows(lambda: rows)
-    path = schematics.memo_path(schematics.memo_key())
-    text = path.read_text()
-    undigested = {k: v for k, v in json.loads(text).items() if k != "sha256"}
-    damaged = {"truncated": text[: len(text) // 2], "a digit changed": text.replace("12345", "12346"),
-               "not json": "\x00\x01", "no digest": json.dumps(undigested)}
-    path.write_text(damaged[damage])
-    assert schematics.read_memo(path, schematics.memo_key()) is None
-    rebuilt = [{"kind": "parameters", "value": 7}]
-    assert schematics.memoized_network_rows(lambda: rebuilt) == rebuilt
-    assert schematics.read_memo(path, schematics.memo_key()) == rebuilt  # rewritten
+    monkeypatch.setattr(memo, "fresh", lambda *modules: True)  # as in a process that has not imported MA2C
+    assert schematics.network_frame().to_csv(index=False, float_format="%.6f") == fresh  # a miss: memo written
+    assert memo.path("network", memo.key("network")).is_file()
+    monkeypatch.setattr(schematics, "network_rows", lambda cls: pytest.fail("a memo hit must not build the network"))
+    assert schematics.network_frame().to_csv(index=False, float_format="%.6f") == fresh  # a hit: the same bytes
 
 
 @pytest.mark.slow
