@@ -7,9 +7,9 @@ command that makes them); ``allow_partial=True`` draws what exists and lists the
 Imports stay lazy and torch-free so a figure takes a second or two from a fresh clone; the scene figures that
 replay a cached policy (Fig. 1, 5, 6: :mod:`repro.figures.scenes`) import torch only without an action log, and
 they and Fig. 4 (:mod:`repro.figures.schematics`, the network) compute their frame once per version of the code
-and of the run's files (:mod:`repro.figures.memo`, in the user cache).  The drawn figures (Fig. 1, 2, 4-7) build their frame in a forked child while the drawing process
-imports matplotlib, and every figure writes its PDF in a forked child while it writes the PNG
-(:mod:`repro.figures.overlap`).
+and of the run's files (:mod:`repro.figures.memo`, in the user cache).  The drawn figures (Fig. 1, 2, 4-7)
+build their frame in a forked child while the drawing process imports matplotlib, and every figure writes its
+PDF in a forked child while it writes the PNG (:mod:`repro.figures.overlap`).
 """
 
 from __future__ import annotations
