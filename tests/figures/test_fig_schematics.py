@@ -131,14 +131,15 @@ def test_fig4_memo_hit_equals_the_computation(tmp_path, monkeypatch):
 @pytest.mark.slow
 def test_fig4_fresh_process_hits_the_memo_without_torch(tmp_path):
     """`repro figure 4` twice in fresh processes: the first builds the network and writes the memo, the second
-    reads it without importing torch; both write the committed CSV's bytes."""
+    reads it without importing torch; both write the committed CSV's bytes.  On one core (the frame is then built
+    in the process itself, not in a forked child, so the process's own imports tell)."""
     import os
     import subprocess
     import sys
 
     env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "cache")}
-    code = ("import sys; from repro.figures import figure; figure(4, out=sys.argv[1]); "
-            "print('torch' in sys.modules)")
+    code = ("import os, sys; os.sched_setaffinity(0, {min(os.sched_getaffinity(0))}); "
+            "from repro.figures import figure; figure(4, out=sys.argv[1]); print('torch' in sys.modules)")
     imported = []
     for k in range(2):
         out = subprocess.run([sys.executable, "-c", code, str(tmp_path / str(k))], env=env, check=True,
