@@ -54,12 +54,16 @@ def build(art: registry.Artifact, budget: str, data_dir):
     if art.metric == "scenario_settings":
         return settings_frame(), settings
     run_dir = _run_dir(art, budget, data_dir)
-    compute, render, columns = {"scene": (scene_frame, scene, SCENE_COLUMNS),
-                                "margins": (margins_frame, margins, MARGIN_COLUMNS),
-                                "conflict": (conflict_frame, conflict, CONFLICT_COLUMNS)}[art.metric]
+    compute, render, columns = replayed(art.metric)
     if not memo.fresh(REPLAY_MODULE):
         return compute(run_dir), render
     return memoized_frame(art.metric, run_dir, compute, columns), render
+
+
+def replayed(metric: str):
+    """(frame of a run directory, render, columns) of the scene figure ``metric`` taken from a replayed test episode."""
+    return {"scene": (scene_frame, scene, SCENE_COLUMNS), "margins": (margins_frame, margins, MARGIN_COLUMNS),
+            "conflict": (conflict_frame, conflict, CONFLICT_COLUMNS)}[metric]
 
 
 def memoized_frame(metric: str, run_dir, compute, columns):

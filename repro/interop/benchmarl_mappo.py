@@ -215,7 +215,7 @@ def train(cfg: TrainConfig, run_dir, progress: bool = True, stop_after: int | No
     skipped).  ``stop_after``: return, as if interrupted, at the first checkpoint with that many training
     episodes done (for tests)."""
     require_library()
-    from repro.algos.trainer import _TrainProgress
+    from repro.algos.trainer import _say, _TrainProgress
     from repro.interop.merge_task import global_rng_saved
 
     run_dir = Path(run_dir)
@@ -253,12 +253,6 @@ def train(cfg: TrainConfig, run_dir, progress: bool = True, stop_after: int | No
         finally:
             torch.set_num_threads(threads)
     return run_dir
-
-
-def _say(text: str) -> None:
-    from rich.console import Console
-
-    Console(stderr=True).print(text, highlight=False, markup=False, soft_wrap=True)
 
 
 def resumable_experiment(on_checkpoint, rngs: dict | None, **kwargs):

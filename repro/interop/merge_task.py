@@ -277,8 +277,6 @@ def global_rngs() -> dict:
     """The global RNG states BenchMARL draws from (Python, NumPy, torch), as plain values for a checkpoint."""
     import random
 
-    import torch
-
     kind, keys, pos, has_gauss, gauss = np.random.get_state()
     return {"python": random.getstate(), "numpy": (kind, torch.from_numpy(keys.copy()), pos, has_gauss, gauss),
             "torch": torch.get_rng_state()}
@@ -287,8 +285,6 @@ def global_rngs() -> dict:
 def set_global_rngs(states: dict) -> None:
     """Set the global RNGs to :func:`global_rngs`' ``states``."""
     import random
-
-    import torch
 
     kind, keys, pos, has_gauss, gauss = states["numpy"]
     random.setstate(states["python"])

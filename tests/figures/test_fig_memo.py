@@ -92,10 +92,7 @@ def _png(df, render) -> bytes:
 def test_a_scene_read_from_its_memo_is_the_computed_scene(cache, n):
     art = registry.get(n, "figure")
     run_dir = scenes._run_dir(art, "full", cache_dir("full"))
-    compute, render, columns = {"scene": (scenes.scene_frame, scenes.scene, scenes.SCENE_COLUMNS),
-                                "margins": (scenes.margins_frame, scenes.margins, scenes.MARGIN_COLUMNS),
-                                "conflict": (scenes.conflict_frame, scenes.conflict, scenes.CONFLICT_COLUMNS)}[
-        art.metric]
+    compute, render, columns = scenes.replayed(art.metric)
     computed = compute(run_dir)
     miss = scenes.memoized_frame(art.metric, run_dir, compute, columns)
     hit = scenes.memoized_frame(art.metric, run_dir, lambda r: pytest.fail("a hit must not replay"), columns)
